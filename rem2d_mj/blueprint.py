@@ -1,0 +1,350 @@
+"""Blueprints: the directed trees of modules that every encoding develops into.
+
+A :class:`Blueprint` is an immutable tuple of :class:`Node` s in pre-order (every parent before
+its children). Node ``i`` holds its module (shape parameters), the site of its parent it hangs
+from, the sine controller of the joint that attaches it, and the template index it came from (for
+colouring; optional). The root has no parent, no site, and its controller is unused.
+
+Depth is counted in levels: a lone root has depth 1, so the paper's "depth of the directed tree
+limited to 8 nodes" is ``max_depth = 8`` (deepest node index 7 below the root).
+
+JSON form (``format`` and ``version`` are required)::
+
+    {"format": "rem2d-mj/blueprint", "version": 1,
+     "nodes": [{"parent": null, "site": null, "template": 0,
+                "module": {"type": "rectangle", "width": 0.8, "height": 0.6, "angle": 1.57},
+                "controller": {"amplitude": 0.5, "phase": 0.0, "frequency": 2.0, "offset": 0.1}},
+               {"parent": 0, "site": "left", ...}]}
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from rem2d_mj.controller import SineController
+from rem2d_mj.errors import BlueprintError, suggest
+from rem2d_mj.modules import SITES, Disc, Module, ModuleType, Rectangle, Site
+
+__all__ = [
+    "BLUEPRINT_FORMAT",
+    "BLUEPRINT_VERSION",
+    "Blueprint",
+    "DEFAULT_LIMITS",
+    "Limits",
+    "Node",
+    "load_blueprint",
+    "save_blueprint",
+    "write_json_atomic",
+]
+
+BLUEPRINT_FORMAT = "rem2d-mj/blueprint"
+BLUEPRINT_VERSION = 1
+N_TEMPLATES = 8
+
+
+@dataclass(frozen=True, slots=True)
+class Limits:
+    """Size limits of a creature: tree depth in levels (root = 1) and number of modules."""
+
+    max_depth: int = 8
+    max_modules: int = 20
+
+    def __post_init__(self) -> None:
+        for name in ("max_depth", "max_modules"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+                raise BlueprintError(f"limits.{name}: expected an int >= 1, got {value!r}")
+
+
+DEFAULT_LIMITS = Limits()
+
+
+@dataclass(frozen=True, slots=True)
+class Node:
+    """One module of a blueprint and the joint that attaches it to its parent."""
+
+    module: Module
+    controller: SineController = field(default_factory=SineController)
+    parent: int | None = None
+    site: Site | None = None
+    template: int | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON form."""
+        return {
+            "parent": self.parent,
+            "site": None if self.site is None else self.site.value,
+            "template": self.template,
+            "module": self.module.to_dict(),
+            "controller": self.controller.to_dict(),
+        }
+
+
+@dataclass(frozen=True)
+class Blueprint:
+    """An immutable, validated directed tree of modules in pre-order.
+
+    Args:
+        nodes: the nodes, root first, every parent before its children.
+        limits: depth and size limits the tree must respect.
+
+    Raises:
+        BlueprintError: the tree is malformed, a parameter is out of range or a limit is broken.
+    """
+
+    nodes: tuple[Node, ...]
+    limits: Limits = DEFAULT_LIMITS
+    _children: tuple[tuple[int, ...], ...] = field(init=False, repr=False, compare=False)
+    _depths: tuple[int, ...] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        nodes = tuple(self.nodes)
+        object.__setattr__(self, "nodes", nodes)
+        if not nodes:
+            raise BlueprintError("blueprint.nodes: a blueprint needs at least the root node")
+        children: list[list[int]] = [[] for _ in nodes]
+        depths: list[int] = []
+        used: set[tuple[int, Site]] = set()
+        for i, node in enumerate(nodes):
+            where = f"blueprint.nodes[{i}]"
+            if not isinstance(node.module, (Rectangle, Disc)):
+                raise BlueprintError(f"{where}.module: expected a Rectangle or Disc, got {node.module!r}")
+            problems = node.module.validate(f"{where}.module") + node.controller.validate(
+                f"{where}.controller"
+            )
+            if problems:
+                raise BlueprintError(problems[0])
+            if node.template is not None and not (
+                isinstance(node.template, int) and 0 <= node.template < N_TEMPLATES
+            ):
+                raise BlueprintError(
+                    f"{where}.template: expected null or an int in [0, {N_TEMPLATES - 1}], got {node.template!r}"
+                )
+            if i == 0:
+                if node.parent is not None or node.site is not None:
+                    raise BlueprintError(f"{where}: the root must have parent null and site null")
+                depths.append(1)
+                continue
+            if not isinstance(node.parent, int) or isinstance(node.parent, bool) or not 0 <= node.parent < i:
+                raise BlueprintError(
+                    f"{where}.parent: expected the index of an earlier node (0..{i - 1}), got {node.parent!r}"
+                )
+            if not isinstance(node.site, Site):
+                raise BlueprintError(f"{where}.site: expected one of left, right, top, got {node.site!r}")
+            if (node.parent, node.site) in used:
+                raise BlueprintError(
+                    f"{where}.site: site {node.site.value!r} of node {node.parent} is already taken"
+                )
+            used.add((node.parent, node.site))
+            children[node.parent].append(i)
+            depths.append(depths[node.parent] + 1)
+        if len(nodes) > self.limits.max_modules:
+            raise BlueprintError(
+                f"blueprint.nodes: {len(nodes)} modules exceed the limit of {self.limits.max_modules}"
+            )
+        if max(depths) > self.limits.max_depth:
+            raise BlueprintError(
+                f"blueprint.nodes: depth {max(depths)} exceeds the limit of {self.limits.max_depth} levels"
+            )
+        if not _is_preorder(children):
+            raise BlueprintError("blueprint.nodes: nodes must be listed in pre-order (depth first)")
+        object.__setattr__(self, "_children", tuple(tuple(c) for c in children))
+        object.__setattr__(self, "_depths", tuple(depths))
+
+    def __len__(self) -> int:
+        return len(self.nodes)
+
+    def __iter__(self) -> Iterator[Node]:
+        return iter(self.nodes)
+
+    def __getitem__(self, index: int) -> Node:
+        return self.nodes[index]
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Blueprint):
+            return NotImplemented
+        return self.nodes == other.nodes
+
+    def __hash__(self) -> int:
+        return hash(self.nodes)
+
+    @property
+    def depth(self) -> int:
+        """Depth of the tree in levels (a lone root has depth 1)."""
+        return max(self._depths)
+
+    def children(self, index: int) -> tuple[int, ...]:
+        """Indices of node ``index``'s children in list order."""
+        return self._children[index]
+
+    def node_depth(self, index: int) -> int:
+        """Level of node ``index`` (root = 1)."""
+        return self._depths[index]
+
+    def free_sites(self, index: int) -> tuple[Site, ...]:
+        """Sites of node ``index`` that have no child, in the original's order (left, right, top)."""
+        taken = {self.nodes[c].site for c in self._children[index]}
+        return tuple(s for s in SITES if s not in taken)
+
+    def leaves(self) -> tuple[int, ...]:
+        """Indices of the nodes without children."""
+        return tuple(i for i, c in enumerate(self._children) if not c)
+
+    def subtree(self, index: int) -> tuple[int, ...]:
+        """Indices of node ``index`` and all its descendants (pre-order)."""
+        out = [index]
+        for c in self._children[index]:
+            out.extend(self.subtree(c))
+        return tuple(out)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON form (see the module docstring)."""
+        return {
+            "format": BLUEPRINT_FORMAT,
+            "version": BLUEPRINT_VERSION,
+            "limits": {"max_depth": self.limits.max_depth, "max_modules": self.limits.max_modules},
+            "nodes": [n.to_dict() for n in self.nodes],
+        }
+
+    def to_json(self) -> str:
+        """JSON text; floats are written with full precision, so the round trip is exact."""
+        return json.dumps(self.to_dict(), indent=1)
+
+    @classmethod
+    def from_dict(cls, data: Any, *, limits: Limits | None = None) -> Blueprint:
+        """Parse the JSON form; ``limits`` overrides the file's own limits."""
+        if not isinstance(data, Mapping):
+            raise BlueprintError("blueprint: expected a JSON object")
+        fmt = data.get("format")
+        if fmt != BLUEPRINT_FORMAT:
+            raise BlueprintError(f"blueprint.format: expected {BLUEPRINT_FORMAT!r}, got {fmt!r}")
+        version = data.get("version")
+        if version != BLUEPRINT_VERSION:
+            raise BlueprintError(f"blueprint.version: unsupported version {version!r}; this reads {BLUEPRINT_VERSION}")
+        _reject_unknown("blueprint", data, {"format", "version", "limits", "nodes", "metadata"})
+        if limits is None:
+            raw = data.get("limits", {})
+            if not isinstance(raw, Mapping):
+                raise BlueprintError("blueprint.limits: expected an object")
+            _reject_unknown("blueprint.limits", raw, {"max_depth", "max_modules"})
+            limits = Limits(**{k: raw[k] for k in raw}) if raw else DEFAULT_LIMITS
+        raw_nodes = data.get("nodes")
+        if not isinstance(raw_nodes, Sequence) or isinstance(raw_nodes, (str, bytes)):
+            raise BlueprintError("blueprint.nodes: expected a list of nodes")
+        nodes = [_node_from_dict(f"blueprint.nodes[{i}]", n) for i, n in enumerate(raw_nodes)]
+        return cls(tuple(nodes), limits)
+
+    @classmethod
+    def from_json(cls, text: str, *, limits: Limits | None = None) -> Blueprint:
+        """Parse JSON text."""
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise BlueprintError(f"blueprint: not valid JSON ({exc.msg} at line {exc.lineno})") from None
+        return cls.from_dict(data, limits=limits)
+
+
+def _is_preorder(children: list[list[int]]) -> bool:
+    order: list[int] = []
+    stack = [0]
+    while stack:
+        i = stack.pop()
+        order.append(i)
+        stack.extend(reversed(children[i]))
+    return order == list(range(len(children)))
+
+
+def _reject_unknown(where: str, data: Mapping[str, Any], allowed: set[str]) -> None:
+    for key in data:
+        if key not in allowed:
+            raise BlueprintError(f"{where}: unknown key {key!r}{suggest(str(key), allowed)}")
+
+
+def _number(where: str, data: Mapping[str, Any], key: str) -> float:
+    if key not in data:
+        raise BlueprintError(f"{where}.{key}: missing")
+    value = data[key]
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise BlueprintError(f"{where}.{key}: expected a finite number, got {value!r}")
+    return float(value)
+
+
+def _node_from_dict(where: str, data: Any) -> Node:
+    if not isinstance(data, Mapping):
+        raise BlueprintError(f"{where}: expected an object")
+    _reject_unknown(where, data, {"parent", "site", "template", "module", "controller", "id"})
+    module_data = data.get("module")
+    if not isinstance(module_data, Mapping):
+        raise BlueprintError(f"{where}.module: expected an object")
+    kind = module_data.get("type")
+    module: Module
+    if kind == ModuleType.RECTANGLE:
+        _reject_unknown(f"{where}.module", module_data, {"type", "width", "height", "angle"})
+        module = Rectangle(*(_number(f"{where}.module", module_data, k) for k in ("width", "height", "angle")))
+    elif kind == ModuleType.DISC:
+        _reject_unknown(f"{where}.module", module_data, {"type", "radius", "angle"})
+        module = Disc(*(_number(f"{where}.module", module_data, k) for k in ("radius", "angle")))
+    else:
+        raise BlueprintError(
+            f"{where}.module.type: expected 'rectangle' or 'disc', got {kind!r}{suggest(str(kind), ['rectangle', 'disc'])}"
+        )
+    ctrl_data = data.get("controller", {})
+    if not isinstance(ctrl_data, Mapping):
+        raise BlueprintError(f"{where}.controller: expected an object")
+    keys = ("amplitude", "phase", "frequency", "offset")
+    _reject_unknown(f"{where}.controller", ctrl_data, set(keys))
+    controller = SineController(*(_number(f"{where}.controller", ctrl_data, k) for k in keys))
+    site_value = data.get("site")
+    site: Site | None
+    if site_value is None:
+        site = None
+    else:
+        try:
+            site = Site(site_value)
+        except ValueError:
+            raise BlueprintError(
+                f"{where}.site: expected 'left', 'right' or 'top', got {site_value!r}{suggest(str(site_value), [s.value for s in Site])}"
+            ) from None
+    parent = data.get("parent")
+    if parent is not None and (isinstance(parent, bool) or not isinstance(parent, int)):
+        raise BlueprintError(f"{where}.parent: expected null or a node index, got {parent!r}")
+    template = data.get("template")
+    return Node(module=module, controller=controller, parent=parent, site=site, template=template)
+
+
+def write_json_atomic(path: str | os.PathLike[str], data: Any) -> None:
+    """Write ``data`` as JSON to ``path`` atomically (temporary file, fsync, rename)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            json.dump(data, fh, indent=1)
+            fh.write("\n")
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def save_blueprint(blueprint: Blueprint, path: str | os.PathLike[str]) -> None:
+    """Write ``blueprint`` as versioned JSON, atomically."""
+    write_json_atomic(path, blueprint.to_dict())
+
+
+def load_blueprint(path: str | os.PathLike[str], *, limits: Limits | None = None) -> Blueprint:
+    """Read a blueprint JSON file; every problem is a :class:`BlueprintError` naming the field."""
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except OSError as exc:
+        raise BlueprintError(f"{path}: cannot read ({exc.strerror})") from None
+    return Blueprint.from_json(text, limits=limits)

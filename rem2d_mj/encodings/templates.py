@@ -1,0 +1,185 @@
+"""Template modules and the variation operators every encoding shares.
+
+Every genome carries a list of 8 template modules (indices 0–3 rectangles, 4–7 discs), each with
+a shape and a sine controller, as in the paper. Shape and controller mutation follow the original
+code's HEAD behaviour with its doubling bug fixed: each gene is hit with its rate and perturbed by
+``x + N(0, sigma * scale)``, then clipped (the original added ``N(x, sigma)``).
+
+| gene | scale |
+|---|---|
+| width, height, radius | 1 m |
+| side-site angle | pi rad |
+| amplitude, phase, offset | 1 rad |
+| frequency | 5 rad/s (the original's 0.1 rad/step x 50 steps/s) |
+
+The controller offset is kept within ``+-angle/2`` of the owning module's side-site angle (and the
+global +-pi), as the original's clamp does.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from rem2d_mj.errors import ConfigError
+from rem2d_mj.controller import AMPLITUDE_RANGE, FREQUENCY_RANGE, PHASE_RANGE, SineController
+from rem2d_mj.modules import (
+    DISC_ANGLE_RANGE,
+    DISC_RADIUS_RANGE,
+    RECT_ANGLE_RANGE,
+    RECT_SIZE_RANGE,
+    Disc,
+    Module,
+    Rectangle,
+)
+
+__all__ = [
+    "N_TEMPLATES",
+    "MutationRates",
+    "Template",
+    "max_offset",
+    "mutate_controller",
+    "mutate_module",
+    "mutate_template",
+    "mutate_templates",
+    "random_controller",
+    "random_module",
+    "random_templates",
+    "template_from_dict",
+    "template_kind",
+]
+
+N_TEMPLATES = 8  # 4 rectangles then 4 discs
+FREQUENCY_SCALE = 5.0  # rad/s per unit sigma (the original's 0.1 * sigma rad per 0.02 s step)
+
+
+@dataclass(frozen=True, slots=True)
+class MutationRates:
+    """The paper's three mutation parameters: controller rate, morphological rate and sigma."""
+
+    controller: float
+    morphology: float
+    sigma: float = 0.2
+
+    def __post_init__(self) -> None:
+        for name in ("controller", "morphology", "sigma"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise ConfigError(f"mutation rates.{name}: expected a number, got {value!r}")
+            if value < 0 or (name != "sigma" and value > 1):
+                raise ConfigError(f"mutation rates.{name}: {value!r} is outside [0, 1]")
+
+
+@dataclass(frozen=True, slots=True)
+class Template:
+    """A template module: the shape and controller that nodes made from it copy."""
+
+    module: Module
+    controller: SineController
+
+    def to_dict(self) -> dict[str, object]:
+        """JSON form."""
+        return {"module": self.module.to_dict(), "controller": self.controller.to_dict()}
+
+
+def template_kind(index: int) -> type[Rectangle] | type[Disc]:
+    """Template ``index`` is a rectangle for 0–3 and a disc for 4–7."""
+    return Rectangle if index < N_TEMPLATES // 2 else Disc
+
+
+def _uniform(rng: np.random.Generator, bounds: tuple[float, float]) -> float:
+    return float(rng.uniform(bounds[0], bounds[1]))
+
+
+def max_offset(module: Module) -> float:
+    """The largest controller offset a module allows: half its side-site angle."""
+    return module.angle / 2.0
+
+
+def random_module(kind: type[Rectangle] | type[Disc], rng: np.random.Generator) -> Module:
+    """A module of ``kind`` with every parameter uniform in its range."""
+    if kind is Rectangle:
+        return Rectangle(_uniform(rng, RECT_SIZE_RANGE), _uniform(rng, RECT_SIZE_RANGE), _uniform(rng, RECT_ANGLE_RANGE))
+    return Disc(_uniform(rng, DISC_RADIUS_RANGE), _uniform(rng, DISC_ANGLE_RANGE))
+
+
+def random_controller(rng: np.random.Generator, module: Module) -> SineController:
+    """A controller uniform in the ranges, its offset within ``+-angle/2`` of ``module``."""
+    bound = min(max_offset(module), math.pi)
+    return SineController(
+        amplitude=_uniform(rng, AMPLITUDE_RANGE),
+        phase=_uniform(rng, PHASE_RANGE),
+        frequency=_uniform(rng, FREQUENCY_RANGE),
+        offset=float(rng.uniform(-bound, bound)),
+    )
+
+
+def _perturb(value: float, rate: float, scale: float, rng: np.random.Generator) -> float:
+    # One draw decides the hit and, if hit, one more the Gaussian: the stream is the same whatever
+    # the value, so a given rng state always mutates the same genes.
+    hit = rng.random() < rate
+    noise = rng.normal(0.0, scale) if hit else 0.0
+    return value + noise
+
+
+def mutate_module(module: Module, rate: float, sigma: float, rng: np.random.Generator) -> Module:
+    """Each shape gene with probability ``rate``: ``x + N(0, sigma * scale)``, then clipped."""
+    if rate <= 0.0:
+        return module
+    if isinstance(module, Rectangle):
+        width = _perturb(module.width, rate, sigma, rng)
+        height = _perturb(module.height, rate, sigma, rng)
+        angle = _perturb(module.angle, rate, sigma * math.pi, rng)
+        return Rectangle(width, height, angle).clipped()
+    radius = _perturb(module.radius, rate, sigma, rng)
+    angle = _perturb(module.angle, rate, sigma * math.pi, rng)
+    return Disc(radius, angle).clipped()
+
+
+def mutate_controller(
+    controller: SineController, rate: float, sigma: float, rng: np.random.Generator, module: Module
+) -> SineController:
+    """Each controller gene with probability ``rate``: ``x + N(0, sigma * scale)``, then clipped."""
+    if rate <= 0.0:
+        return controller.clipped(max_offset(module))
+    return SineController(
+        amplitude=_perturb(controller.amplitude, rate, sigma, rng),
+        phase=_perturb(controller.phase, rate, sigma, rng),
+        frequency=_perturb(controller.frequency, rate, sigma * FREQUENCY_SCALE, rng),
+        offset=_perturb(controller.offset, rate, sigma, rng),
+    ).clipped(max_offset(module))
+
+
+def mutate_template(template: Template, rates: MutationRates, rng: np.random.Generator) -> Template:
+    """Mutate a template's shape (morphological rate) and controller (controller rate)."""
+    module = mutate_module(template.module, rates.morphology, rates.sigma, rng)
+    controller = mutate_controller(template.controller, rates.controller, rates.sigma, rng, module)
+    return Template(module, controller)
+
+
+def random_templates(rng: np.random.Generator) -> tuple[Template, ...]:
+    """Eight random templates: 0–3 rectangles, 4–7 discs."""
+    out = []
+    for i in range(N_TEMPLATES):
+        module = random_module(template_kind(i), rng)
+        out.append(Template(module, random_controller(rng, module)))
+    return tuple(out)
+
+
+def mutate_templates(
+    templates: tuple[Template, ...], rates: MutationRates, rng: np.random.Generator
+) -> tuple[Template, ...]:
+    """Mutate every template once."""
+    return tuple(mutate_template(t, rates, rng) for t in templates)
+
+
+def template_from_dict(data: dict[str, object]) -> Template:
+    """Parse a template's JSON form (as written by :meth:`Template.to_dict`)."""
+    from rem2d_mj.blueprint import Blueprint  # local: parse through the blueprint's validated reader
+
+    node = Blueprint.from_dict(
+        {"format": "rem2d-mj/blueprint", "version": 1, "nodes": [{"parent": None, "site": None, **data}]}
+    ).nodes[0]
+    return Template(node.module, node.controller)
