@@ -1,0 +1,286 @@
+"""Direct encoding: the genome is the blueprint tree itself (paper, "Direct Encoding").
+
+A :class:`DirectGenome` holds the tree of nodes (module, controller, template index, parent site)
+in pre-order, plus the 8 template modules. The templates are never mutated: they only give a
+newly added module its starting shape.
+
+Mutation visits every node once, depth first, children before their parent's own operators:
+
+1. each child is removed together with its whole subtree with probability ``M / 2 / n``;
+   a child that stays is visited next (recursively);
+2. each free site of the node gets a new child with probability ``M / n``, if the tree has fewer
+   than ``max_modules`` nodes and the child would not break ``max_depth``. The child copies a
+   uniformly drawn template's module and gets a brand new random controller; it is not mutated
+   further in the pass that created it;
+3. the node's shape is mutated with rate ``M`` and its controller with rate ``C`` (offset kept
+   within half the node's own side-site angle).
+
+``M`` is the morphological rate, ``C`` the controller rate and ``n`` the number of nodes in the
+tree at the moment of the draw: it is updated as soon as a node is added or a subtree removed, so
+the module limit holds at every step. A random genome is a copy of template 0 with a fresh random
+controller, mutated 5 times with rates (0.5, 0.5, 0.5) as in the original code.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from rem2d_mj.blueprint import BLUEPRINT_FORMAT, BLUEPRINT_VERSION, DEFAULT_LIMITS, Blueprint, Limits, Node
+from rem2d_mj.controller import SineController
+from rem2d_mj.encodings.templates import (
+    N_TEMPLATES,
+    MutationRates,
+    Template,
+    max_offset,
+    mutate_controller,
+    mutate_module,
+    random_controller,
+    random_templates,
+    template_from_dict,
+    template_kind,
+)
+from rem2d_mj.errors import BlueprintError, GenomeError, suggest
+from rem2d_mj.modules import SITES, Module, Site
+
+__all__ = ["DIRECT_VERSION", "DirectEncoding", "DirectGenome"]
+
+DIRECT_VERSION = 1
+INITIAL_RATES = MutationRates(controller=0.5, morphology=0.5, sigma=0.5)  # the original's start
+N_INITIAL_MUTATIONS = 5
+REMOVE_FACTOR = 0.5  # removal takes a whole subtree, so half the add probability (paper)
+JSON_KEYS = frozenset({"encoding", "version", "templates", "nodes"})
+TEMPLATE_KEYS = ("module", "controller")
+
+
+@dataclass(frozen=True, slots=True)
+class DirectGenome:
+    """A direct-encoding genome: the blueprint's nodes in pre-order and the 8 template modules.
+
+    Args:
+        nodes: the tree, root first, every parent before its children (as in a blueprint).
+        templates: the 8 template modules (0-3 rectangles, 4-7 discs).
+
+    Raises:
+        GenomeError: there is no root or not exactly 8 templates.
+    """
+
+    nodes: tuple[Node, ...]
+    templates: tuple[Template, ...]
+
+    def __post_init__(self) -> None:
+        if not self.nodes:
+            raise GenomeError("direct.nodes: a genome needs at least the root node")
+        if len(self.templates) != N_TEMPLATES:
+            raise GenomeError(
+                f"direct.templates: expected {N_TEMPLATES} templates, got {len(self.templates)}"
+            )
+
+
+@dataclass(slots=True)
+class _Branch:
+    """A mutable node with its children: the working form of the tree during one mutation."""
+
+    module: Module
+    controller: SineController
+    template: int | None
+    site: Site | None
+    children: list[_Branch]
+
+    def size(self) -> int:
+        return 1 + sum(child.size() for child in self.children)
+
+
+def _to_branches(nodes: tuple[Node, ...]) -> _Branch:
+    branches = [_Branch(n.module, n.controller, n.template, n.site, []) for n in nodes]
+    for node, branch in zip(nodes, branches):
+        if node.parent is not None:
+            branches[node.parent].children.append(branch)
+    return branches[0]
+
+
+def _to_nodes(root: _Branch) -> tuple[Node, ...]:
+    nodes: list[Node] = []
+    stack: list[tuple[_Branch, int | None]] = [(root, None)]
+    while stack:
+        branch, parent = stack.pop()
+        index = len(nodes)
+        nodes.append(Node(branch.module, branch.controller, parent, branch.site, branch.template))
+        stack.extend((child, index) for child in reversed(branch.children))
+    return tuple(nodes)
+
+
+class _Mutation:
+    """One pass of the direct mutation over a tree; ``n`` is the live node count."""
+
+    def __init__(
+        self,
+        root: _Branch,
+        templates: tuple[Template, ...],
+        rates: MutationRates,
+        limits: Limits,
+        rng: np.random.Generator,
+    ) -> None:
+        self.templates = templates
+        self.rates = rates
+        self.limits = limits
+        self.rng = rng
+        self.n = root.size()
+
+    def visit(self, branch: _Branch, depth: int) -> None:
+        rate, rng = self.rates.morphology, self.rng
+        kept = []
+        for child in branch.children:
+            if rng.random() < rate * REMOVE_FACTOR / self.n:
+                self.n -= child.size()
+            else:
+                self.visit(child, depth + 1)
+                kept.append(child)
+        branch.children = kept
+        if depth < self.limits.max_depth:
+            taken = {child.site for child in kept}
+            for site in SITES:
+                if site in taken or self.n >= self.limits.max_modules:
+                    continue
+                if rng.random() < rate / self.n:
+                    index = int(rng.integers(N_TEMPLATES))
+                    module = self.templates[index].module
+                    branch.children.append(_Branch(module, random_controller(rng, module), index, site, []))
+                    self.n += 1
+        branch.module = mutate_module(branch.module, rate, self.rates.sigma, rng)
+        branch.controller = mutate_controller(
+            branch.controller, self.rates.controller, self.rates.sigma, rng, branch.module
+        )
+
+
+class DirectEncoding:
+    """The direct encoding: mutations act on the blueprint tree itself.
+
+    Args:
+        limits: depth (levels, root = 1) and module limits that mutation never breaks.
+    """
+
+    name = "direct"
+
+    def __init__(self, limits: Limits = DEFAULT_LIMITS) -> None:
+        self.limits = limits
+
+    def random_genome(self, rng: np.random.Generator) -> DirectGenome:
+        """Template 0's module with a random controller, then 5 mutations at rates 0.5.
+
+        Args:
+            rng: the only source of randomness.
+        """
+        templates = random_templates(rng)
+        module = templates[0].module
+        genome = DirectGenome((Node(module, random_controller(rng, module), template=0),), templates)
+        for _ in range(N_INITIAL_MUTATIONS):
+            genome = self.mutate(genome, INITIAL_RATES, rng)
+        return genome
+
+    def mutate(self, genome: DirectGenome, rates: MutationRates, rng: np.random.Generator) -> DirectGenome:
+        """A mutated copy of ``genome`` (remove subtree, add node, mutate shape and controller).
+
+        Args:
+            genome: left untouched.
+            rates: ``morphology`` drives add/remove and shape genes, ``controller`` the sine genes.
+            rng: the only source of randomness.
+        """
+        root = _to_branches(genome.nodes)
+        _Mutation(root, genome.templates, rates, self.limits, rng).visit(root, 1)
+        return DirectGenome(_to_nodes(root), genome.templates)
+
+    def develop(self, genome: DirectGenome) -> Blueprint:
+        """The genome's tree as a blueprint (the genome is the blueprint)."""
+        return Blueprint(genome.nodes, self.limits)
+
+    def to_json(self, genome: DirectGenome) -> dict[str, Any]:
+        """JSON form: ``encoding``, ``version``, ``templates`` and the pre-order ``nodes``."""
+        return {
+            "encoding": self.name,
+            "version": DIRECT_VERSION,
+            "templates": [t.to_dict() for t in genome.templates],
+            "nodes": [n.to_dict() for n in genome.nodes],
+        }
+
+    def from_json(self, data: Any) -> DirectGenome:
+        """Parse the form written by :meth:`to_json`.
+
+        Raises:
+            GenomeError: a field is missing or malformed, or the tree breaks this encoding's limits;
+                the message names the field.
+        """
+        if not isinstance(data, Mapping):
+            raise GenomeError("direct: expected a JSON object")
+        for key in data:
+            if key not in JSON_KEYS:
+                raise GenomeError(f"direct: unknown key {key!r}{suggest(str(key), JSON_KEYS)}")
+        if data.get("encoding") != self.name:
+            raise GenomeError(f"direct.encoding: expected {self.name!r}, got {data.get('encoding')!r}")
+        if data.get("version") != DIRECT_VERSION:
+            raise GenomeError(
+                f"direct.version: unsupported version {data.get('version')!r}; this reads {DIRECT_VERSION}"
+            )
+        templates = _templates_from_json(data.get("templates"))
+        try:
+            blueprint = Blueprint.from_dict(
+                {"format": BLUEPRINT_FORMAT, "version": BLUEPRINT_VERSION, "nodes": data.get("nodes")},
+                limits=self.limits,
+            )
+        except BlueprintError as exc:
+            raise GenomeError("direct" + str(exc).removeprefix("blueprint")) from None
+        for i, node in enumerate(blueprint.nodes):
+            _check_offset(f"direct.nodes[{i}]", node.module, node.controller)
+        return DirectGenome(blueprint.nodes, templates)
+
+    def describe(self, genome: DirectGenome) -> str:
+        """For example ``direct: 6 modules, depth 3 (4 rectangles, 2 discs)``."""
+        blueprint = self.develop(genome)
+        discs = sum(node.module.type == "disc" for node in blueprint)
+        rectangles = len(blueprint) - discs
+        size = f"{len(blueprint)} modules, depth {blueprint.depth}"
+        return f"direct: {size} ({rectangles} rectangles, {discs} discs)"
+
+
+def _templates_from_json(raw: Any) -> tuple[Template, ...]:
+    if not isinstance(raw, list) or len(raw) != N_TEMPLATES:
+        raise GenomeError(f"direct.templates: expected a list of {N_TEMPLATES} templates, got {_shape(raw)}")
+    out = []
+    for i, item in enumerate(raw):
+        where = f"direct.templates[{i}]"
+        if not isinstance(item, Mapping):
+            raise GenomeError(f"{where}: expected an object")
+        for key in item:
+            if key not in TEMPLATE_KEYS:
+                raise GenomeError(f"{where}: unknown key {key!r}{suggest(str(key), TEMPLATE_KEYS)}")
+        try:
+            template = template_from_dict(dict(item))
+        except BlueprintError as exc:
+            raise GenomeError(where + str(exc).removeprefix("blueprint.nodes[0]")) from None
+        kind = template_kind(i)
+        if not isinstance(template.module, kind):
+            got = template.module.type.value
+            raise GenomeError(f"{where}.module.type: template {i} must be a {kind.type.value}, got {got!r}")
+        _check_offset(where, template.module, template.controller)
+        out.append(template)
+    return tuple(out)
+
+
+def _shape(value: Any) -> str:
+    if value is None:
+        return "nothing"
+    return f"a list of {len(value)}" if isinstance(value, list) else f"a {type(value).__name__}"
+
+
+def _check_offset(where: str, module: Module, controller: SineController) -> None:
+    # Mutation keeps |offset| <= angle / 2; a genome outside that would change under rates of 0.
+    bound = min(max_offset(module), math.pi)
+    if abs(controller.offset) > bound:
+        raise GenomeError(
+            f"{where}.controller.offset: {controller.offset!r} is outside +-{bound:.6g} "
+            "(half the module's side-site angle)"
+        )

@@ -1,0 +1,152 @@
+"""Blueprint -> fitness: the single call the evolutionary algorithm makes.
+
+``evaluate`` places the blueprint's modules (culling the ones built below the terrain), builds
+and compiles the MuJoCo model, steps it under the nodes' sine controllers until the wall of death
+catches the root, and scores the trajectory.
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from rem2d_mj.blueprint import Blueprint
+from rem2d_mj.controller import sine_targets
+from rem2d_mj.fitness import fitness
+from rem2d_mj.mjcf import build_spec
+from rem2d_mj.morphology import Morphology, place
+from rem2d_mj.simulation import SimConfig, StepHook, simulate
+from rem2d_mj.terrain import TerrainConfig
+
+__all__ = ["EvalConfig", "EvaluationResult", "Evaluator", "Prepared", "evaluate", "prepare", "run"]
+
+DATA_POOL_SIZE = 24  # MjData kept per Evaluator, one per model size signature (~ module count)
+
+
+@dataclass(frozen=True, slots=True)
+class EvalConfig:
+    """Everything that determines an evaluation besides the blueprint."""
+
+    terrain: TerrainConfig = field(default_factory=TerrainConfig)
+    simulation: SimConfig = field(default_factory=SimConfig)
+
+
+@dataclass(frozen=True, slots=True)
+class EvaluationResult:
+    """The outcome of one evaluation.
+
+    Attributes:
+        fitness: how far right the root got (m), or the failure fitness when flagged.
+        steps: control steps simulated.
+        final_x: the root's x after the last recorded step (nan if none).
+        caught: whether the wall of death ended the evaluation.
+        flags: numerical trouble, if any (``bad_state``, ``exploded``, ``fatal_error``).
+        expressed: blueprint indices of the modules that were built.
+        culled: blueprint indices of the modules removed as below the terrain.
+    """
+
+    fitness: float
+    steps: int
+    final_x: float
+    caught: bool
+    flags: tuple[str, ...]
+    expressed: tuple[int, ...]
+    culled: tuple[int, ...]
+
+    def to_dict(self) -> dict[str, object]:
+        """JSON form."""
+        return {
+            "fitness": self.fitness,
+            "steps": self.steps,
+            "final_x": self.final_x,
+            "caught": self.caught,
+            "flags": list(self.flags),
+            "expressed": list(self.expressed),
+            "culled": list(self.culled),
+        }
+
+
+@dataclass(frozen=True)
+class Prepared:
+    """A blueprint ready to simulate: its morphology, spec, compiled model and controllers."""
+
+    morphology: Morphology
+    spec: mujoco.MjSpec
+    model: mujoco.MjModel
+
+    def targets(self, start: int, n: int) -> np.ndarray:
+        """Joint targets of control steps ``start … start + n - 1`` (actuator order)."""
+        controllers = [m.node.controller for m in self.morphology.modules[1:]]
+        return sine_targets(controllers, n, start=start)
+
+
+def prepare(blueprint: Blueprint, config: EvalConfig = EvalConfig()) -> Prepared:
+    """Place, build and compile ``blueprint``."""
+    morphology = place(blueprint)
+    spec = build_spec(morphology, config.terrain)
+    return Prepared(morphology, spec, spec.compile())
+
+
+class Evaluator:
+    """Evaluates blueprints under one configuration, reusing MuJoCo data between models.
+
+    Making an ``mujoco.MjData`` through the Python bindings costs about a millisecond, more than
+    compiling a creature. Models with the same size signature (here: the same number of expressed
+    modules) can share one ``MjData`` (as ``mujoco.rollout`` does); it is reset with
+    ``mj_resetData`` before each evaluation, so results are identical to a fresh one.
+
+    Args:
+        config: terrain and simulation settings.
+    """
+
+    def __init__(self, config: EvalConfig = EvalConfig()) -> None:
+        self.config = config
+        self._pool: OrderedDict[int, mujoco.MjData] = OrderedDict()
+
+    def data_for(self, model: mujoco.MjModel) -> mujoco.MjData:
+        """A reset ``MjData`` for ``model`` (reused when one of the same signature exists)."""
+        data = self._pool.pop(model.signature, None)
+        if data is None:
+            data = mujoco.MjData(model)
+        else:
+            mujoco.mj_resetData(model, data)
+        self._pool[model.signature] = data
+        while len(self._pool) > DATA_POOL_SIZE:
+            self._pool.popitem(last=False)
+        return data
+
+    def __call__(self, blueprint: Blueprint, *, on_step: StepHook | None = None) -> EvaluationResult:
+        """Simulate ``blueprint`` on the course and score it."""
+        prepared = prepare(blueprint, self.config)
+        return run(prepared, self.data_for(prepared.model), self.config, on_step=on_step)
+
+
+def run(
+    prepared: Prepared, data: mujoco.MjData, config: EvalConfig, *, on_step: StepHook | None = None
+) -> EvaluationResult:
+    """Simulate a prepared creature from ``data`` (a reset state of its model) and score it."""
+    root = prepared.morphology.modules[0]
+    trajectory = simulate(
+        prepared.model, data, prepared.targets, config.simulation, root_x0=root.x, on_step=on_step
+    )
+    final_x = float(trajectory.root_x[-1]) if trajectory.steps else float("nan")
+    return EvaluationResult(
+        fitness=fitness(trajectory, config.simulation),
+        steps=trajectory.steps,
+        final_x=final_x,
+        caught=trajectory.caught,
+        flags=trajectory.flags,
+        expressed=prepared.morphology.expressed,
+        culled=prepared.morphology.culled,
+    )
+
+
+def evaluate(
+    blueprint: Blueprint, config: EvalConfig = EvalConfig(), *, on_step: StepHook | None = None
+) -> EvaluationResult:
+    """Simulate ``blueprint`` on the course and score it (with a fresh ``MjData``)."""
+    prepared = prepare(blueprint, config)
+    return run(prepared, mujoco.MjData(prepared.model), config, on_step=on_step)

@@ -1,0 +1,169 @@
+"""Stepping a compiled creature under open-loop targets until the wall of death catches it.
+
+Control runs at the original's 50 Hz (``CONTROL_DT``); each control step holds the joint targets
+for ``substeps`` physics steps of the model's timestep. The wall of death starts at x = 0 and
+moves ``WALL_SPEED`` metres per control step *before* the physics step, as in the original; the
+evaluation ends after the first control step at whose end the wall is past the root's centre, when
+the root runs past ``BONUS_X``, or after ``max_steps`` control steps.
+
+Numerical trouble is data: MuJoCo's bad-qpos/qvel/qacc warnings (raised on NaN or huge values,
+after which MuJoCo silently resets the state), a speed above ``MAX_SPEED`` (checked every
+``CHECK_EVERY`` control steps) or a ``mujoco.FatalError`` end the
+evaluation and set a flag; :mod:`rem2d_mj.fitness` then gives it the failure fitness.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from rem2d_mj.controller import CONTROL_DT
+from rem2d_mj.errors import ConfigError
+
+__all__ = [
+    "BONUS_X",
+    "MAX_SPEED",
+    "SimConfig",
+    "Trajectory",
+    "WALL_SPEED",
+    "simulate",
+]
+
+WALL_SPEED = 0.04  # m per control step (2 m/s), the original's wall of death
+BONUS_X = 100.0  # m: the original's ENV_LENGTH; past it the evaluation ends with a time bonus
+MAX_STEPS = 10_000  # control steps: the original's EVALUATION_STEPS
+MAX_SPEED = 1_000.0  # m/s or rad/s: any generalized velocity above this is an exploding state
+TARGET_CHUNK = 256  # control steps of targets computed at a time
+CHECK_EVERY = 10  # control steps between checks for an exploding state
+_RESET_WARNINGS = (
+    mujoco.mjtWarning.mjWARN_BADQPOS,
+    mujoco.mjtWarning.mjWARN_BADQVEL,
+    mujoco.mjtWarning.mjWARN_BADQACC,
+)
+
+TargetFn = Callable[[int, int], np.ndarray]
+StepHook = Callable[[int, mujoco.MjData, float], None]
+
+
+@dataclass(frozen=True, slots=True)
+class SimConfig:
+    """Simulation settings.
+
+    Args:
+        timestep: physics step in s; ``None`` keeps the scene template's value.
+        max_steps: cap on control steps (the original: 10,000).
+        wall_speed: wall-of-death speed in m per control step.
+        bonus_x: root x past which the evaluation ends with a time bonus.
+    """
+
+    timestep: float | None = None
+    max_steps: int = MAX_STEPS
+    wall_speed: float = WALL_SPEED
+    bonus_x: float = BONUS_X
+
+    def __post_init__(self) -> None:
+        if self.timestep is not None:
+            if not (isinstance(self.timestep, (int, float)) and 0 < self.timestep <= CONTROL_DT):
+                raise ConfigError(f"config [simulation] timestep: expected a number in (0, {CONTROL_DT}], got {self.timestep!r}")
+            ratio = CONTROL_DT / self.timestep
+            if abs(ratio - round(ratio)) > 1e-9:
+                raise ConfigError(
+                    f"config [simulation] timestep: {self.timestep!r} must divide the control step {CONTROL_DT} s"
+                )
+        if isinstance(self.max_steps, bool) or not isinstance(self.max_steps, int) or self.max_steps < 1:
+            raise ConfigError(f"config [simulation] max_steps: expected an int >= 1, got {self.max_steps!r}")
+        for name in ("wall_speed", "bonus_x"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise ConfigError(f"config [simulation] {name}: expected a number, got {value!r}")
+
+
+@dataclass(frozen=True, slots=True)
+class Trajectory:
+    """What an evaluation needs from a simulation: the root's x after each control step.
+
+    ``root_x[k]`` is the root's x at the end of control step ``k + 1``; ``caught`` says whether the
+    wall of death ended it, ``flags`` names any numerical trouble.
+    """
+
+    root_x: np.ndarray
+    steps: int
+    caught: bool
+    flags: tuple[str, ...] = field(default=())
+
+
+def substeps_for(model: mujoco.MjModel) -> int:
+    """Physics steps per control step for ``model``'s timestep."""
+    return max(1, round(CONTROL_DT / model.opt.timestep))
+
+
+def simulate(
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    targets: TargetFn,
+    config: SimConfig = SimConfig(),
+    *,
+    root_x0: float,
+    on_step: StepHook | None = None,
+) -> Trajectory:
+    """Run ``model`` from ``data``'s state until the wall of death passes the root.
+
+    Args:
+        model: the compiled creature (its first joint is the root's x slide).
+        data: state to start from (usually freshly made); it is advanced in place.
+        targets: ``targets(start, n)`` gives the joint targets of control steps
+            ``start … start + n - 1`` as an (n, nu) array.
+        config: simulation settings.
+        root_x0: the root's x when the x slide is 0 (its build position).
+        on_step: called as ``on_step(k, data, wall_x)`` after control step ``k`` (for rendering
+            and tests); leave ``None`` for speed.
+    """
+    if config.timestep is not None:
+        model.opt.timestep = config.timestep
+    substeps = substeps_for(model)
+    nu = model.nu
+    xs = np.empty(config.max_steps, dtype=np.float64)
+    qpos, qvel, ctrl = data.qpos, data.qvel, data.ctrl
+    # MuJoCo resets the state (and counts a warning) on NaN/huge positions, speeds or accelerations.
+    warnings = [data.warning[int(w)] for w in _RESET_WARNINGS]
+    flags: list[str] = []
+    caught = False
+    chunk = np.empty((0, nu))
+    chunk_start = 1
+    wall_speed, bonus_x, max_steps = config.wall_speed, config.bonus_x, config.max_steps
+    step = 0
+    for step in range(1, max_steps + 1):
+        offset = step - chunk_start
+        if offset >= len(chunk):
+            chunk_start = step
+            chunk = targets(step, min(TARGET_CHUNK, max_steps - step + 1))
+            offset = 0
+        if nu:
+            ctrl[:] = chunk[offset]
+        try:
+            mujoco.mj_step(model, data, nstep=substeps)
+        except mujoco.FatalError:
+            flags.append("fatal_error")
+            break
+        x = root_x0 + qpos[0]
+        if warnings[0].number or warnings[1].number or warnings[2].number:
+            flags.append("bad_state")
+            break
+        if step % CHECK_EVERY == 0 and np.abs(qvel).max(initial=0.0) > MAX_SPEED:
+            flags.append("exploded")
+            break
+        xs[step - 1] = x
+        wall = wall_speed * step
+        if on_step is not None:
+            on_step(step, data, wall)
+        if wall > x or x < 0.0:
+            caught = True
+            break
+        if x > bonus_x:
+            break
+    n = step if not flags else step - 1
+    return Trajectory(xs[:n].copy(), n, caught, tuple(flags))

@@ -1,0 +1,283 @@
+"""Tests of the L-System encoding (rem2d_mj/encodings/lsystem.py)."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from rem2d_mj.blueprint import DEFAULT_LIMITS, Blueprint, Limits
+from rem2d_mj.encodings.lsystem import (
+    LSystemEncoding,
+    LSystemGenome,
+    Product,
+    Rule,
+    add_product,
+    random_rule,
+    remove_product,
+    retarget_product,
+)
+from rem2d_mj.encodings.templates import MutationRates, mutate_templates, random_templates
+from rem2d_mj.errors import GenomeError
+from rem2d_mj.modules import SITES, Site
+
+LIMITS = (DEFAULT_LIMITS, Limits(3, 5), Limits(1, 1), Limits(2, 3), Limits(8, 40))
+UNIT = st.floats(0.0, 1.0)
+RATES = st.builds(MutationRates, controller=UNIT, morphology=UNIT, sigma=UNIT)
+SEEDS = st.integers(0, 2**32 - 1)
+UNLIMITED_SIZE = Limits(4, 10_000)  # 3 rewrites: at most 1 + 3 + 9 + 27 = 40 nodes
+FULL = Rule(tuple(Product(site, 1) for site in SITES))
+
+
+def _genome(rules: dict[int, Rule], seed: int = 0) -> LSystemGenome:
+    """Random templates; rule ``k`` from ``rules`` (empty when absent)."""
+    templates = random_templates(np.random.default_rng(seed))
+    return LSystemGenome(templates, tuple(rules.get(k, Rule()) for k in range(8)))
+
+
+def _roundtrip(encoding: LSystemEncoding, genome: LSystemGenome) -> LSystemGenome:
+    return encoding.from_json(json.loads(json.dumps(encoding.to_json(genome))))
+
+
+def _assert_follows_rules(genome: LSystemGenome, blueprint: Blueprint) -> None:
+    """Every node not on the last level grew exactly its symbol's rule, with its template."""
+    for i, node in enumerate(blueprint):
+        assert node.template is not None
+        template = genome.templates[node.template]
+        assert (node.module, node.controller) == (template.module, template.controller)
+        if blueprint.node_depth(i) < blueprint.limits.max_depth:
+            grown = [(blueprint[c].site, blueprint[c].template) for c in blueprint.children(i)]
+            assert grown == [(p.site, p.symbol) for p in genome.rules[node.template].products]
+
+
+@settings(max_examples=50, deadline=None)
+@given(seed=SEEDS, limits=st.sampled_from(LIMITS), steps=st.lists(RATES, max_size=50))
+def test_any_mutation_sequence_develops_within_limits(
+    seed: int, limits: Limits, steps: list[MutationRates]
+) -> None:
+    encoding = LSystemEncoding(limits)
+    rng = np.random.default_rng(seed)
+    genome = encoding.random_genome(rng)
+    for rates in steps:
+        before = encoding.to_json(genome)
+        child = encoding.mutate(genome, rates, rng)
+        assert encoding.to_json(genome) == before
+        blueprint = encoding.develop(child)
+        assert isinstance(blueprint, Blueprint)
+        assert len(blueprint) <= limits.max_modules
+        assert blueprint.depth <= limits.max_depth
+        assert blueprint[0].template == 0
+        genome = child
+    assert encoding.develop(genome).to_dict() == encoding.develop(genome).to_dict()
+    again = _roundtrip(encoding, genome)
+    assert again == genome
+    assert encoding.develop(again).to_dict() == encoding.develop(genome).to_dict()
+    assert encoding.from_json(encoding.to_json(genome)) == genome
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=SEEDS)
+def test_development_follows_the_rules(seed: int) -> None:
+    encoding = LSystemEncoding(UNLIMITED_SIZE)
+    genome = encoding.random_genome(np.random.default_rng(seed))
+    _assert_follows_rules(genome, encoding.develop(genome))
+
+
+@settings(max_examples=20, deadline=None)
+@given(seed=SEEDS, rates=RATES)
+def test_same_seed_gives_same_genome_and_mutation(seed: int, rates: MutationRates) -> None:
+    encoding = LSystemEncoding()
+    first = encoding.random_genome(np.random.default_rng(seed))
+    assert first == encoding.random_genome(np.random.default_rng(seed))
+    assert encoding.mutate(first, rates, np.random.default_rng(seed)) == encoding.mutate(
+        first, rates, np.random.default_rng(seed)
+    )
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_a_rule_change_shows_up_in_every_expansion(seed: int) -> None:
+    encoding = LSystemEncoding(UNLIMITED_SIZE)
+    axiom = Rule(tuple(Product(site, 3) for site in SITES))  # three nodes of symbol 3
+    old = _genome({0: axiom, 3: Rule((Product(Site.TOP, 5),))}, seed)
+    new_rule = random_rule(np.random.default_rng(seed))
+    new = replace(old, rules=tuple(new_rule if k == 3 else r for k, r in enumerate(old.rules)))
+    blueprint = encoding.develop(new)
+    expansions = [i for i, node in enumerate(blueprint) if node.template == 3 and blueprint.node_depth(i) == 2]
+    assert len(expansions) == 3
+    for i in expansions:
+        grown = [(blueprint[c].site, blueprint[c].template) for c in blueprint.children(i)]
+        assert grown == [(p.site, p.symbol) for p in new_rule.products]
+    _assert_follows_rules(new, blueprint)
+
+
+def test_growth_stops_at_the_module_limit_in_creation_order() -> None:
+    genome = _genome({0: FULL, 1: FULL})
+    blueprint = LSystemEncoding(Limits(8, 5)).develop(genome)
+    # level 2 holds the root's 3 children; on level 3 only the first one (left) grows, at its left
+    assert [(n.parent, n.site) for n in blueprint] == [
+        (None, None),
+        (0, Site.LEFT),
+        (1, Site.LEFT),
+        (0, Site.RIGHT),
+        (0, Site.TOP),
+    ]
+    assert len(LSystemEncoding(Limits(8, 20)).develop(genome)) == 20
+
+
+def test_one_rewrite_per_level() -> None:
+    genome = _genome({0: Rule((Product(Site.TOP, 0),))})
+    for depth in (1, 2, 5, 8):
+        blueprint = LSystemEncoding(Limits(depth, 20)).develop(genome)
+        assert len(blueprint) == depth
+        assert blueprint.depth == depth
+
+
+def test_nodes_of_one_symbol_share_their_template() -> None:
+    encoding = LSystemEncoding()
+    genome = _genome({0: FULL, 1: FULL})
+    blueprint = encoding.develop(genome)
+    ones = [node for node in blueprint if node.template == 1]
+    assert len(ones) == 19
+    assert all(node.module == genome.templates[1].module for node in ones)
+    assert all(node.controller == genome.templates[1].controller for node in ones)
+
+
+@pytest.mark.parametrize("seed", range(30))
+def test_retarget_changes_one_symbol(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    rule = random_rule(rng)
+    while not rule.products:
+        rule = random_rule(rng)
+    new = retarget_product(rule, rng)
+    changed = [(a, b) for a, b in zip(rule.products, new.products) if a != b]
+    assert len(new.products) == len(rule.products)
+    assert len(changed) == 1
+    (before, after), = changed
+    assert after.site is before.site
+    assert after.symbol != before.symbol
+    assert retarget_product(Rule(), rng) == Rule()
+
+
+def test_add_and_remove_products() -> None:
+    rng = np.random.default_rng(7)
+    rule = Rule()
+    for size in (1, 2, 3):
+        rule = add_product(rule, rng)
+        assert len(rule.products) == size
+    assert {p.site for p in rule.products} == set(SITES)
+    assert add_product(rule, rng) == rule
+    for size in (2, 1, 0):
+        smaller = remove_product(rule, rng)
+        assert len(smaller.products) == size
+        assert set(smaller.products) < set(rule.products)
+        rule = smaller
+    assert remove_product(rule, rng) == rule
+
+
+def test_mutation_can_reach_three_products() -> None:
+    encoding = LSystemEncoding()
+    two = Rule((Product(Site.LEFT, 1), Product(Site.TOP, 2)))
+    genome = _genome({k: two for k in range(8)})
+    rates = MutationRates(controller=0.0, morphology=0.5, sigma=0.0)
+    counts = [len(rule.products) for rule in encoding.mutate(genome, rates, np.random.default_rng(1)).rules]
+    assert 3 in counts
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_templates_are_mutated_once(seed: int) -> None:
+    encoding = LSystemEncoding()
+    genome = encoding.random_genome(np.random.default_rng(seed))
+    rates = MutationRates(controller=0.5, morphology=0.5, sigma=0.3)
+    child = encoding.mutate(genome, rates, np.random.default_rng(seed))
+    assert child.templates == mutate_templates(genome.templates, rates, np.random.default_rng(seed))
+
+
+def test_random_rules_have_zero_to_three_products() -> None:
+    rng = np.random.default_rng(11)
+    counts = {len(random_rule(rng).products) for _ in range(200)}
+    assert counts == {0, 1, 2, 3}
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=SEEDS, sigma=UNIT)
+def test_zero_rates_return_an_equal_genome(seed: int, sigma: float) -> None:
+    encoding = LSystemEncoding()
+    rng = np.random.default_rng(seed)
+    genome = encoding.random_genome(rng)
+    assert encoding.mutate(genome, MutationRates(0.0, 0.0, sigma), rng) == genome
+
+
+def test_random_genomes_vary_in_size() -> None:
+    encoding = LSystemEncoding()
+    rng = np.random.default_rng(2020)
+    sizes = [len(encoding.develop(encoding.random_genome(rng))) for _ in range(1000)]
+    assert sum(size == 1 for size in sizes) < 500
+    assert len(set(sizes)) >= 4
+    assert max(sizes) == DEFAULT_LIMITS.max_modules
+
+
+def test_describe_lists_the_rules() -> None:
+    text = LSystemEncoding().describe(_genome({0: Rule((Product(Site.LEFT, 3), Product(Site.TOP, 1)))}))
+    assert text.startswith("lsystem: 3 modules, depth 2; rules 0>L3T1 1>- ")
+
+
+_DELETE = object()
+
+
+@pytest.mark.parametrize(
+    ("path", "value", "field"),
+    [
+        (("encoding",), "direct", "lsystem.encoding"),
+        (("version",), 0, "lsystem.version"),
+        (("rule",), [], "lsystem: unknown key 'rule'; did you mean 'rules'?"),
+        (("templates",), _DELETE, "lsystem.templates: expected a list of 8 templates, got nothing"),
+        (("templates", 0), _DELETE, "lsystem.templates: expected a list of 8 templates, got a list of 7"),
+        (("templates", 3, "module", "height"), 0.1, "lsystem.templates[3].module.height"),
+        (("templates", 6, "controller", "phase"), "x", "lsystem.templates[6].controller.phase"),
+        (("rules",), {}, "lsystem.rules: expected a list of 8 rules, got a dict"),
+        (("rules", 7), _DELETE, "lsystem.rules"),
+        (("rules", 2), "L3", "lsystem.rules[2]: expected a list of products"),
+        (("rules", 0, 0, "site"), "lefft", "lsystem.rules[0][0].site"),
+        (("rules", 0, 1, "site"), "left", "lsystem.rules[0][1].site: site 'left' already has a product"),
+        (("rules", 0, 1, "symbol"), 8, "lsystem.rules[0][1].symbol"),
+        (("rules", 0, 1, "symbol"), True, "lsystem.rules[0][1].symbol"),
+        (("rules", 0, 1, "symbol"), _DELETE, "lsystem.rules[0][1].symbol"),
+        (("rules", 0, 1, "theta"), 2, "lsystem.rules[0][1]: unknown key 'theta'"),
+        (("rules", 0, 3), {"site": "top", "symbol": 1}, "lsystem.rules[0]: 4 products exceed the 3 sites"),
+    ],
+)
+def test_bad_json_names_the_field(path: tuple[str | int, ...], value: object, field: str) -> None:
+    encoding = LSystemEncoding()
+    data = json.loads(json.dumps(encoding.to_json(_genome({0: FULL}))))
+    target = data
+    for key in path[:-1]:
+        target = target[key]
+    if value is _DELETE:
+        del target[path[-1]]
+    elif isinstance(target, list) and path[-1] == len(target):
+        target.append(value)
+    else:
+        target[path[-1]] = value
+    with pytest.raises(GenomeError) as info:
+        encoding.from_json(data)
+    message = str(info.value)
+    assert message.startswith(field)
+    assert "\n" not in message
+
+
+def test_non_object_json_is_rejected() -> None:
+    with pytest.raises(GenomeError, match=r"^lsystem: expected a JSON object"):
+        LSystemEncoding().from_json("lsystem")  # type: ignore[arg-type]
+
+
+def test_rules_validate_themselves() -> None:
+    with pytest.raises(GenomeError, match="share a site"):
+        Rule((Product(Site.TOP, 1), Product(Site.TOP, 2)))
+    with pytest.raises(GenomeError, match="outside"):
+        Rule((Product(Site.TOP, 9),))
+    with pytest.raises(GenomeError, match="expected 8"):
+        LSystemGenome(random_templates(np.random.default_rng(0)), (Rule(),))
