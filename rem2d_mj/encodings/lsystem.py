@@ -190,10 +190,11 @@ class LSystemEncoding:
             rates: ``morphology`` drives the shapes and the rules, ``controller`` the sine genes.
             rng: the only source of randomness.
         """
-        templates = mutate_templates(mutate_templates(genome.templates, rates, rng), rates, rng)
+        templates = mutate_templates(genome.templates, rates, rng)
         rate = rates.morphology
         rules = []
-        for rule in genome.rules:
+        for old in genome.rules:
+            rule = old
             for operator in (add_product, remove_product, retarget_product):
                 if rng.random() < rate:
                     rule = operator(rule, rng)

@@ -153,7 +153,8 @@ def test_children_of_the_root_can_be_removed() -> None:
 def test_every_node_is_visited(seed: int) -> None:
     encoding = DirectEncoding()
     genome = _tagged_genome(seed)
-    child = encoding.mutate(genome, MutationRates(controller=1.0, morphology=0.0, sigma=0.5), np.random.default_rng(seed))
+    rates = MutationRates(controller=1.0, morphology=0.0, sigma=0.5)
+    child = encoding.mutate(genome, rates, np.random.default_rng(seed))
     assert [_tag(node) for node in child.nodes] == list(range(len(genome.nodes)))
     for old, new in zip(genome.nodes, child.nodes):
         assert new.controller != old.controller

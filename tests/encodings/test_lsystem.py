@@ -106,7 +106,7 @@ def test_a_rule_change_shows_up_in_every_expansion(seed: int) -> None:
     new_rule = random_rule(np.random.default_rng(seed))
     new = replace(old, rules=tuple(new_rule if k == 3 else r for k, r in enumerate(old.rules)))
     blueprint = encoding.develop(new)
-    expansions = [i for i, node in enumerate(blueprint) if node.template == 3 and blueprint.node_depth(i) == 2]
+    expansions = [i for i in blueprint.children(0) if blueprint[i].template == 3]
     assert len(expansions) == 3
     for i in expansions:
         grown = [(blueprint[c].site, blueprint[c].template) for c in blueprint.children(i)]
