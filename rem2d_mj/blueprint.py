@@ -22,12 +22,12 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from rem2d_mj.atomic import write_json_atomic
 from rem2d_mj.controller import SineController
 from rem2d_mj.errors import BlueprintError, suggest
 from rem2d_mj.modules import SITES, Disc, Module, ModuleType, Rectangle, Site
@@ -41,7 +41,6 @@ __all__ = [
     "Node",
     "load_blueprint",
     "save_blueprint",
-    "write_json_atomic",
 ]
 
 BLUEPRINT_FORMAT = "rem2d-mj/blueprint"
@@ -317,23 +316,6 @@ def _node_from_dict(where: str, data: Any) -> Node:
         raise BlueprintError(f"{where}.parent: expected null or a node index, got {parent!r}")
     template = data.get("template")
     return Node(module=module, controller=controller, parent=parent, site=site, template=template)
-
-
-def write_json_atomic(path: str | os.PathLike[str], data: Any) -> None:
-    """Write ``data`` as JSON to ``path`` atomically (temporary file, fsync, rename)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            json.dump(data, fh, indent=1)
-            fh.write("\n")
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def save_blueprint(blueprint: Blueprint, path: str | os.PathLike[str]) -> None:

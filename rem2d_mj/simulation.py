@@ -7,8 +7,8 @@ evaluation ends after the first control step at whose end the wall is past the r
 the root runs past ``BONUS_X``, or after ``max_steps`` control steps.
 
 Numerical trouble is data: MuJoCo's bad-qpos/qvel/qacc warnings (raised on NaN or huge values,
-after which MuJoCo silently resets the state), a speed above ``MAX_SPEED`` (checked every
-``CHECK_EVERY`` control steps) or a ``mujoco.FatalError`` end the
+after which MuJoCo silently resets the state), a root jump above ``MAX_ROOT_JUMP`` per control step, a speed
+above ``MAX_SPEED`` (checked every ``CHECK_EVERY`` control steps) or a ``mujoco.FatalError`` end the
 evaluation and set a flag; :mod:`rem2d_mj.fitness` then gives it the failure fitness.
 """
 
@@ -37,6 +37,7 @@ WALL_SPEED = 0.04  # m per control step (2 m/s), the original's wall of death
 BONUS_X = 100.0  # m: the original's ENV_LENGTH; past it the evaluation ends with a time bonus
 MAX_STEPS = 10_000  # control steps: the original's EVALUATION_STEPS
 MAX_SPEED = 1_000.0  # m/s or rad/s: any generalized velocity above this is an exploding state
+MAX_ROOT_JUMP = 2.0  # m per control step (100 m/s): a larger root displacement is an explosion
 TARGET_CHUNK = 256  # control steps of targets computed at a time
 CHECK_EVERY = 10  # control steps between checks for an exploding state
 _RESET_WARNINGS = (
@@ -136,6 +137,7 @@ def simulate(
     chunk_start = 1
     wall_speed, bonus_x, max_steps = config.wall_speed, config.bonus_x, config.max_steps
     step = 0
+    previous_x = root_x0 + qpos[0]
     for step in range(1, max_steps + 1):
         offset = step - chunk_start
         if offset >= len(chunk):
@@ -153,9 +155,12 @@ def simulate(
         if warnings[0].number or warnings[1].number or warnings[2].number:
             flags.append("bad_state")
             break
-        if step % CHECK_EVERY == 0 and np.abs(qvel).max(initial=0.0) > MAX_SPEED:
+        if abs(x - previous_x) > MAX_ROOT_JUMP or (
+            step % CHECK_EVERY == 0 and np.abs(qvel).max(initial=0.0) > MAX_SPEED
+        ):
             flags.append("exploded")
             break
+        previous_x = x
         xs[step - 1] = x
         wall = wall_speed * step
         if on_step is not None:

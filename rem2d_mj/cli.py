@@ -1,0 +1,117 @@
+"""The ``rem2d-mj`` command line: the only module that parses argv.
+
+Every subcommand has ``--help``. Bad input prints one line to stderr and exits with status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from rem2d_mj.errors import Rem2dError
+
+__all__ = ["main"]
+
+Command = Callable[[argparse.Namespace], int]
+
+
+def _cmd_evaluate(args: argparse.Namespace) -> int:
+    from rem2d_mj.evaluation import EvalConfig, evaluate
+    from rem2d_mj.genome_file import load_creature
+    from rem2d_mj.mjcf import build_spec
+    from rem2d_mj.morphology import place
+    from rem2d_mj.terrain import TerrainConfig
+
+    blueprint, _ = load_creature(args.file)
+    config = EvalConfig(terrain=TerrainConfig(seed=args.terrain_seed, mode=args.terrain_mode))
+    if args.video:
+        from rem2d_mj.render import VideoConfig, render_video
+
+        result = render_video(blueprint, args.video, config, VideoConfig(width=args.width, height=args.height))
+    else:
+        result = evaluate(blueprint, config)
+    if args.mjcf:
+        from rem2d_mj.atomic import write_text_atomic
+
+        write_text_atomic(args.mjcf, build_spec(place(blueprint), config.terrain).to_xml())
+    out = result.to_dict()
+    out["modules"] = len(blueprint)
+    print(json.dumps(out))
+    return 0
+
+
+def _cmd_random(args: argparse.Namespace) -> int:
+    from rem2d_mj.blueprint import Limits
+    from rem2d_mj.encodings import get_encoding
+    from rem2d_mj.genome_file import save_genome
+
+    encoding = get_encoding(args.encoding, Limits(args.max_depth, args.max_modules))
+    genome = encoding.random_genome(np.random.default_rng(args.seed))
+    save_genome(args.output, encoding, genome)
+    blueprint = encoding.develop(genome)
+    print(json.dumps({"output": str(args.output), "encoding": encoding.name, "modules": len(blueprint),
+                      "depth": blueprint.depth, "description": encoding.describe(genome)}))
+    return 0
+
+
+def _parser() -> argparse.ArgumentParser:
+    from rem2d_mj import __version__
+    from rem2d_mj.encodings import ENCODING_NAMES
+
+    parser = argparse.ArgumentParser(
+        prog="rem2d-mj",
+        description="Evolve the body and controller of 2D modular creatures in MuJoCo.",
+    )
+    parser.add_argument("--version", action="version", version=f"rem2d-mj {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    ev = sub.add_parser("evaluate", help="simulate a blueprint or genome file and print its fitness as JSON")
+    ev.add_argument("file", type=Path, help="a blueprint (rem2d-mj/blueprint) or genome (rem2d-mj/genome) JSON file")
+    ev.add_argument("--video", type=Path, help="also write an MP4 of the evaluation here")
+    ev.add_argument("--mjcf", type=Path, help="also write the creature's MJCF model here")
+    ev.add_argument("--width", type=int, default=480, help="video width in pixels (default 480)")
+    ev.add_argument("--height", type=int, default=360, help="video height in pixels (default 360)")
+    ev.add_argument("--terrain-seed", type=int, default=4, help="terrain seed (default 4, the paper's course)")
+    ev.add_argument("--terrain-mode", choices=("legacy", "modern"), default="legacy", help="terrain seeding mode")
+    ev.set_defaults(func=_cmd_evaluate)
+
+    rnd = sub.add_parser("random", help="write a random genome file of an encoding")
+    rnd.add_argument("--encoding", required=True, choices=ENCODING_NAMES)
+    rnd.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    rnd.add_argument("--max-depth", type=int, default=8, help="tree depth limit in levels (default 8)")
+    rnd.add_argument("--max-modules", type=int, default=20, help="module limit (default 20)")
+    rnd.add_argument("-o", "--output", type=Path, required=True, help="genome JSON file to write")
+    rnd.set_defaults(func=_cmd_random)
+
+    from rem2d_mj.evolution.cli import add_evolution_commands
+
+    add_evolution_commands(sub)
+    try:
+        from rem2d_mj.analysis.cli import add_report_command
+    except ImportError:  # the analysis package is optional at this stage of a checkout
+        pass
+    else:
+        add_report_command(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; returns the exit status."""
+    args = _parser().parse_args(argv)
+    try:
+        return int(args.func(args))
+    except Rem2dError as exc:
+        print(f"rem2d-mj {args.command}: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"rem2d-mj {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

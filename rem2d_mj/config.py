@@ -1,0 +1,284 @@
+"""Run configuration: one frozen dataclass per layer, composed into :class:`RunConfig`, read from TOML.
+
+A run file has up to seven tables; every key is optional and validated (an unknown key or a bad
+value is a one-line :class:`~rem2d_mj.ConfigError` naming it)::
+
+    encoding = "lsystem"        # direct | lsystem | cppn | ce
+    seed = 0                    # the root seed of everything random in the run
+
+    [ea]
+    population = 100
+    generations = 1000          # including the initial population (generation 0) ...
+    # evaluations = 100000      # ... or a budget in evaluations (= generations x population)
+    tournament_size = 4
+    controller_rate = 0.16      # default: the encoding's Table 1 preset
+    morphology_rate = 0.04
+    sigma = 0.2
+    elitism = 0                 # parents copied unchanged into the next generation
+    plus_selection = false      # (mu + lambda) instead of generational (mu, lambda) replacement
+    cache = true                # exact fitness cache: identical blueprints are not re-simulated
+
+    [limits]
+    max_depth = 8               # levels (a lone root has depth 1)
+    max_modules = 20
+
+    [terrain]
+    seed = 4
+    mode = "legacy"             # legacy (the original's course) | modern
+    roughness = 1.0
+
+    [simulation]
+    max_steps = 10000           # control steps
+    # timestep = 0.01           # physics step (s); default: the scene template's
+
+    [evaluation]
+    backend = "process"         # serial | process | dask
+    workers = 0                 # 0 = one per core
+    scheduler = ""              # Dask scheduler address (backend = "dask"); "" = a local cluster
+    timeout = 120.0             # s per evaluation before a worker counts as hung
+    retries = 1
+
+    [store]
+    save_every = 1              # write the whole population every k generations
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from rem2d_mj.blueprint import DEFAULT_LIMITS, Limits
+from rem2d_mj.encodings import ENCODING_NAMES
+from rem2d_mj.errors import BlueprintError, ConfigError, suggest
+from rem2d_mj.evaluation import EvalConfig
+from rem2d_mj.simulation import SimConfig
+from rem2d_mj.terrain import TerrainConfig
+
+__all__ = ["BACKENDS", "EAConfig", "EvaluationConfig", "RunConfig", "StoreConfig", "load_config"]
+
+BACKENDS = ("serial", "process", "dask")
+
+
+def _int(where: str, value: Any, minimum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        raise ConfigError(f"config {where}: expected an int >= {minimum}, got {value!r}")
+    return value
+
+
+def _rate(where: str, value: Any, upper: float | None = 1.0) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0 or (
+        upper is not None and value > upper
+    ):
+        bound = f"in [0, {upper}]" if upper is not None else ">= 0"
+        raise ConfigError(f"config {where}: expected a number {bound}, got {value!r}")
+    return float(value)
+
+
+@dataclass(frozen=True, slots=True)
+class EAConfig:
+    """The evolutionary algorithm (paper, "Evolutionary Algorithm" and Table 1).
+
+    ``controller_rate`` / ``morphology_rate`` left ``None`` take the encoding's Table 1 preset.
+    """
+
+    population: int = 100
+    generations: int | None = None
+    evaluations: int | None = None
+    tournament_size: int = 4
+    controller_rate: float | None = None
+    morphology_rate: float | None = None
+    sigma: float = 0.2
+    elitism: int = 0
+    plus_selection: bool = False
+    cache: bool = True
+
+    def __post_init__(self) -> None:
+        _int("[ea] population", self.population, 2)
+        _int("[ea] tournament_size", self.tournament_size, 1)
+        if self.generations is not None:
+            _int("[ea] generations", self.generations, 1)
+        if self.evaluations is not None:
+            _int("[ea] evaluations", self.evaluations, 1)
+        if self.generations is not None and self.evaluations is not None:
+            raise ConfigError("config [ea]: give generations or evaluations, not both")
+        for name in ("controller_rate", "morphology_rate"):
+            if getattr(self, name) is not None:
+                _rate(f"[ea] {name}", getattr(self, name))
+        _rate("[ea] sigma", self.sigma, None)
+        _int("[ea] elitism", self.elitism, 0)
+        if self.elitism >= self.population:
+            raise ConfigError(f"config [ea] elitism: {self.elitism} must be below the population {self.population}")
+        for name in ("plus_selection", "cache"):
+            if not isinstance(getattr(self, name), bool):
+                raise ConfigError(f"config [ea] {name}: expected true or false, got {getattr(self, name)!r}")
+
+    @property
+    def n_generations(self) -> int:
+        """Generations to run, the initial population (generation 0) included (default 1000)."""
+        if self.generations is not None:
+            return self.generations
+        if self.evaluations is not None:
+            return max(1, self.evaluations // self.population)
+        return 1000
+
+
+@dataclass(frozen=True, slots=True)
+class EvaluationConfig:
+    """Where evaluations run (see :mod:`rem2d_mj.parallel`)."""
+
+    backend: str = "process"
+    workers: int = 0
+    scheduler: str = ""
+    timeout: float = 120.0
+    retries: int = 1
+
+    def __post_init__(self) -> None:
+        if self.backend not in BACKENDS:
+            raise ConfigError(
+                f"config [evaluation] backend: unknown backend {self.backend!r}{suggest(str(self.backend), BACKENDS)}; "
+                f"choose from {', '.join(BACKENDS)}"
+            )
+        _int("[evaluation] workers", self.workers, 0)
+        if not isinstance(self.scheduler, str):
+            raise ConfigError(f"config [evaluation] scheduler: expected an address string, got {self.scheduler!r}")
+        if _rate("[evaluation] timeout", self.timeout, None) <= 0:
+            raise ConfigError(f"config [evaluation] timeout: expected a number > 0, got {self.timeout!r}")
+        _int("[evaluation] retries", self.retries, 0)
+
+
+@dataclass(frozen=True, slots=True)
+class StoreConfig:
+    """What a run directory keeps."""
+
+    save_every: int = 1
+
+    def __post_init__(self) -> None:
+        _int("[store] save_every", self.save_every, 1)
+
+
+@dataclass(frozen=True, slots=True)
+class RunConfig:
+    """Everything that defines an evolution run."""
+
+    encoding: str = "lsystem"
+    seed: int = 0
+    ea: EAConfig = field(default_factory=EAConfig)
+    limits: Limits = DEFAULT_LIMITS
+    terrain: TerrainConfig = field(default_factory=TerrainConfig)
+    simulation: SimConfig = field(default_factory=SimConfig)
+    evaluation: EvaluationConfig = field(default_factory=EvaluationConfig)
+    store: StoreConfig = field(default_factory=StoreConfig)
+
+    def __post_init__(self) -> None:
+        if self.encoding not in ENCODING_NAMES:
+            raise ConfigError(
+                f"config encoding: unknown encoding {self.encoding!r}{suggest(str(self.encoding), ENCODING_NAMES)}; "
+                f"choose from {', '.join(ENCODING_NAMES)}"
+            )
+        _int("seed", self.seed, 0)
+
+    @property
+    def eval_config(self) -> EvalConfig:
+        """The evaluation settings (terrain and simulation)."""
+        return EvalConfig(terrain=self.terrain, simulation=self.simulation)
+
+    def to_dict(self) -> dict[str, Any]:
+        """A plain dict (TOML/JSON-ready; ``None`` values are left out)."""
+
+        def clean(obj: Any) -> Any:
+            return {k: v for k, v in dataclasses.asdict(obj).items() if v is not None}
+
+        return {
+            "encoding": self.encoding,
+            "seed": self.seed,
+            "ea": clean(self.ea),
+            "limits": clean(self.limits),
+            "terrain": clean(self.terrain),
+            "simulation": clean(self.simulation),
+            "evaluation": clean(self.evaluation),
+            "store": clean(self.store),
+        }
+
+    def to_toml(self) -> str:
+        """TOML text that :func:`load_config` reads back to an equal config."""
+        lines = [f"encoding = {_toml_value(self.encoding)}", f"seed = {self.seed}"]
+        for table, values in self.to_dict().items():
+            if isinstance(values, dict):
+                lines.append(f"\n[{table}]")
+                lines.extend(f"{k} = {_toml_value(v)}" for k, v in values.items())
+        return "\n".join(lines) + "\n"
+
+    def replace(self, **tables: dict[str, Any]) -> RunConfig:
+        """A copy with some keys changed: ``replace(ea={"population": 20}, seed=...)`` style."""
+        return from_dict(_merge(self.to_dict(), tables))
+
+
+_TABLES: dict[str, type] = {
+    "ea": EAConfig,
+    "limits": Limits,
+    "terrain": TerrainConfig,
+    "simulation": SimConfig,
+    "evaluation": EvaluationConfig,
+    "store": StoreConfig,
+}
+_TOP = {"encoding", "seed", *_TABLES}
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    return repr(value)
+
+
+def _merge(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for key, value in override.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = {**out[key], **value}
+        else:
+            out[key] = value
+    return out
+
+
+def from_dict(data: dict[str, Any], where: str = "config") -> RunConfig:
+    """Build and validate a :class:`RunConfig` from a dict of tables."""
+    for key in data:
+        if key not in _TOP:
+            raise ConfigError(f"{where}: unknown key {key!r}{suggest(str(key), _TOP)}")
+    kwargs: dict[str, Any] = {}
+    for key in ("encoding", "seed"):
+        if key in data:
+            kwargs[key] = data[key]
+    for table, cls in _TABLES.items():
+        raw = data.get(table, {})
+        if not isinstance(raw, dict):
+            raise ConfigError(f"{where} [{table}]: expected a table")
+        names = {f.name for f in dataclasses.fields(cls)}
+        for key in raw:
+            if key not in names:
+                raise ConfigError(f"{where} [{table}]: unknown key {key!r}{suggest(str(key), names)}")
+        try:
+            kwargs[table] = cls(**raw)
+        except BlueprintError as exc:  # Limits reports as a blueprint error
+            raise ConfigError(f"{where} [{table}] {str(exc).split('.', 1)[-1]}") from None
+        except TypeError as exc:
+            raise ConfigError(f"{where} [{table}]: {exc}") from None
+    return RunConfig(**kwargs)
+
+
+def load_config(path: str | Path) -> RunConfig:
+    """Read and validate a TOML run file."""
+    try:
+        with open(path, "rb") as fh:
+            data = tomllib.load(fh)
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read ({exc.strerror})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML ({exc})") from None
+    return from_dict(data, str(path))

@@ -1,0 +1,395 @@
+"""The evolution loop: the paper's EA over any encoding, with durable, resumable results.
+
+Each generation: tournament selection (size 4) of a full offspring population, every offspring
+mutated (no crossover), all offspring evaluated, and the offspring replace the parents
+(generational replacement; optional elitism or (mu + lambda) selection). Generation 0 is the
+random initial population. Per generation the log records fitness statistics, the population's
+mean simplified tree edit distance, evaluation counts and failures.
+
+Randomness: one root seed spawns (numpy ``SeedSequence``) the initial-population generator, the
+variation generator and the seed of a private stdlib ``random`` state used by DEAP's selection
+(swapped in around each call and saved in every checkpoint), so a resumed run is bit-identical
+to an uninterrupted one and any backend or worker count gives the same results.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import random
+import time
+from collections import OrderedDict
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rem2d_mj.blueprint import Blueprint
+from rem2d_mj.config import RunConfig, from_dict
+from rem2d_mj.diversity import morphological_coordinates, population_ted
+from rem2d_mj.encodings import Encoding, MutationRates, get_encoding
+from rem2d_mj.errors import StoreError
+from rem2d_mj.evaluation import EvaluationResult
+from rem2d_mj.evolution._worker import evaluate_task
+from rem2d_mj.evolution.presets import preset
+from rem2d_mj.evolution.toolbox import Individual, make_toolbox
+from rem2d_mj.fitness import FAILURE_FITNESS
+from rem2d_mj.genome_file import genome_document
+from rem2d_mj.mjcf import build_spec
+from rem2d_mj.morphology import place
+from rem2d_mj.parallel import Backend, make_backend
+from rem2d_mj.store import RunStore, read_run_info
+
+__all__ = ["RunSummary", "evolve", "resolve_rates", "resume"]
+
+log = logging.getLogger("rem2d_mj.evolution")
+
+CHECKPOINT_FORMAT = "rem2d-mj/checkpoint"
+CACHE_SIZE = 200_000  # blueprints whose results the exact fitness cache keeps
+
+ProgressFn = Callable[[dict[str, Any]], None]
+
+
+@dataclass(frozen=True, slots=True)
+class RunSummary:
+    """What a finished (or stopped) run reached."""
+
+    run_dir: Path
+    generations: int
+    evaluations: int
+    best_fitness: float
+    simulated: int
+    cache_hits: int
+
+
+def resolve_rates(config: RunConfig) -> MutationRates:
+    """The run's mutation rates: the config's, or the encoding's Table 1 preset."""
+    p = preset(config.encoding)
+    return MutationRates(
+        controller=p.controller_rate if config.ea.controller_rate is None else config.ea.controller_rate,
+        morphology=p.morphology_rate if config.ea.morphology_rate is None else config.ea.morphology_rate,
+        sigma=config.ea.sigma,
+    )
+
+
+class _Cache:
+    """Exact fitness cache: the simulation is deterministic, so equal blueprints score equally."""
+
+    def __init__(self, enabled: bool) -> None:
+        self.enabled = enabled
+        self._data: OrderedDict[Blueprint, EvaluationResult] = OrderedDict()
+
+    def get(self, blueprint: Blueprint) -> EvaluationResult | None:
+        if not self.enabled:
+            return None
+        result = self._data.get(blueprint)
+        if result is not None:
+            self._data.move_to_end(blueprint)
+        return result
+
+    def put(self, blueprint: Blueprint, result: EvaluationResult) -> None:
+        if self.enabled and not result.flags:
+            self._data[blueprint] = result
+            while len(self._data) > CACHE_SIZE:
+                self._data.popitem(last=False)
+
+
+class _Run:
+    """One run's state between generations."""
+
+    def __init__(self, config: RunConfig, store: RunStore, backend: Backend, progress: ProgressFn | None) -> None:
+        self.config = config
+        self.store = store
+        self.backend = backend
+        self.progress = progress
+        self.encoding: Encoding = get_encoding(config.encoding, config.limits)
+        self.rates = resolve_rates(config)
+        self.toolbox = make_toolbox(self.encoding, self.rates, config.ea.tournament_size)
+        self.eval_config = config.eval_config
+        self.cache = _Cache(config.ea.cache)
+        init_seq, var_seq, py_seq = np.random.SeedSequence(config.seed).spawn(3)
+        self.init_rng = np.random.default_rng(init_seq)
+        self.var_rng = np.random.default_rng(var_seq)
+        self.py_random = random.Random(int(py_seq.generate_state(1, dtype=np.uint64)[0]))
+        self.population: list[Individual] = []
+        self.generation = -1
+        self.evaluations = 0
+        self.best_so_far = float("-inf")
+        self.best_record: dict[str, Any] | None = None
+        self.simulated = 0
+        self.cache_hits = 0
+
+    # -- evaluation -------------------------------------------------------------------------
+    def evaluate(self, individuals: Sequence[Individual]) -> dict[str, Any]:
+        started = time.perf_counter()
+        todo: dict[Blueprint, list[Individual]] = {}
+        hits = 0
+        for ind in individuals:
+            cached = self.cache.get(ind.blueprint)
+            if cached is not None:
+                self._assign(ind, cached, None)
+                hits += 1
+            else:
+                todo.setdefault(ind.blueprint, []).append(ind)
+        blueprints = list(todo)
+        outcomes = self.backend.map(evaluate_task, [(self.eval_config, b) for b in blueprints]) if blueprints else []
+        retried = 0
+        for blueprint, outcome in zip(blueprints, outcomes, strict=True):
+            retried += int(outcome.retried)
+            if outcome.value is not None:
+                self.cache.put(blueprint, outcome.value)
+            else:
+                log.warning("evaluation failed after %d attempts (%s); failure fitness %s",
+                            outcome.attempts, outcome.error, FAILURE_FITNESS)
+            for ind in todo[blueprint]:
+                self._assign(ind, outcome.value, outcome.error)
+        self.evaluations += len(individuals)
+        self.simulated += len(blueprints)
+        self.cache_hits += hits + sum(len(v) - 1 for v in todo.values())
+        return {
+            "simulated": len(blueprints),
+            "cache_hits": len(individuals) - len(blueprints),
+            "retried": retried,
+            "eval_seconds": round(time.perf_counter() - started, 4),
+        }
+
+    @staticmethod
+    def _assign(ind: Individual, result: EvaluationResult | None, error: str | None) -> None:
+        ind.result = result
+        ind.error = error
+        ind.fitness.values = (FAILURE_FITNESS if result is None else result.fitness,)
+
+    # -- one generation ---------------------------------------------------------------------
+    def initial(self) -> dict[str, Any]:
+        self.population = [self.toolbox.individual(self.init_rng) for _ in range(self.config.ea.population)]
+        return self.evaluate(self.population)
+
+    def _select(self, individuals: Sequence[Individual], k: int) -> list[Individual]:
+        saved = random.getstate()
+        random.setstate(self.py_random.getstate())
+        try:
+            chosen = self.toolbox.select(list(individuals), k)
+        finally:
+            self.py_random.setstate(random.getstate())
+            random.setstate(saved)
+        return chosen
+
+    def step(self) -> dict[str, Any]:
+        ea = self.config.ea
+        parents = self.population
+        ranked = sorted(range(len(parents)), key=lambda i: -parents[i].value)  # stable: ties keep order
+        elites = [parents[i] for i in ranked[: ea.elitism]]
+        n_offspring = ea.population if ea.plus_selection else ea.population - ea.elitism
+        selected = self._select(parents, n_offspring)
+        offspring = [self.toolbox.mutate(p, rng=self.var_rng) for p in selected]
+        timing = self.evaluate(offspring)
+        if ea.plus_selection:
+            pool = parents + offspring
+            order = sorted(range(len(pool)), key=lambda i: -pool[i].value)
+            self.population = [pool[i] for i in order[: ea.population]]
+        else:
+            self.population = elites + offspring
+        for ind in offspring:
+            if ind.value > self.best_so_far:
+                self._new_best(ind)
+        return timing
+
+    def _record(self, ind: Individual, index: int, ted: int) -> dict[str, Any]:
+        x_sum, y_sum = morphological_coordinates(ind.blueprint)
+        r = ind.result
+        return {
+            "generation": self.generation,
+            "index": index,
+            "fitness": ind.value,
+            "steps": r.steps if r else 0,
+            "modules": len(ind.blueprint),
+            "expressed": len(r.expressed) if r else 0,
+            "flags": list(r.flags) if r else [],
+            "error": ind.error,
+            "ted": int(ted),
+            "x_sum": x_sum,
+            "y_sum": y_sum,
+            "genome": self.encoding.to_json(ind.genome),
+            "blueprint": ind.blueprint.to_dict(),
+        }
+
+    def _new_best(self, ind: Individual) -> None:
+        self.best_so_far = ind.value
+        self.best_record = {
+            "generation": self.generation,
+            "fitness": ind.value,
+            "genome": genome_document(self.encoding, ind.genome),
+            "blueprint": ind.blueprint.to_dict(),
+            "result": ind.result.to_dict() if ind.result else None,
+        }
+        mjcf = build_spec(place(ind.blueprint), self.config.terrain).to_xml()
+        self.store.write_best(self.best_record, mjcf)
+
+    def commit(self, timing: dict[str, Any], wall: float) -> dict[str, Any]:
+        pop = self.population
+        if self.generation == 0:
+            for ind in pop:
+                if ind.value > self.best_so_far:
+                    self._new_best(ind)
+        values = np.array([ind.value for ind in pop])
+        teds = population_ted([ind.blueprint for ind in pop])
+        q = np.quantile(values, [0.0, 0.25, 0.5, 0.75, 1.0])
+        row = {
+            "generation": self.generation,
+            "evaluations": self.evaluations,
+            "fitness_min": float(q[0]),
+            "fitness_q25": float(q[1]),
+            "fitness_median": float(q[2]),
+            "fitness_q75": float(q[3]),
+            "fitness_max": float(q[4]),
+            "fitness_mean": float(values.mean()),
+            "best_so_far": self.best_so_far,
+            "ted_mean": float(teds.mean()),
+            "failed": sum(1 for ind in pop if ind.error or (ind.result and ind.result.flags)),
+            "steps_mean": float(np.mean([ind.result.steps if ind.result else 0 for ind in pop])),
+            "modules_mean": float(np.mean([len(ind.blueprint) for ind in pop])),
+        }
+        timing = {"generation": self.generation, **timing, "wall_seconds": round(wall, 4)}
+        best_index = int(np.argmax(values))
+        records = None
+        if self.generation % self.config.store.save_every == 0 or self.generation == self.config.ea.n_generations - 1:
+            records = [self._record(ind, i, t) for i, (ind, t) in enumerate(zip(pop, teds, strict=True))]
+            self.store.write_population(self.generation, records)
+        elite = records[best_index] if records else self._record(pop[best_index], best_index, teds[best_index])
+        self.store.append_elite(elite)
+        self.store.append_log(row, timing)
+        self.store.write_checkpoint(self.checkpoint())
+        return row
+
+    # -- checkpoints ------------------------------------------------------------------------
+    def checkpoint(self) -> dict[str, Any]:
+        version, internal, gauss = self.py_random.getstate()
+        return {
+            "format": CHECKPOINT_FORMAT,
+            "version": 1,
+            "generation": self.generation,
+            "evaluations": self.evaluations,
+            "finished": self.generation >= self.config.ea.n_generations - 1,
+            "best_so_far": self.best_so_far,
+            "python_random": [version, list(internal), gauss],
+            "numpy_rng": self.var_rng.bit_generator.state,
+            "population": [
+                {
+                    "genome": self.encoding.to_json(ind.genome),
+                    "fitness": ind.value,
+                    "result": ind.result.to_dict() if ind.result else None,
+                    "error": ind.error,
+                }
+                for ind in self.population
+            ],
+        }
+
+    def restore(self, state: dict[str, Any]) -> None:
+        if state.get("format") != CHECKPOINT_FORMAT:
+            raise StoreError(f"{self.store.path}/checkpoint.json: not a rem2d-mj checkpoint")
+        self.generation = int(state["generation"])
+        self.evaluations = int(state["evaluations"])
+        self.best_so_far = float(state["best_so_far"])
+        version, internal, gauss = state["python_random"]
+        self.py_random.setstate((version, tuple(internal), gauss))
+        self.var_rng.bit_generator.state = state["numpy_rng"]
+        self.population = []
+        for item in state["population"]:
+            genome = self.encoding.from_json(item["genome"])
+            ind = Individual(genome, self.encoding.develop(genome))
+            result = item["result"]
+            ind.result = None if result is None else EvaluationResult(
+                fitness=result["fitness"], steps=result["steps"], final_x=result["final_x"],
+                caught=result["caught"], flags=tuple(result["flags"]), expressed=tuple(result["expressed"]),
+                culled=tuple(result["culled"]),
+            )
+            ind.error = item["error"]
+            ind.fitness.values = (float(item["fitness"]),)
+            self.population.append(ind)
+
+    # -- driver -----------------------------------------------------------------------------
+    def run(self) -> RunSummary:
+        total = self.config.ea.n_generations
+        while self.generation < total - 1:
+            started = time.perf_counter()
+            self.generation += 1
+            timing = self.initial() if self.generation == 0 else self.step()
+            row = self.commit(timing, time.perf_counter() - started)
+            if self.progress is not None:
+                self.progress({**row, **timing, "total": total})
+        return RunSummary(self.store.path, self.generation + 1, self.evaluations, self.best_so_far,
+                          self.simulated, self.cache_hits)
+
+
+def _backend_for(config: RunConfig) -> Backend:
+    ev = config.evaluation
+    return make_backend(
+        ev.backend,
+        workers=ev.workers or os.cpu_count() or 1,
+        scheduler=ev.scheduler or None,
+        timeout=ev.timeout,
+        retries=ev.retries,
+    )
+
+
+def evolve(
+    config: RunConfig,
+    run_dir: str | os.PathLike[str],
+    *,
+    overwrite: bool = False,
+    progress: ProgressFn | None = None,
+    backend: Backend | None = None,
+) -> RunSummary:
+    """Run an evolution from scratch into ``run_dir`` (refused if it holds files, unless ``overwrite``)."""
+    resolve_rates(config)  # validate before anything is written
+    store = RunStore.create(run_dir, config.to_dict(), config.to_toml(), overwrite=overwrite)
+    own = backend is None
+    backend = backend or _backend_for(config)
+    try:
+        return _Run(config, store, backend, progress).run()
+    finally:
+        if own:
+            backend.close()
+
+
+def resume(
+    run_dir: str | os.PathLike[str],
+    *,
+    generations: int | None = None,
+    progress: ProgressFn | None = None,
+    backend: Backend | None = None,
+    workers: int | None = None,
+) -> RunSummary:
+    """Continue an interrupted run from its last checkpoint (or extend a finished one).
+
+    Args:
+        run_dir: the run directory.
+        generations: a new total number of generations (to extend a finished run).
+        progress: called with each generation's log row.
+        backend: evaluation backend; default: the run's own configuration.
+        workers: override the run's worker count (results do not depend on it).
+    """
+    info = read_run_info(run_dir)
+    config = from_dict(info["config"], f"{run_dir}/run.json")
+    store = RunStore.open(run_dir)
+    if generations is not None:
+        config = config.replace(ea={"generations": generations, "evaluations": None})
+        store.update_config(config.to_dict(), config.to_toml())
+    if workers is not None:
+        config = config.replace(evaluation={"workers": workers})
+    own = backend is None
+    backend = backend or _backend_for(config)
+    try:
+        run = _Run(config, store, backend, progress)
+        state = store.read_checkpoint()
+        if state is None:
+            store.truncate_after(-1)
+        else:
+            run.restore(state)
+            store.truncate_after(run.generation)
+        return run.run()
+    finally:
+        if own:
+            backend.close()
