@@ -21,7 +21,7 @@ import mujoco
 import numpy as np
 
 from rem2d_mj.modules import Disc, Rectangle
-from rem2d_mj.morphology import ROOT_X, ROOT_Z, Morphology
+from rem2d_mj.morphology import Morphology
 from rem2d_mj.terrain import Terrain, TerrainConfig, generate_terrain
 
 __all__ = ["MODULE_THICKNESS", "build_model", "build_spec", "names", "scene_xml_path", "to_xml"]

@@ -124,33 +124,33 @@ class _Run:
     # -- evaluation -------------------------------------------------------------------------
     def evaluate(self, individuals: Sequence[Individual]) -> dict[str, Any]:
         started = time.perf_counter()
-        todo: dict[Blueprint, list[Individual]] = {}
-        hits = 0
-        for ind in individuals:
+        groups: dict[Any, list[Individual]] = {}  # one simulation per group
+        for i, ind in enumerate(individuals):
             cached = self.cache.get(ind.blueprint)
             if cached is not None:
                 self._assign(ind, cached, None)
-                hits += 1
             else:
-                todo.setdefault(ind.blueprint, []).append(ind)
-        blueprints = list(todo)
-        outcomes = self.backend.map(evaluate_task, [(self.eval_config, b) for b in blueprints]) if blueprints else []
+                # with the cache on, identical blueprints of one generation share a simulation
+                groups.setdefault(ind.blueprint if self.cache.enabled else i, []).append(ind)
+        members = list(groups.values())
+        tasks = [(self.eval_config, group[0].blueprint) for group in members]
+        outcomes = self.backend.map(evaluate_task, tasks) if tasks else []
         retried = 0
-        for blueprint, outcome in zip(blueprints, outcomes, strict=True):
+        for group, outcome in zip(members, outcomes, strict=True):
             retried += int(outcome.retried)
             if outcome.value is not None:
-                self.cache.put(blueprint, outcome.value)
+                self.cache.put(group[0].blueprint, outcome.value)
             else:
                 log.warning("evaluation failed after %d attempts (%s); failure fitness %s",
                             outcome.attempts, outcome.error, FAILURE_FITNESS)
-            for ind in todo[blueprint]:
+            for ind in group:
                 self._assign(ind, outcome.value, outcome.error)
         self.evaluations += len(individuals)
-        self.simulated += len(blueprints)
-        self.cache_hits += hits + sum(len(v) - 1 for v in todo.values())
+        self.simulated += len(tasks)
+        self.cache_hits += len(individuals) - len(tasks)
         return {
-            "simulated": len(blueprints),
-            "cache_hits": len(individuals) - len(blueprints),
+            "simulated": len(tasks),
+            "cache_hits": len(individuals) - len(tasks),
             "retried": retried,
             "eval_seconds": round(time.perf_counter() - started, 4),
         }
@@ -261,7 +261,7 @@ class _Run:
         self.store.append_elite(elite)
         self.store.append_log(row, timing)
         self.store.write_checkpoint(self.checkpoint())
-        return row
+        return {**row, **timing}
 
     # -- checkpoints ------------------------------------------------------------------------
     def checkpoint(self) -> dict[str, Any]:
@@ -318,7 +318,7 @@ class _Run:
             timing = self.initial() if self.generation == 0 else self.step()
             row = self.commit(timing, time.perf_counter() - started)
             if self.progress is not None:
-                self.progress({**row, **timing, "total": total})
+                self.progress({**row, "total": total})
         return RunSummary(self.store.path, self.generation + 1, self.evaluations, self.best_so_far,
                           self.simulated, self.cache_hits)
 

@@ -1,0 +1,129 @@
+"""Benchmark the evaluation path (not a test): evaluations/s, physics steps/s, build+compile time,
+and the ratio of a full evaluation to bare ``mj_step`` on the same compiled models.
+
+Blueprint sets (fixed seeds):
+* ``small``: 200 random creatures, 50 per encoding, each a random genome mutated 3 times at its
+  Table 1 rates (the set the original was timed on in measurements.md);
+* ``large``: 10 random 20-module creatures evaluated over the whole course: the wall of death is
+  stopped (speed 0) and the evaluation runs 2,500 control steps, the time the wall needs to reach
+  x = 100, i.e. what a creature that outruns the wall to the end costs.
+
+Usage: python scripts/bench.py [--quick] [--json OUT.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import time
+
+import mujoco
+import numpy as np
+
+from rem2d_mj import Blueprint, EvalConfig, SimConfig, get_encoding
+from rem2d_mj.evaluation import Evaluator, prepare
+from rem2d_mj.evolution.presets import TABLE1
+from rem2d_mj.encodings import ENCODING_NAMES, MutationRates
+from rem2d_mj.simulation import substeps_for
+
+
+def small_set(n_per_encoding: int, seed: int = 0) -> list[Blueprint]:
+    rng = np.random.default_rng(seed)
+    out = []
+    for name in ENCODING_NAMES:
+        enc = get_encoding(name)
+        p = TABLE1[name]
+        rates = MutationRates(p.controller_rate, p.morphology_rate, p.sigma)
+        for _ in range(n_per_encoding):
+            g = enc.random_genome(rng)
+            for _ in range(3):
+                g = enc.mutate(g, rates, rng)
+            out.append(enc.develop(g))
+    return out
+
+
+def large_set(n: int, seed: int = 1) -> list[Blueprint]:
+    """Random 20-module L-System creatures (its growth often reaches the limit)."""
+    rng = np.random.default_rng(seed)
+    enc = get_encoding("lsystem")
+    out: list[Blueprint] = []
+    while len(out) < n:
+        bp = enc.develop(enc.random_genome(rng))
+        if len(bp) == 20:
+            out.append(bp)
+    return out
+
+
+def measure(blueprints: list[Blueprint], config: EvalConfig, repeats: int) -> dict[str, float]:
+    ev = Evaluator(config)
+    for bp in blueprints[:5]:
+        ev(bp)  # warm the data pool and caches
+    t_full = []
+    steps = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        results = [ev(bp) for bp in blueprints]
+        t_full.append(time.perf_counter() - t0)
+    steps = [r.steps for r in results]
+    t_build = []
+    models = []
+    for bp in blueprints:
+        t0 = time.perf_counter()
+        models.append(prepare(bp, config).model)
+        t_build.append(time.perf_counter() - t0)
+    t_bare = []
+    for _ in range(repeats):
+        total = 0.0
+        for model, n in zip(models, steps, strict=True):
+            if config.simulation.timestep is not None:
+                model.opt.timestep = config.simulation.timestep
+            data = ev.data_for(model)
+            sub = substeps_for(model)
+            t0 = time.perf_counter()
+            mujoco.mj_step(model, data, nstep=sub * n)
+            total += time.perf_counter() - t0
+        t_bare.append(total)
+    full, bare = min(t_full), min(t_bare)
+    physics_steps = sum(steps) * substeps_for(models[0])
+    return {
+        "creatures": len(blueprints),
+        "modules_mean": float(np.mean([len(b) for b in blueprints])),
+        "control_steps_mean": float(np.mean(steps)),
+        "ms_per_evaluation": 1e3 * full / len(blueprints),
+        "evaluations_per_s": len(blueprints) / full,
+        "physics_steps_per_s_full": physics_steps / full,
+        "physics_steps_per_s_bare": physics_steps / bare,
+        "us_per_physics_step_bare": 1e6 * bare / physics_steps,
+        "build_compile_ms_median": 1e3 * statistics.median(t_build),
+        "build_compile_ms_max": 1e3 * max(t_build),
+        "full_over_bare": full / bare,
+        "mean_fitness": float(np.mean([r.fitness for r in results])),
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--quick", action="store_true", help="smaller sets, one repeat")
+    parser.add_argument("--json", help="also write the figures to this JSON file")
+    args = parser.parse_args(argv)
+    repeats = 1 if args.quick else 3
+    small = small_set(10 if args.quick else 50)
+    large = large_set(3 if args.quick else 10)
+    out = {
+        "mujoco": mujoco.__version__,
+        "small": measure(small, EvalConfig(), repeats),
+        "large": measure(large, EvalConfig(simulation=SimConfig(wall_speed=0.0, max_steps=2500)), repeats),
+    }
+    original_ms = 17.5  # measurements.md: the original, matplotlib colormap cached
+    out["speedup_vs_original_per_core"] = original_ms / out["small"]["ms_per_evaluation"]
+    print(json.dumps(out, indent=1))
+    if args.json:
+        with open(args.json, "w", encoding="utf-8") as fh:
+            json.dump(out, fh, indent=1)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
