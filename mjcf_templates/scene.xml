@@ -7,8 +7,9 @@
 -->
 <mujoco model="rem2d">
   <compiler angle="radian" autolimits="true" inertiafromgeom="false"/>
-  <!-- 2 MB of arena per MjData is ample for 20 modules on the terrain (default is 13 MB). -->
-  <size memory="2M"/>
+  <!-- 512 KB of arena per MjData: 20-module creatures on the terrain were measured to use at most
+       about 100 KB (the default, 13 MB, would make the reused data pool cost GBs). -->
+  <size memory="512K"/>
 
   <!-- Gravity -10 m/s^2 as in the original's Box2D world. Timestep and substeps were chosen by
        the stability study in docs/timestep.md: 0.01 s physics, 2 substeps per 0.02 s control

@@ -9,12 +9,13 @@ from __future__ import annotations
 
 from collections import OrderedDict
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import mujoco
 import numpy as np
 
 from rem2d_mj.blueprint import Blueprint
-from rem2d_mj.controller import sine_targets
+from rem2d_mj.controller import SineController, sine_targets
 from rem2d_mj.fitness import fitness
 from rem2d_mj.mjcf import build_spec
 from rem2d_mj.morphology import Morphology, place
@@ -23,7 +24,7 @@ from rem2d_mj.terrain import TerrainConfig
 
 __all__ = ["EvalConfig", "EvaluationResult", "Evaluator", "Prepared", "evaluate", "prepare", "run"]
 
-DATA_POOL_SIZE = 24  # MjData kept per Evaluator, one per model size signature (~ module count)
+DATA_POOL_SIZE = 64  # MjData kept per Evaluator, one per model size signature (~0.6 MB each)
 
 
 @dataclass(frozen=True, slots=True)
@@ -69,7 +70,7 @@ class EvaluationResult:
         }
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True)  # not slotted: cached_property needs an instance __dict__
 class Prepared:
     """A blueprint ready to simulate: its morphology, spec, compiled model and controllers."""
 
@@ -77,10 +78,14 @@ class Prepared:
     spec: mujoco.MjSpec
     model: mujoco.MjModel
 
+    @cached_property
+    def controllers(self) -> tuple[SineController, ...]:
+        """The joints' controllers in actuator order (the expressed modules but the root)."""
+        return tuple(m.node.controller for m in self.morphology.modules[1:])
+
     def targets(self, start: int, n: int) -> np.ndarray:
         """Joint targets of control steps ``start … start + n - 1`` (actuator order)."""
-        controllers = [m.node.controller for m in self.morphology.modules[1:]]
-        return sine_targets(controllers, n, start=start)
+        return sine_targets(self.controllers, n, start=start)
 
 
 def prepare(blueprint: Blueprint, config: EvalConfig = EvalConfig()) -> Prepared:
@@ -94,8 +99,8 @@ class Evaluator:
     """Evaluates blueprints under one configuration, reusing MuJoCo data between models.
 
     Making an ``mujoco.MjData`` through the Python bindings costs about a millisecond, more than
-    compiling a creature. Models with the same size signature (here: the same number of expressed
-    modules) can share one ``MjData`` (as ``mujoco.rollout`` does); it is reset with
+    compiling a creature. Models with the same size signature (the same numbers of expressed modules
+    of each shape) can share one ``MjData`` (as ``mujoco.rollout`` does); it is reset with
     ``mj_resetData`` before each evaluation, so results are identical to a fresh one.
 
     Args:

@@ -6,7 +6,7 @@ moves ``WALL_SPEED`` metres per control step *before* the physics step, as in th
 evaluation ends after the first control step at whose end the wall is past the root's centre, when
 the root runs past ``BONUS_X``, or after ``max_steps`` control steps.
 
-Numerical trouble is data: MuJoCo's bad-qpos/qvel/qacc warnings (raised on NaN or huge values,
+Numerical trouble is data: MuJoCo's bad-qpos/qvel/qacc and constraint-buffer warnings (on NaN or huge values,
 after which MuJoCo silently resets the state), a root jump above ``MAX_ROOT_JUMP`` per control step, a speed
 above ``MAX_SPEED`` (checked every ``CHECK_EVERY`` control steps) or a ``mujoco.FatalError`` end the
 evaluation and set a flag; :mod:`rem2d_mj.fitness` then gives it the failure fitness.
@@ -38,12 +38,13 @@ BONUS_X = 100.0  # m: the original's ENV_LENGTH; past it the evaluation ends wit
 MAX_STEPS = 10_000  # control steps: the original's EVALUATION_STEPS
 MAX_SPEED = 1_000.0  # m/s or rad/s: any generalized velocity above this is an exploding state
 MAX_ROOT_JUMP = 2.0  # m per control step (100 m/s): a larger root displacement is an explosion
-TARGET_CHUNK = 256  # control steps of targets computed at a time
-CHECK_EVERY = 10  # control steps between checks for an exploding state
+TARGET_CHUNK = 128  # control steps of targets computed at a time (most creatures die at ~125)
+CHECK_EVERY = 10  # control steps between checks of MuJoCo's warnings and the speeds
 _RESET_WARNINGS = (
     mujoco.mjtWarning.mjWARN_BADQPOS,
     mujoco.mjtWarning.mjWARN_BADQVEL,
     mujoco.mjtWarning.mjWARN_BADQACC,
+    mujoco.mjtWarning.mjWARN_CNSTRFULL,
 )
 
 TargetFn = Callable[[int, int], np.ndarray]
@@ -137,7 +138,7 @@ def simulate(
     chunk_start = 1
     wall_speed, bonus_x, max_steps = config.wall_speed, config.bonus_x, config.max_steps
     step = 0
-    previous_x = root_x0 + qpos[0]
+    previous_x = root_x0 + qpos.item(0)
     for step in range(1, max_steps + 1):
         offset = step - chunk_start
         if offset >= len(chunk):
@@ -151,13 +152,15 @@ def simulate(
         except mujoco.FatalError:
             flags.append("fatal_error")
             break
-        x = root_x0 + qpos[0]
-        if warnings[0].number or warnings[1].number or warnings[2].number:
-            flags.append("bad_state")
-            break
-        if abs(x - previous_x) > MAX_ROOT_JUMP or (
-            step % CHECK_EVERY == 0 and np.abs(qvel).max(initial=0.0) > MAX_SPEED
-        ):
+        x = root_x0 + qpos.item(0)
+        if step % CHECK_EVERY == 0:
+            if any(w.number for w in warnings):
+                flags.append("bad_state")
+                break
+            if np.abs(qvel).max(initial=0.0) > MAX_SPEED:
+                flags.append("exploded")
+                break
+        if abs(x - previous_x) > MAX_ROOT_JUMP:
             flags.append("exploded")
             break
         previous_x = x
@@ -170,5 +173,7 @@ def simulate(
             break
         if x > bonus_x:
             break
+    if not flags and any(w.number for w in warnings):
+        flags.append("bad_state")
     n = step if not flags else step - 1
     return Trajectory(xs[:n].copy(), n, caught, tuple(flags))

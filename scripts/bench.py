@@ -21,6 +21,7 @@ import time
 
 import mujoco
 import numpy as np
+from mujoco import rollout
 
 from rem2d_mj import Blueprint, EvalConfig, SimConfig, get_encoding
 from rem2d_mj.evaluation import Evaluator, prepare
@@ -73,16 +74,24 @@ def measure(blueprints: list[Blueprint], config: EvalConfig, repeats: int) -> di
         t0 = time.perf_counter()
         models.append(prepare(bp, config).model)
         t_build.append(time.perf_counter() - t0)
+    # bare MuJoCo: the same models under the same controls for the same number of physics steps,
+    # in one mujoco.rollout call each (no Python per step, no build, no checks)
+    controls = []
+    for bp, model, n in zip(blueprints, models, steps, strict=True):
+        if config.simulation.timestep is not None:
+            model.opt.timestep = config.simulation.timestep
+        targets = prepare(bp, config).targets(1, n)
+        controls.append(np.repeat(targets, substeps_for(model), axis=0)[None])
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
     t_bare = []
     for _ in range(repeats):
         total = 0.0
-        for model, n in zip(models, steps, strict=True):
-            if config.simulation.timestep is not None:
-                model.opt.timestep = config.simulation.timestep
+        for model, ctrl in zip(models, controls, strict=True):
             data = ev.data_for(model)
-            sub = substeps_for(model)
+            state0 = np.empty((1, mujoco.mj_stateSize(model, spec)))
+            mujoco.mj_getState(model, data, state0[0], spec)
             t0 = time.perf_counter()
-            mujoco.mj_step(model, data, nstep=sub * n)
+            rollout.rollout(model, data, state0, ctrl)
             total += time.perf_counter() - t0
         t_bare.append(total)
     full, bare = min(t_full), min(t_bare)
