@@ -22,6 +22,7 @@ from rem2d_mj.blueprint import (  # noqa: E402
     load_blueprint,
     save_blueprint,
 )
+from rem2d_mj.config import RunConfig, load_config  # noqa: E402
 from rem2d_mj.controller import SineController, sine_targets  # noqa: E402
 from rem2d_mj.encodings import ENCODING_NAMES, Encoding, MutationRates, get_encoding  # noqa: E402
 from rem2d_mj.errors import (  # noqa: E402
@@ -64,6 +65,7 @@ __all__ = [
     "Rectangle",
     "Rem2dError",
     "RenderError",
+    "RunConfig",
     "SimConfig",
     "SineController",
     "Site",
@@ -79,6 +81,7 @@ __all__ = [
     "generate_terrain",
     "get_encoding",
     "load_blueprint",
+    "load_config",
     "place",
     "prepare",
     "save_blueprint",

@@ -1,6 +1,6 @@
 """Run configuration: one frozen dataclass per layer, composed into :class:`RunConfig`, read from TOML.
 
-A run file has up to seven tables; every key is optional and validated (an unknown key or a bad
+A run file has two top-level keys and up to six tables; every key is optional and validated (an unknown key or a bad
 value is a one-line :class:`~rem2d_mj.ConfigError` naming it)::
 
     encoding = "lsystem"        # direct | lsystem | cppn | ce
@@ -73,7 +73,7 @@ def _rate(where: str, value: Any, upper: float | None = 1.0) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0 or (
         upper is not None and value > upper
     ):
-        bound = f"in [0, {upper}]" if upper is not None else ">= 0"
+        bound = f"in [0, {upper:g}]" if upper is not None else ">= 0"
         raise ConfigError(f"config {where}: expected a number {bound}, got {value!r}")
     return float(value)
 
