@@ -17,6 +17,8 @@ value is a one-line :class:`~rem2d_mj.ConfigError` naming it)::
     elitism = 0                 # parents copied unchanged into the next generation
     plus_selection = false      # (mu + lambda) instead of generational (mu, lambda) replacement
     cache = true                # exact fitness cache: identical blueprints are not re-simulated
+    # switch_to_direct = 200    # hybrid run: from this generation on, offspring use the direct
+                                # encoding (seeded with the developed blueprints; Table 1 direct rates)
 
     [limits]
     max_depth = 8               # levels (a lone root has depth 1)
@@ -95,9 +97,12 @@ class EAConfig:
     elitism: int = 0
     plus_selection: bool = False
     cache: bool = True
+    switch_to_direct: int | None = None
 
     def __post_init__(self) -> None:
         _int("[ea] population", self.population, 2)
+        if self.switch_to_direct is not None:
+            _int("[ea] switch_to_direct", self.switch_to_direct, 1)
         _int("[ea] tournament_size", self.tournament_size, 1)
         if self.generations is not None:
             _int("[ea] generations", self.generations, 1)

@@ -157,6 +157,15 @@ class _Mutation:
         )
 
 
+def from_blueprint(blueprint: Blueprint, templates: tuple[Template, ...]) -> DirectGenome:
+    """The direct genome that is ``blueprint`` (with ``templates`` for modules added later).
+
+    Every encoding develops into a blueprint, and the direct genome *is* a blueprint, so this
+    turns any creature into a direct-encoding individual (hybrid runs switch encodings with it).
+    """
+    return DirectGenome(tuple(blueprint.nodes), tuple(templates))
+
+
 class DirectEncoding:
     """The direct encoding: mutations act on the blueprint tree itself.
 

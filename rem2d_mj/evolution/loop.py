@@ -6,6 +6,10 @@ mutated (no crossover), all offspring evaluated, and the offspring replace the p
 random initial population. Per generation the log records fitness statistics, the population's
 mean simplified tree edit distance, evaluation counts and failures.
 
+Hybrid runs (``switch_to_direct = G``): from generation ``G`` on, the population is turned into
+direct-encoding genomes of their own blueprints and evolves with the direct encoding's Table 1
+rates (the paper's proposal for fine-tuning individuals that jumped across the search space).
+
 Randomness: one root seed spawns (numpy ``SeedSequence``) the initial-population generator, the
 variation generator and the seed of a private stdlib ``random`` state used by DEAP's selection
 (swapped in around each call and saved in every checkpoint), so a resumed run is bit-identical
@@ -33,7 +37,8 @@ from rem2d_mj.encodings import Encoding, MutationRates, get_encoding
 from rem2d_mj.errors import StoreError
 from rem2d_mj.evaluation import EvaluationResult
 from rem2d_mj.evolution._worker import evaluate_task
-from rem2d_mj.evolution.presets import preset
+from rem2d_mj.encodings.direct import from_blueprint
+from rem2d_mj.evolution.presets import TABLE1, preset
 from rem2d_mj.evolution.toolbox import Individual, make_toolbox
 from rem2d_mj.fitness import FAILURE_FITNESS
 from rem2d_mj.genome_file import genome_document
@@ -104,9 +109,7 @@ class _Run:
         self.store = store
         self.backend = backend
         self.progress = progress
-        self.encoding: Encoding = get_encoding(config.encoding, config.limits)
-        self.rates = resolve_rates(config)
-        self.toolbox = make_toolbox(self.encoding, self.rates, config.ea.tournament_size)
+        self._use_encoding(config.encoding, resolve_rates(config))
         self.eval_config = config.eval_config
         self.cache = _Cache(config.ea.cache)
         init_seq, var_seq, py_seq = np.random.SeedSequence(config.seed).spawn(3)
@@ -120,6 +123,21 @@ class _Run:
         self.best_record: dict[str, Any] | None = None
         self.simulated = 0
         self.cache_hits = 0
+
+    def _use_encoding(self, name: str, rates: MutationRates) -> None:
+        self.encoding: Encoding = get_encoding(name, self.config.limits)
+        self.rates = rates
+        self.toolbox = make_toolbox(self.encoding, rates, self.config.ea.tournament_size)
+
+    def _direct_rates(self) -> MutationRates:
+        direct = TABLE1["direct"]
+        return MutationRates(direct.controller_rate, direct.morphology_rate, self.config.ea.sigma)
+
+    def _switch_to_direct(self) -> None:
+        """Hybrid runs: from now on every individual is its own blueprint as a direct genome."""
+        self._use_encoding("direct", self._direct_rates())
+        for ind in self.population:
+            ind.genome = from_blueprint(ind.blueprint, ind.genome.templates)
 
     # -- evaluation -------------------------------------------------------------------------
     def evaluate(self, individuals: Sequence[Individual]) -> dict[str, Any]:
@@ -178,6 +196,8 @@ class _Run:
 
     def step(self) -> dict[str, Any]:
         ea = self.config.ea
+        if self.generation == ea.switch_to_direct and self.encoding.name != "direct":
+            self._switch_to_direct()
         parents = self.population
         ranked = sorted(range(len(parents)), key=lambda i: -parents[i].value)  # stable: ties keep order
         elites = [parents[i] for i in ranked[: ea.elitism]]
@@ -201,6 +221,7 @@ class _Run:
         r = ind.result
         return {
             "generation": self.generation,
+            "encoding": self.encoding.name,
             "index": index,
             "fitness": ind.value,
             "steps": r.steps if r else 0,
@@ -272,6 +293,7 @@ class _Run:
             "generation": self.generation,
             "evaluations": self.evaluations,
             "finished": self.generation >= self.config.ea.n_generations - 1,
+            "encoding": self.encoding.name,
             "best_so_far": self.best_so_far,
             "python_random": [version, list(internal), gauss],
             "numpy_rng": self.var_rng.bit_generator.state,
@@ -290,6 +312,8 @@ class _Run:
         if state.get("format") != CHECKPOINT_FORMAT:
             raise StoreError(f"{self.store.path}/checkpoint.json: not a rem2d-mj checkpoint")
         self.generation = int(state["generation"])
+        if state.get("encoding") == "direct" and self.encoding.name != "direct":
+            self._use_encoding("direct", self._direct_rates())  # a hybrid run past its switch
         self.evaluations = int(state["evaluations"])
         self.best_so_far = float(state["best_so_far"])
         version, internal, gauss = state["python_random"]

@@ -128,3 +128,15 @@ def test_refuses_to_overwrite_and_bad_input_writes_nothing(tmp_path: Path, capsy
     assert not (tmp_path / "new").exists()
     assert main(["resume", str(tmp_path / "nothing")]) == 2
     assert "not a run directory" in capsys.readouterr().err
+
+
+def test_hybrid_run_switches_to_direct_and_resumes_identically(tmp_path: Path) -> None:
+    cfg = small("lsystem", generations=6, switch_to_direct=3)
+    evolve(cfg, tmp_path / "full")
+    encodings = [read_population(tmp_path / "full", g)[0]["encoding"] for g in saved_generations(tmp_path / "full")]
+    assert encodings == ["lsystem"] * 3 + ["direct"] * 3
+    # the switch keeps the creatures: generation 3's parents' blueprints are still reachable
+    assert read_population(tmp_path / "full", 3)[0]["genome"]["encoding"] == "direct"
+    evolve(cfg.replace(ea={"generations": 4}), tmp_path / "part")
+    resume(tmp_path / "part", generations=6)
+    assert outputs(tmp_path / "full") == outputs(tmp_path / "part")
