@@ -1,0 +1,439 @@
+"""Finding and loading run directories for analysis, tolerant of runs in progress.
+
+A path given to the analysis is one of
+
+* a run directory (it holds ``run.json``; see :mod:`rem2d_mj.store`);
+* a sweep directory (it holds ``sweep.json``; see :mod:`rem2d_mj.evolution.sweep`): it stands for
+  its cells, each a run directory tagged with its controller and morphological rates;
+* any other folder: searched recursively for run and sweep directories.
+
+Nothing here raises on a damaged or half-written run: a run that cannot be used is returned as a
+:class:`Skip` with the reason (no ``run.json``, no completed generation in ``log.csv`` ...), and a
+torn last line of a file that is still being written is ignored, as the store's readers do.
+
+This module reads ``run.json``, ``log.csv``, ``elites.jsonl``, ``best.json``, ``sweep.json`` and
+the population files, nothing else. The store's readers parse every line whole; the population
+and elite readers here can parse only a record's head (its scalar fields) or a sample of the
+elites, because at the paper's scale the genomes make the files hundreds of megabytes. A run whose ``run.json`` leaves the mutation rates out used its
+encoding's Table 1 preset, which is taken from :mod:`rem2d_mj.evolution.presets` (plain data).
+"""
+
+from __future__ import annotations
+
+import gzip
+import json
+import math
+import os
+import zlib
+from collections.abc import Iterable, Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TypeVar
+
+import numpy as np
+from numpy.typing import NDArray
+
+from rem2d_mj.errors import Rem2dError, StoreError
+from rem2d_mj.evolution.presets import PAPER_SIGMA, TABLE1
+from rem2d_mj.store import LOG_FIELDS, is_run_dir, population_path, read_csv, read_run_info, saved_generations
+
+__all__ = [
+    "NotEnoughData",
+    "Run",
+    "RunSet",
+    "Skip",
+    "SweepCell",
+    "collect_runs",
+    "evenly_spaced",
+    "load_run",
+    "read_best",
+    "read_run_elites",
+    "read_run_population",
+]
+
+SWEEP_FORMAT = "rem2d-mj/sweep"
+DEFAULT_GENERATIONS = 1000  # what a run without a generation or evaluation budget runs (config.py)
+T = TypeVar("T")
+GENOME_KEY = ', "genome": '  # where a stored record's scalar head ends (json.dumps separators)
+
+
+class NotEnoughData(Rem2dError):
+    """The given runs do not hold what a figure or table needs (the message says what is missing)."""
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Skip:
+    """Something left out of the analysis, and why (one line)."""
+
+    what: str
+    reason: str
+
+    def __str__(self) -> str:
+        return f"{self.what}: {self.reason}"
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class SweepCell:
+    """Where a run sits in a mutation-rate sweep."""
+
+    sweep_dir: Path
+    controller_rate: float
+    morphology_rate: float
+    seed_index: int
+
+
+@dataclass(frozen=True, slots=True, kw_only=True, eq=False)
+class Run:
+    """One run directory as the analysis sees it: settings and the per-generation log.
+
+    ``log`` maps every column of ``log.csv`` (:data:`rem2d_mj.store.LOG_FIELDS`) to an array of
+    shape (generations,), one entry per completed generation, in order. Runs compare by identity
+    (their logs are arrays).
+    """
+
+    path: Path
+    encoding: str
+    seed: int
+    controller_rate: float
+    morphology_rate: float
+    sigma: float
+    population: int
+    planned_generations: int
+    log: dict[str, NDArray[np.float64]] = field(repr=False)
+    sweep: SweepCell | None = None
+
+    @property
+    def generations(self) -> int:
+        """Completed generations (rows of ``log.csv``)."""
+        return len(self.log["generation"])
+
+    @property
+    def is_finished(self) -> bool:
+        """Whether the run completed every planned generation."""
+        return self.generations >= self.planned_generations
+
+    @property
+    def evaluations(self) -> int:
+        """Evaluations done so far."""
+        return int(self.log["evaluations"][-1])
+
+    @property
+    def final_best(self) -> float:
+        """The accumulated best fitness: the last ``best_so_far`` (m)."""
+        return float(self.log["best_so_far"][-1])
+
+    @property
+    def final_ted(self) -> float:
+        """The last generation's mean tree edit distance."""
+        return float(self.log["ted_mean"][-1])
+
+    @property
+    def name(self) -> str:
+        """A short label: ``encoding seed N`` (plus the sweep cell)."""
+        if self.sweep is not None:
+            return (
+                f"{self.encoding} c{self.sweep.controller_rate:g} m{self.sweep.morphology_rate:g} "
+                f"seed {self.sweep.seed_index}"
+            )
+        return f"{self.encoding} seed {self.seed}"
+
+
+@dataclass(frozen=True, slots=True, kw_only=True, eq=False)
+class RunSet:
+    """The runs found under some paths, and what was left out."""
+
+    runs: tuple[Run, ...]
+    skipped: tuple[Skip, ...]
+    found: int  # run directories found, usable or not
+
+    @property
+    def main_runs(self) -> tuple[Run, ...]:
+        """Runs that are not sweep cells."""
+        return tuple(r for r in self.runs if r.sweep is None)
+
+    @property
+    def sweep_runs(self) -> tuple[Run, ...]:
+        """Runs that are sweep cells."""
+        return tuple(r for r in self.runs if r.sweep is not None)
+
+    def by_encoding(self, *, sweep: bool = False) -> dict[str, list[Run]]:
+        """Main runs (or, with ``sweep``, sweep cells) grouped by encoding, each group by seed."""
+        groups: dict[str, list[Run]] = {}
+        for run in self.sweep_runs if sweep else self.main_runs:
+            groups.setdefault(run.encoding, []).append(run)
+        for runs in groups.values():
+            runs.sort(key=lambda r: (r.seed, str(r.path)))
+        return groups
+
+
+def _number(config: dict[str, Any], key: str, default: float) -> float:
+    value = config.get(key)
+    return default if value is None else float(value)
+
+
+def _planned_generations(ea: dict[str, Any], population: int) -> int:
+    if ea.get("generations") is not None:
+        return int(ea["generations"])
+    if ea.get("evaluations") is not None:
+        return max(1, int(ea["evaluations"]) // population)
+    return DEFAULT_GENERATIONS
+
+
+def _log_table(rows: list[dict[str, Any]], where: Path) -> dict[str, NDArray[np.float64]]:
+    by_generation: dict[int, dict[str, Any]] = {}
+    for row in rows:
+        try:
+            values = {k: float(row[k]) for k in LOG_FIELDS}
+            generation = int(values["generation"])
+        except (KeyError, TypeError, ValueError):
+            continue  # a row from another format version or a damaged line
+        by_generation[generation] = values
+    if not by_generation:
+        raise StoreError(f"{where}: no completed generation in log.csv")
+    ordered = [by_generation[g] for g in sorted(by_generation)]
+    return {k: np.array([row[k] for row in ordered]) for k in LOG_FIELDS}
+
+
+def load_run(path: str | os.PathLike[str], sweep: SweepCell | None = None) -> Run:
+    """Read one run directory.
+
+    Args:
+        path: the run directory.
+        sweep: its place in a sweep, if it is a sweep cell.
+
+    Raises:
+        StoreError: no usable ``run.json`` or no completed generation in ``log.csv``.
+    """
+    path = Path(path)
+    info = read_run_info(path)
+    config: dict[str, Any] = info["config"] if isinstance(info.get("config"), dict) else {}
+    ea: dict[str, Any] = config["ea"] if isinstance(config.get("ea"), dict) else {}
+    encoding = str(info.get("encoding", config.get("encoding", "unknown")))
+    preset = TABLE1.get(encoding)
+    controller = _number(ea, "controller_rate", preset.controller_rate if preset else math.nan)
+    morphology = _number(ea, "morphology_rate", preset.morphology_rate if preset else math.nan)
+    population = int(ea.get("population", 100))
+    log = _log_table(read_csv(path / "log.csv"), path)
+    return Run(
+        path=path,
+        encoding=encoding,
+        seed=int(info.get("seed", config.get("seed", 0))),
+        controller_rate=controller,
+        morphology_rate=morphology,
+        sigma=_number(ea, "sigma", PAPER_SIGMA),
+        population=population,
+        planned_generations=_planned_generations(ea, population),
+        log=log,
+        sweep=sweep,
+    )
+
+
+def _sweep_cells(sweep_dir: Path) -> Iterator[tuple[Path, SweepCell | None, str | None]]:
+    """(run dir, cell, reason) per cell of a sweep; a reason means the entry is unusable."""
+    try:
+        manifest = json.loads((sweep_dir / "sweep.json").read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError) as exc:
+        yield sweep_dir, None, f"sweep.json unreadable ({exc})"
+        return
+    if (
+        not isinstance(manifest, dict)
+        or manifest.get("format") != SWEEP_FORMAT
+        or not isinstance(manifest.get("cells"), list)
+    ):
+        yield sweep_dir, None, "sweep.json is not a rem2d-mj sweep manifest"
+        return
+    for i, entry in enumerate(manifest["cells"]):
+        try:
+            cell = SweepCell(
+                sweep_dir=sweep_dir,
+                controller_rate=float(entry["controller_rate"]),
+                morphology_rate=float(entry["morphology_rate"]),
+                seed_index=int(entry["seed_index"]),
+            )
+            run_dir = sweep_dir / str(entry["run_dir"])
+        except (KeyError, TypeError, ValueError):
+            yield sweep_dir, None, f"sweep.json cells[{i}] is malformed"
+            continue
+        yield run_dir, cell, None
+
+
+def _candidates(path: Path) -> Iterator[tuple[Path, SweepCell | None, str | None]]:
+    """(run dir, sweep cell, reason) for every run directory at or below ``path``."""
+    if (path / "sweep.json").is_file():
+        yield from _sweep_cells(path)
+    elif is_run_dir(path):
+        yield path, None, None
+    elif path.is_dir():
+        for child in sorted(p for p in path.iterdir() if p.is_dir() and not p.name.startswith(".")):
+            yield from _candidates(child)
+
+
+def collect_runs(paths: Iterable[str | os.PathLike[str]]) -> RunSet:
+    """Every run under ``paths`` (run, sweep or other directories), each loaded once.
+
+    Runs that cannot be used are listed in :attr:`RunSet.skipped` with the reason; a sweep cell
+    that has not started yet counts as skipped ("not started").
+    """
+    runs: list[Run] = []
+    skipped: list[Skip] = []
+    seen: set[Path] = set()
+    found = 0
+    for given in paths:
+        given = Path(given)
+        if not given.exists():
+            skipped.append(Skip(what=str(given), reason="no such file or directory"))
+            continue
+        before = found
+        for run_dir, cell, reason in _candidates(given):
+            key = run_dir.resolve()
+            if key in seen:
+                continue
+            seen.add(key)
+            found += 1
+            if reason is not None:
+                skipped.append(Skip(what=str(run_dir), reason=reason))
+                continue
+            if cell is not None and not is_run_dir(run_dir):
+                skipped.append(Skip(what=str(run_dir), reason="sweep cell not started"))
+                continue
+            try:
+                runs.append(load_run(run_dir, cell))
+            except Rem2dError as exc:
+                skipped.append(Skip(what=str(run_dir), reason=_reason(exc, run_dir)))
+        if found == before:
+            skipped.append(Skip(what=str(given), reason="no run.json or sweep.json at or below it"))
+    return RunSet(runs=tuple(runs), skipped=tuple(skipped), found=found)
+
+
+def _reason(exc: Exception, path: Path) -> str:
+    """The message of ``exc`` without a leading ``<path>:`` (the skip names the path already)."""
+    text = str(exc)
+    for prefix in (f"{path}/run.json: ", f"{path}: "):
+        if text.startswith(prefix):
+            return text[len(prefix) :]
+    return text
+
+
+def _complete_lines(path: Path) -> list[str]:
+    """The complete lines of a JSON Lines file (gzipped if it ends in .gz); a torn last line is dropped.
+
+    Raises:
+        StoreError: the file cannot be read or decompressed.
+    """
+    try:
+        if path.suffix == ".gz":
+            with gzip.open(path, "rt", encoding="utf-8") as fh:
+                text = fh.read()
+        else:
+            text = path.read_text(encoding="utf-8")
+    except (OSError, EOFError, zlib.error, UnicodeDecodeError) as exc:
+        raise StoreError(f"{path}: unreadable ({exc})") from None
+    lines = text.split("\n")
+    return [line for line in lines[:-1] if line.strip()]  # the last piece has no newline: torn or empty
+
+
+def _parse(line: str) -> dict[str, Any] | None:
+    try:
+        record = json.loads(line)
+    except json.JSONDecodeError:
+        return None
+    return record if isinstance(record, dict) else None
+
+
+def _head(line: str, fields: Sequence[str]) -> dict[str, Any] | None:
+    """The record's fields before its genome, if they hold ``fields``; else the whole record.
+
+    Population and elite records list their scalar fields (fitness, TED, coordinates ...) before
+    the genome and the blueprint, which make up most of each line; parsing only the head is many
+    times faster.
+    """
+    cut = line.find(GENOME_KEY)
+    if cut > 0:
+        head = _parse(line[:cut] + "}")
+        if head is not None and all(f in head for f in fields):
+            return head
+    return _parse(line)
+
+
+def evenly_spaced(items: Sequence[T], limit: int | None) -> list[T]:
+    """At most ``limit`` of ``items``, evenly spaced, the first and the last included (all if ``None``)."""
+    if limit is None or len(items) <= limit:
+        return list(items)
+    if limit < 2:
+        return list(items[-1:]) if limit == 1 else []
+    keep = sorted({round(i * (len(items) - 1) / (limit - 1)) for i in range(limit)})
+    return [items[i] for i in keep]
+
+
+def read_run_elites(run: Run, max_records: int | None = None) -> tuple[list[dict[str, Any]], str | None]:
+    """The run's elite records (one per generation, in order) and, if there are none, why not.
+
+    Args:
+        run: the run.
+        max_records: read at most this many elites, evenly spaced over the run (the last included).
+    """
+    path = run.path / "elites.jsonl"
+    if not path.is_file():
+        return [], "elites.jsonl missing"
+    try:
+        lines = _complete_lines(path)
+    except StoreError as exc:
+        return [], _reason(exc, path)
+    records = (_parse(line) for line in evenly_spaced(lines, max_records))
+    elites = [e for e in records if e is not None and "blueprint" in e and "generation" in e]
+    return elites, None if elites else "elites.jsonl holds no complete record"
+
+
+def read_run_population(
+    run: Run, generations: Sequence[int] | None = None, *, fields: Sequence[str] | None = None
+) -> tuple[list[dict[str, Any]], list[str]]:
+    """Every individual of the run's saved generations (or of those in ``generations``).
+
+    Args:
+        run: the run.
+        generations: which saved generations to read (default: all).
+        fields: read only the records' scalar fields, if they include these (much faster: the
+            genome and blueprint are not parsed); a record without them is read whole.
+
+    Returns:
+        The records, and one line per population file that could not be read.
+    """
+    saved = saved_generations(run.path)
+    wanted = saved if generations is None else [g for g in generations if g in set(saved)]
+    records: list[dict[str, Any]] = []
+    problems: list[str] = []
+    for generation in wanted:
+        try:
+            lines = _complete_lines(population_path(run.path, generation))
+        except StoreError as exc:
+            problems.append(str(exc))
+            continue
+        parsed = (_parse(line) if fields is None else _head(line, fields) for line in lines)
+        records.extend(r for r in parsed if r is not None)
+    return records, problems
+
+
+def read_best(run: Run) -> dict[str, Any] | None:
+    """The run's best individual: ``best.json``, else the fittest elite; ``None`` if neither exists.
+
+    The record has at least ``blueprint`` (a blueprint dict), ``fitness`` and ``generation``.
+    """
+    try:
+        best = json.loads((run.path / "best.json").read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError):
+        best = None
+    if isinstance(best, dict) and isinstance(best.get("blueprint"), dict):
+        return best
+    try:
+        lines = _complete_lines(run.path / "elites.jsonl")
+    except StoreError:
+        return None
+    scored = []
+    for line in lines:
+        head = _head(line, ("fitness",))
+        if head is not None and isinstance(head.get("fitness"), (int, float)):
+            scored.append((float(head["fitness"]), line))
+    if not scored:
+        return None
+    best = _parse(max(scored, key=lambda item: item[0])[1])
+    return best if best is not None and isinstance(best.get("blueprint"), dict) else None
