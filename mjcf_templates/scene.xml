@@ -35,8 +35,11 @@
              armature="0.001" damping="0"/>
       <!-- The original's servo is a velocity motor: speed 1.9 (target - angle) rad/s with at most
            50 N m. A position actuator with kp = 1.9 kv gives force kv (1.9 (target - q) - qdot),
-           clipped to +-50 N m; kv = 40 N m s/rad makes it track that speed tightly. -->
-      <position kp="76" kv="40" forcelimited="true" forcerange="-50 50"
+           clipped to +-50 N m. kv = 10 N m s/rad was chosen by the timestep study
+           (docs/performance.md): stiffer servos (kv = 40) track the speed more tightly but their
+           implicit damping behaves differently at 0.01 s than at finer steps, and evolution
+           exploits that (+19 % fitness); at kv = 10 the 0.01 s and 0.0025 s results agree. -->
+      <position kp="19" kv="10" forcelimited="true" forcerange="-50 50"
                 ctrllimited="true" ctrlrange="-1.5707963267948966 1.5707963267948966"/>
     </default>
     <default class="terrain">

@@ -15,6 +15,9 @@ JSON form (``format`` and ``version`` are required)::
                 "module": {"type": "rectangle", "width": 0.8, "height": 0.6, "angle": 1.57},
                 "controller": {"amplitude": 0.5, "phase": 0.0, "frequency": 2.0, "offset": 0.1}},
                {"parent": 0, "site": "left", ...}]}
+
+A closed-loop controller adds its non-zero feedback gains (``angle_gain``, ``contact_gain``,
+``orientation_gain``) to the controller object; a missing gain is 0, so open-loop files are unchanged.
 """
 
 from __future__ import annotations
@@ -28,7 +31,7 @@ from pathlib import Path
 from typing import Any
 
 from rem2d_mj.atomic import write_json_atomic
-from rem2d_mj.controller import SineController
+from rem2d_mj.controller import FEEDBACK_GAINS, SineController
 from rem2d_mj.errors import BlueprintError, suggest
 from rem2d_mj.modules import SITES, Disc, Module, ModuleType, Rectangle, Site
 
@@ -298,8 +301,9 @@ def _node_from_dict(where: str, data: Any) -> Node:
     if not isinstance(ctrl_data, Mapping):
         raise BlueprintError(f"{where}.controller: expected an object")
     keys = ("amplitude", "phase", "frequency", "offset")
-    _reject_unknown(f"{where}.controller", ctrl_data, set(keys))
-    controller = SineController(*(_number(f"{where}.controller", ctrl_data, k) for k in keys))
+    _reject_unknown(f"{where}.controller", ctrl_data, {*keys, *FEEDBACK_GAINS})
+    gains = {k: _number(f"{where}.controller", ctrl_data, k) for k in FEEDBACK_GAINS if k in ctrl_data}
+    controller = SineController(*(_number(f"{where}.controller", ctrl_data, k) for k in keys), **gains)
     site_value = data.get("site")
     site: Site | None
     if site_value is None:

@@ -39,6 +39,10 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         from rem2d_mj.atomic import write_text_atomic
 
         write_text_atomic(args.mjcf, build_spec(place(blueprint), config.terrain).to_xml())
+    if args.mesh:
+        from rem2d_mj.export import export_mesh
+
+        export_mesh(blueprint, args.mesh)
     out = result.to_dict()
     out["modules"] = len(blueprint)
     print(json.dumps(out))
@@ -74,6 +78,7 @@ def _parser() -> argparse.ArgumentParser:
     ev.add_argument("file", type=Path, help="a blueprint (rem2d-mj/blueprint) or genome (rem2d-mj/genome) JSON file")
     ev.add_argument("--video", type=Path, help="also write an MP4 of the evaluation here")
     ev.add_argument("--mjcf", type=Path, help="also write the creature's MJCF model here")
+    ev.add_argument("--mesh", type=Path, help="also write the creature's mesh in the build pose here (.glb or .stl)")
     ev.add_argument("--width", type=int, default=480, help="video width in pixels (default 480)")
     ev.add_argument("--height", type=int, default=360, help="video height in pixels (default 360)")
     ev.add_argument("--terrain-seed", type=int, default=4, help="terrain seed (default 4, the paper's course)")
@@ -88,15 +93,11 @@ def _parser() -> argparse.ArgumentParser:
     rnd.add_argument("-o", "--output", type=Path, required=True, help="genome JSON file to write")
     rnd.set_defaults(func=_cmd_random)
 
+    from rem2d_mj.analysis.cli import add_report_command
     from rem2d_mj.evolution.cli import add_evolution_commands
 
     add_evolution_commands(sub)
-    try:
-        from rem2d_mj.analysis.cli import add_report_command
-    except ImportError:  # the analysis package is optional at this stage of a checkout
-        pass
-    else:
-        add_report_command(sub)
+    add_report_command(sub)
     return parser
 
 

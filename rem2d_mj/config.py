@@ -1,6 +1,6 @@
 """Run configuration: one frozen dataclass per layer, composed into :class:`RunConfig`, read from TOML.
 
-A run file has two top-level keys and up to six tables; every key is optional and validated (an unknown key or a bad
+A run file has two top-level keys and up to seven tables; every key is optional and validated (an unknown key or a bad
 value is a one-line :class:`~rem2d_mj.ConfigError` naming it)::
 
     encoding = "lsystem"        # direct | lsystem | cppn | ce
@@ -19,6 +19,8 @@ value is a one-line :class:`~rem2d_mj.ConfigError` naming it)::
     cache = true                # exact fitness cache: identical blueprints are not re-simulated
     # switch_to_direct = 200    # hybrid run: from this generation on, offspring use the direct
                                 # encoding (seeded with the developed blueprints; Table 1 direct rates)
+    lsystem_split_rate = 0.0    # L-System rule splitting per mutation (docs/beyond-the-paper.md)
+    closed_loop = false         # evolve sensory feedback gains of the controllers (ditto)
 
     [limits]
     max_depth = 8               # levels (a lone root has depth 1)
@@ -42,6 +44,15 @@ value is a one-line :class:`~rem2d_mj.ConfigError` naming it)::
 
     [store]
     save_every = 1              # write the whole population every k generations
+
+    [qd]
+    algorithm = "ea"            # ea (the paper's EA) | map-elites (see docs/map-elites.md)
+    descriptors = "morphology"  # map-elites archive axes: morphology (x sum, y sum of the TED
+                                # layout) | size (modules, leaves of the blueprint)
+    # resolution = [20, 20]     # cells per axis; default: 20 x 20 (morphology),
+                                # max_modules x max_modules (size)
+    # bounds = [[-105.0, 105.0], [-100.0, 110.0]]
+                                # [low, high] per axis; default: the descriptors' (see the docs)
 """
 
 from __future__ import annotations
@@ -60,9 +71,22 @@ from rem2d_mj.evaluation import EvalConfig
 from rem2d_mj.simulation import SimConfig
 from rem2d_mj.terrain import TerrainConfig
 
-__all__ = ["BACKENDS", "EAConfig", "EvaluationConfig", "RunConfig", "StoreConfig", "load_config"]
+__all__ = [
+    "ALGORITHMS",
+    "BACKENDS",
+    "DESCRIPTORS",
+    "EAConfig",
+    "EvaluationConfig",
+    "QDConfig",
+    "RunConfig",
+    "StoreConfig",
+    "load_config",
+]
 
 BACKENDS = ("serial", "process", "dask")
+ALGORITHMS = ("ea", "map-elites")
+DESCRIPTORS = ("morphology", "size")
+N_DESCRIPTORS = 2  # every descriptor choice has two axes
 
 
 def _int(where: str, value: Any, minimum: int) -> int:
@@ -85,6 +109,8 @@ class EAConfig:
     """The evolutionary algorithm (paper, "Evolutionary Algorithm" and Table 1).
 
     ``controller_rate`` / ``morphology_rate`` left ``None`` take the encoding's Table 1 preset.
+    ``lsystem_split_rate`` (the L-System's rule splitting; other encodings ignore it) and
+    ``closed_loop`` (evolved feedback gains) go beyond the paper; their defaults are the paper's.
     """
 
     population: int = 100
@@ -98,9 +124,12 @@ class EAConfig:
     plus_selection: bool = False
     cache: bool = True
     switch_to_direct: int | None = None
+    lsystem_split_rate: float = 0.0
+    closed_loop: bool = False
 
     def __post_init__(self) -> None:
         _int("[ea] population", self.population, 2)
+        _rate("[ea] lsystem_split_rate", self.lsystem_split_rate)
         if self.switch_to_direct is not None:
             _int("[ea] switch_to_direct", self.switch_to_direct, 1)
         _int("[ea] tournament_size", self.tournament_size, 1)
@@ -117,7 +146,7 @@ class EAConfig:
         _int("[ea] elitism", self.elitism, 0)
         if self.elitism >= self.population:
             raise ConfigError(f"config [ea] elitism: {self.elitism} must be below the population {self.population}")
-        for name in ("plus_selection", "cache"):
+        for name in ("plus_selection", "cache", "closed_loop"):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(f"config [ea] {name}: expected true or false, got {getattr(self, name)!r}")
 
@@ -166,6 +195,59 @@ class StoreConfig:
 
 
 @dataclass(frozen=True, slots=True)
+class QDConfig:
+    """The optimiser: the paper's EA or MAP-Elites over a two-dimensional archive.
+
+    ``descriptors``, ``resolution`` and ``bounds`` are used only by ``algorithm = "map-elites"``;
+    ``resolution`` and ``bounds`` left ``None`` take the descriptors' defaults
+    (:mod:`rem2d_mj.evolution.map_elites`). Lists are stored as tuples.
+    """
+
+    algorithm: str = "ea"
+    descriptors: str = "morphology"
+    resolution: tuple[int, int] | None = None
+    bounds: tuple[tuple[float, float], tuple[float, float]] | None = None
+
+    def __post_init__(self) -> None:
+        for name, choices in (("algorithm", ALGORITHMS), ("descriptors", DESCRIPTORS)):
+            value = getattr(self, name)
+            if value not in choices:
+                raise ConfigError(
+                    f"config [qd] {name}: unknown {name} {value!r}{suggest(str(value), choices)}; "
+                    f"choose from {', '.join(choices)}"
+                )
+        if self.resolution is not None:
+            object.__setattr__(self, "resolution", _resolution(self.resolution))
+        if self.bounds is not None:
+            object.__setattr__(self, "bounds", _bounds(self.bounds))
+
+
+def _resolution(value: Any) -> tuple[int, int]:
+    if isinstance(value, (list, tuple)) and len(value) == N_DESCRIPTORS:
+        return (_int("[qd] resolution[0]", value[0], 1), _int("[qd] resolution[1]", value[1], 1))
+    raise ConfigError(
+        f"config [qd] resolution: expected a list of 2 ints >= 1 (cells per axis), got {value!r}"
+    )
+
+
+def _bounds(value: Any) -> tuple[tuple[float, float], tuple[float, float]]:
+    expected = "expected [[low, high], [low, high]] with finite low < high"
+    if not isinstance(value, (list, tuple)) or len(value) != N_DESCRIPTORS:
+        raise ConfigError(f"config [qd] bounds: {expected}, got {value!r}")
+    pairs = []
+    for axis, pair in enumerate(value):
+        if not (
+            isinstance(pair, (list, tuple))
+            and len(pair) == 2
+            and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in pair)
+            and pair[0] < pair[1]
+        ):
+            raise ConfigError(f"config [qd] bounds[{axis}]: {expected}, got {pair!r}")
+        pairs.append((float(pair[0]), float(pair[1])))
+    return pairs[0], pairs[1]
+
+
+@dataclass(frozen=True, slots=True)
 class RunConfig:
     """Everything that defines an evolution run."""
 
@@ -177,6 +259,7 @@ class RunConfig:
     simulation: SimConfig = field(default_factory=SimConfig)
     evaluation: EvaluationConfig = field(default_factory=EvaluationConfig)
     store: StoreConfig = field(default_factory=StoreConfig)
+    qd: QDConfig = field(default_factory=QDConfig)
 
     def __post_init__(self) -> None:
         if self.encoding not in ENCODING_NAMES:
@@ -185,6 +268,14 @@ class RunConfig:
                 f"choose from {', '.join(ENCODING_NAMES)}"
             )
         _int("seed", self.seed, 0)
+        if self.qd.algorithm == "map-elites":
+            defaults = EAConfig()
+            for name in _EA_ONLY:
+                if getattr(self.ea, name) != getattr(defaults, name):
+                    raise ConfigError(
+                        f"config [ea] {name}: not used by [qd] algorithm = 'map-elites'; "
+                        "remove it or use algorithm = 'ea'"
+                    )
 
     @property
     def eval_config(self) -> EvalConfig:
@@ -206,6 +297,7 @@ class RunConfig:
             "simulation": clean(self.simulation),
             "evaluation": clean(self.evaluation),
             "store": clean(self.store),
+            "qd": clean(self.qd),
         }
 
     def to_toml(self) -> str:
@@ -229,8 +321,11 @@ _TABLES: dict[str, type] = {
     "simulation": SimConfig,
     "evaluation": EvaluationConfig,
     "store": StoreConfig,
+    "qd": QDConfig,
 }
 _TOP = {"encoding", "seed", *_TABLES}
+# [ea] keys of the generational EA that MAP-Elites has no use for (it selects from its archive)
+_EA_ONLY = ("tournament_size", "elitism", "plus_selection", "switch_to_direct")
 
 
 def _toml_value(value: Any) -> str:
@@ -238,6 +333,8 @@ def _toml_value(value: Any) -> str:
         return "true" if value else "false"
     if isinstance(value, str):
         return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
     return repr(value)
 
 

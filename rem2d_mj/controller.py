@@ -1,27 +1,37 @@
-"""Open-loop sine controllers: ``y(t) = A sin(w t + phi) + D`` per joint, clipped to +-pi/2.
+"""Sine controllers: ``y(t) = A sin(w t + phi) + D`` per joint, clipped to +-pi/2.
 
 The original (Box2D) code advances an internal phase by ``w`` rad per control step and updates
 the controller *before* each physics step, so the target used during control step ``k`` (counted
 from 1) is ``A sin(k w + phi) + D``. rem2d-mj stores the frequency in rad/s instead of rad/step
 (``w_step = w * CONTROL_DT``); the targets are the same numbers.
+
+Closed loop (beyond the paper, its Discussion's "sensory feedback loop"): three optional gains add
+what the joint senses to the sine, ``clip(A sin(w t + phi) + D + k_angle q + k_contact c + k_orient
+theta, +-pi/2)``, where ``q`` is the joint's own angle (rad, 0 in the build pose), ``c`` is 1 while
+the module it moves touches the ground and 0 otherwise, and ``theta`` is the root's orientation
+(rad, wrapped to [-pi, pi]); :mod:`rem2d_mj.simulation` says when they are sensed. All three gains
+default to 0, the paper's open-loop controller.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 __all__ = [
     "AMPLITUDE_RANGE",
     "CONTROL_DT",
+    "FEEDBACK_GAINS",
     "FREQUENCY_RANGE",
+    "GAIN_RANGE",
     "MAX_TARGET",
     "OFFSET_RANGE",
     "PHASE_RANGE",
     "SineController",
+    "feedback_targets",
     "sine_targets",
 ]
 
@@ -31,16 +41,39 @@ AMPLITUDE_RANGE = (0.0, 1.0)  # rad (the original's MAX_AMP)
 PHASE_RANGE = (-1.0, 1.0)  # rad (the original's MAX_PHASE is 1 rad, not pi)
 FREQUENCY_RANGE = (-5.0, 5.0)  # rad/s (the original's 0.1 rad per 0.02 s step)
 OFFSET_RANGE = (-math.pi, math.pi)  # rad (the original's MAX_OFFSET; encodings clamp to angle/2)
+GAIN_RANGE = (-1.0, 1.0)  # closed-loop gains: rad/rad (angle, orientation) and rad (contact)
+FEEDBACK_GAINS = ("angle_gain", "contact_gain", "orientation_gain")  # in the order of the law
 
 
 @dataclass(frozen=True, slots=True)
 class SineController:
-    """Sine wave parameters of one joint: amplitude, phase, frequency (rad/s) and offset (rad)."""
+    """Sine wave parameters of one joint: amplitude, phase, frequency (rad/s) and offset (rad).
+
+    The three feedback gains (each in ``GAIN_RANGE``) make it closed loop; see the module docstring.
+    """
 
     amplitude: float = 0.5
     phase: float = 0.0
     frequency: float = 0.0
     offset: float = 0.0
+    angle_gain: float = 0.0
+    contact_gain: float = 0.0
+    orientation_gain: float = 0.0
+
+    @property
+    def gains(self) -> tuple[float, float, float]:
+        """The feedback gains ``(k_angle, k_contact, k_orient)``."""
+        return (self.angle_gain, self.contact_gain, self.orientation_gain)
+
+    @property
+    def has_feedback(self) -> bool:
+        """Whether any feedback gain is non-zero (else the controller is the paper's open loop)."""
+        return self.angle_gain != 0.0 or self.contact_gain != 0.0 or self.orientation_gain != 0.0
+
+    def with_gains(self, gains: tuple[float, float, float]) -> SineController:
+        """These sine parameters with the feedback gains ``(k_angle, k_contact, k_orient)``."""
+        angle, contact, orientation = gains
+        return replace(self, angle_gain=angle, contact_gain=contact, orientation_gain=orientation)
 
     def validate(self, where: str) -> list[str]:
         """Return the problems with these parameters (empty if valid)."""
@@ -50,6 +83,7 @@ class SineController:
             ("phase", PHASE_RANGE),
             ("frequency", FREQUENCY_RANGE),
             ("offset", OFFSET_RANGE),
+            *((gain, GAIN_RANGE) for gain in FEEDBACK_GAINS),
         ):
             value = getattr(self, name)
             if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
@@ -66,24 +100,37 @@ class SineController:
             phase=min(max(self.phase, PHASE_RANGE[0]), PHASE_RANGE[1]),
             frequency=min(max(self.frequency, FREQUENCY_RANGE[0]), FREQUENCY_RANGE[1]),
             offset=min(max(self.offset, -bound), bound),
+            angle_gain=min(max(self.angle_gain, GAIN_RANGE[0]), GAIN_RANGE[1]),
+            contact_gain=min(max(self.contact_gain, GAIN_RANGE[0]), GAIN_RANGE[1]),
+            orientation_gain=min(max(self.orientation_gain, GAIN_RANGE[0]), GAIN_RANGE[1]),
         )
 
     def to_dict(self) -> dict[str, float]:
-        """JSON form."""
-        return {
+        """JSON form; a gain is written only when it is non-zero (open-loop files are unchanged)."""
+        out = {
             "amplitude": self.amplitude,
             "phase": self.phase,
             "frequency": self.frequency,
             "offset": self.offset,
         }
+        for name, value in zip(FEEDBACK_GAINS, self.gains, strict=True):
+            if value != 0.0:
+                out[name] = value
+        return out
 
 
 def sine_targets(
-    controllers: Sequence[SineController], n_steps: int, *, start: int = 1, dt: float = CONTROL_DT
+    controllers: Sequence[SineController],
+    n_steps: int,
+    *,
+    start: int = 1,
+    dt: float = CONTROL_DT,
+    clip: bool = True,
 ) -> np.ndarray:
     """Joint targets for control steps ``start … start + n_steps - 1``, shape (n_steps, n_joints).
 
-    Step ``k`` uses time ``t = k * dt``; targets are clipped to ``+-MAX_TARGET``.
+    Step ``k`` uses time ``t = k * dt``; targets are clipped to ``+-MAX_TARGET`` unless ``clip`` is
+    false (the open-loop part of a closed-loop target, which :func:`feedback_targets` clips).
     """
     n = len(controllers)
     if n == 0:
@@ -93,4 +140,30 @@ def sine_targets(
     )
     t = (np.arange(start, start + n_steps, dtype=np.float64) * dt)[:, None]
     y = params[:, 0] * np.sin(t * params[:, 2] + params[:, 1]) + params[:, 3]
-    return np.clip(y, -MAX_TARGET, MAX_TARGET)
+    return np.clip(y, -MAX_TARGET, MAX_TARGET) if clip else y
+
+
+def feedback_targets(
+    open_loop: np.ndarray,
+    gains: np.ndarray,
+    angles: np.ndarray,
+    contacts: np.ndarray,
+    orientation: float,
+) -> np.ndarray:
+    """Closed-loop joint targets of one control step, shape (n_joints,), clipped to ``+-MAX_TARGET``.
+
+    Args:
+        open_loop: the unclipped sine part ``A sin(w t + phi) + D``, shape (n_joints,).
+        gains: ``(k_angle, k_contact, k_orient)`` per joint, shape (n_joints, 3).
+        angles: each joint's angle in rad, shape (n_joints,).
+        contacts: 1.0 where the module a joint moves touches the ground, else 0.0, shape (n_joints,).
+        orientation: the root's orientation in rad, in [-pi, pi].
+    """
+    # in place, and minimum/maximum rather than np.clip: this runs once per control step, and the
+    # result is the same numbers as np.clip's
+    y = open_loop + gains[:, 0] * angles
+    y += gains[:, 1] * contacts
+    y += gains[:, 2] * orientation
+    np.maximum(y, -MAX_TARGET, out=y)
+    np.minimum(y, MAX_TARGET, out=y)
+    return y

@@ -1,8 +1,8 @@
 """Blueprint -> fitness: the single call the evolutionary algorithm makes.
 
 ``evaluate`` places the blueprint's modules (culling the ones built below the terrain), builds
-and compiles the MuJoCo model, steps it under the nodes' sine controllers until the wall of death
-catches the root, and scores the trajectory.
+and compiles the MuJoCo model, steps it under the nodes' sine controllers (closed loop when any
+of them has feedback gains) until the wall of death catches the root, and scores the trajectory.
 """
 
 from __future__ import annotations
@@ -83,9 +83,20 @@ class Prepared:
         """The joints' controllers in actuator order (the expressed modules but the root)."""
         return tuple(m.node.controller for m in self.morphology.modules[1:])
 
+    @cached_property
+    def gains(self) -> np.ndarray | None:
+        """The joints' feedback gains, shape (n_joints, 3), or ``None`` when all are open loop."""
+        if not any(c.has_feedback for c in self.controllers):
+            return None
+        return np.array([c.gains for c in self.controllers], dtype=np.float64)
+
     def targets(self, start: int, n: int) -> np.ndarray:
-        """Joint targets of control steps ``start … start + n - 1`` (actuator order)."""
-        return sine_targets(self.controllers, n, start=start)
+        """Joint targets of control steps ``start … start + n - 1`` (actuator order).
+
+        For a closed-loop creature (``gains`` is not ``None``) this is the unclipped sine part,
+        to which the simulation adds the feedback before clipping.
+        """
+        return sine_targets(self.controllers, n, start=start, clip=self.gains is None)
 
 
 def prepare(blueprint: Blueprint, config: EvalConfig = EvalConfig()) -> Prepared:
@@ -135,7 +146,13 @@ def run(
     """Simulate a prepared creature from ``data`` (a reset state of its model) and score it."""
     root = prepared.morphology.modules[0]
     trajectory = simulate(
-        prepared.model, data, prepared.targets, config.simulation, root_x0=root.x, on_step=on_step
+        prepared.model,
+        data,
+        prepared.targets,
+        config.simulation,
+        root_x0=root.x,
+        on_step=on_step,
+        gains=prepared.gains,
     )
     final_x = float(trajectory.root_x[-1]) if trajectory.steps else float("nan")
     return EvaluationResult(

@@ -1,4 +1,4 @@
-"""Stepping a compiled creature under open-loop targets until the wall of death catches it.
+"""Stepping a compiled creature under its joint targets until the wall of death catches it.
 
 Control runs at the original's 50 Hz (``CONTROL_DT``); each control step holds the joint targets
 for ``substeps`` physics steps of the model's timestep. The wall of death starts at x = 0 and
@@ -10,6 +10,16 @@ Numerical trouble is data: MuJoCo's bad-qpos/qvel/qacc and constraint-buffer war
 after which MuJoCo silently resets the state), a root jump above ``MAX_ROOT_JUMP`` per control step, a speed
 above ``MAX_SPEED`` (checked every ``CHECK_EVERY`` control steps) or a ``mujoco.FatalError`` end the
 evaluation and set a flag; :mod:`rem2d_mj.fitness` then gives it the failure fitness.
+
+Open-loop creatures (the paper's) take their targets from precomputed chunks. Closed-loop ones
+(feedback gains, see :mod:`rem2d_mj.controller`) add to each control step's sine what each joint
+sensed at the end of the previous one (for the first, in the build pose): its angle, the root's
+orientation, and whether the module it moves touches the ground, i.e. whether the module's geom is
+in MuJoCo's contact list (modules collide with nothing but the terrain). That list is the one the
+last physics substep found, at its start: contact is sensed one substep (0.01 s) late, which costs
+nothing, where a fresh collision pass per control step would add about half the cost of a step. The
+sensors are read right after the physics step, before ``on_step``, so a hook cannot change them,
+and reading them never changes the dynamics.
 """
 
 from __future__ import annotations
@@ -21,7 +31,7 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from rem2d_mj.controller import CONTROL_DT
+from rem2d_mj.controller import CONTROL_DT, feedback_targets
 from rem2d_mj.errors import ConfigError
 
 __all__ = [
@@ -40,6 +50,7 @@ MAX_SPEED = 1_000.0  # m/s or rad/s: any generalized velocity above this is an e
 MAX_ROOT_JUMP = 2.0  # m per control step (100 m/s): a larger root displacement is an explosion
 TARGET_CHUNK = 128  # control steps of targets computed at a time (most creatures die at ~125)
 CHECK_EVERY = 10  # control steps between checks of MuJoCo's warnings and the speeds
+ROOT_ROT_QPOS = 2  # qpos index of the root's rotation hinge (after the x and z slides, as mjcf builds it)
 _RESET_WARNINGS = (
     mujoco.mjtWarning.mjWARN_BADQPOS,
     mujoco.mjtWarning.mjWARN_BADQVEL,
@@ -103,6 +114,46 @@ def substeps_for(model: mujoco.MjModel) -> int:
     return max(1, round(CONTROL_DT / model.opt.timestep))
 
 
+class _Feedback:
+    """Closed-loop targets: each joint's sine part plus its gains times what it sensed last.
+
+    Construction senses the initial state (finding its contacts with ``mj_kinematics`` and
+    ``mj_collision``, which ``mj_step`` recomputes anyway); :meth:`sense` reads the state after
+    each physics step.
+
+    Args:
+        model: the compiled creature; actuator ``j`` drives a hinge whose body has one geom.
+        data: the state the sensors read.
+        gains: ``(k_angle, k_contact, k_orient)`` per actuator, shape (nu, 3).
+    """
+
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, gains: np.ndarray) -> None:
+        joints = model.actuator_trnid[:, 0]
+        self._data = data
+        self._gains = np.array(gains, dtype=np.float64)
+        self._qpos = model.jnt_qposadr[joints]
+        self._geoms = model.body_geomadr[model.jnt_bodyid[joints]]
+        self._touching = np.zeros(model.ngeom)
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_collision(model, data)
+        self.sense()
+
+    def sense(self) -> None:
+        """Read the joint angles, the contacts MuJoCo last found and the root's orientation."""
+        data, touching = self._data, self._touching
+        touching.fill(0.0)
+        if data.ncon:
+            touching.put(data.contact.geom, 1.0)
+        qpos = data.qpos
+        self._angles = qpos.take(self._qpos)  # copies: the state moves on
+        self._contacts = touching.take(self._geoms)
+        self._orientation = math.remainder(qpos.item(ROOT_ROT_QPOS), 2.0 * math.pi)
+
+    def __call__(self, open_loop: np.ndarray) -> np.ndarray:
+        """The targets of one control step from its unclipped sine part, shape (nu,)."""
+        return feedback_targets(open_loop, self._gains, self._angles, self._contacts, self._orientation)
+
+
 def simulate(
     model: mujoco.MjModel,
     data: mujoco.MjData,
@@ -111,18 +162,23 @@ def simulate(
     *,
     root_x0: float,
     on_step: StepHook | None = None,
+    gains: np.ndarray | None = None,
 ) -> Trajectory:
     """Run ``model`` from ``data``'s state until the wall of death passes the root.
 
     Args:
-        model: the compiled creature (its first joint is the root's x slide).
+        model: the compiled creature (its first joints are the root's x slide, z slide and
+            rotation hinge).
         data: state to start from (usually freshly made); it is advanced in place.
         targets: ``targets(start, n)`` gives the joint targets of control steps
-            ``start … start + n - 1`` as an (n, nu) array.
+            ``start … start + n - 1`` as an (n, nu) array; with ``gains``, their unclipped sine
+            part.
         config: simulation settings.
         root_x0: the root's x when the x slide is 0 (its build position).
         on_step: called as ``on_step(k, data, wall_x)`` after control step ``k`` (for rendering
             and tests); leave ``None`` for speed.
+        gains: closed-loop feedback gains ``(k_angle, k_contact, k_orient)`` per actuator, shape
+            (nu, 3); ``None`` (the default) runs open loop on the precomputed targets.
     """
     if config.timestep is not None:
         model.opt.timestep = config.timestep
@@ -137,6 +193,7 @@ def simulate(
     chunk = np.empty((0, nu))
     chunk_start = 1
     wall_speed, bonus_x, max_steps = config.wall_speed, config.bonus_x, config.max_steps
+    feedback = None if gains is None or not nu else _Feedback(model, data, gains)
     step = 0
     previous_x = root_x0 + qpos.item(0)
     for step in range(1, max_steps + 1):
@@ -145,13 +202,17 @@ def simulate(
             chunk_start = step
             chunk = targets(step, min(TARGET_CHUNK, max_steps - step + 1))
             offset = 0
-        if nu:
+        if feedback is not None:
+            ctrl[:] = feedback(chunk[offset])
+        elif nu:
             ctrl[:] = chunk[offset]
         try:
             mujoco.mj_step(model, data, nstep=substeps)
         except mujoco.FatalError:
             flags.append("fatal_error")
             break
+        if feedback is not None:
+            feedback.sense()
         x = root_x0 + qpos.item(0)
         if step % CHECK_EVERY == 0:
             if any(w.number for w in warnings):

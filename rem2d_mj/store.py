@@ -312,7 +312,7 @@ def _clear_run(path: Path) -> None:
     if not is_run_dir(path):
         raise StoreError(f"{path}: --overwrite refuses to empty a directory that is not a rem2d-mj run")
     for name in ("run.json", "config.toml", "log.csv", "timing.csv", "elites.jsonl", "best.json",
-                 "best_blueprint.json", "best.xml", "checkpoint.json"):
+                 "best_blueprint.json", "best.xml", "checkpoint.json", "archive.json", "qd_log.csv"):
         (path / name).unlink(missing_ok=True)
     for gen in saved_generations(path):
         population_path(path, gen).unlink(missing_ok=True)

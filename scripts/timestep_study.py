@@ -7,7 +7,9 @@ For each candidate physics timestep (control stays at 50 Hz, so substeps = 0.02 
 * stability: no flagged evaluation (NaN, MuJoCo reset warning, explosion), no tunnelling (no module
   centre ever more than 0.05 m below the terrain surface under it), no energy blow-up (speeds stay
   below 50 m/s);
-* accuracy: the evolved creatures' fitness is compared with a 4x finer timestep.
+* accuracy: the evolved creatures' fitness is compared with a 4x finer timestep, and, as the floor
+  any timestep must be judged against, with the same timestep and the root started 1 um further
+  right (the creatures' dynamics are chaotic: contacts make or break on tiny differences).
 
 Usage: python scripts/timestep_study.py [--quick] [--json OUT.json]
 """
@@ -35,6 +37,7 @@ from rem2d_mj.store import read_population, saved_generations
 CANDIDATES = (0.02, 0.01, 0.005)  # s
 TUNNEL_TOLERANCE = 0.05  # m below the surface
 MAX_BODY_SPEED = 50.0  # m/s
+NUDGE = 1e-6  # m: start offset that measures how chaotic the evolved creatures are
 
 
 def random_creatures(n_per_encoding: int, seed: int = 11) -> list[Blueprint]:
@@ -73,12 +76,14 @@ def evolved_creatures(per_encoding: int, generations: int, population: int, time
     return out
 
 
-def evaluate_checked(bp: Blueprint, timestep: float) -> dict[str, float]:
+def evaluate_checked(bp: Blueprint, timestep: float, nudge: float = 0.0) -> dict[str, float]:
+    """Evaluate ``bp`` at ``timestep`` with stability checks; ``nudge`` shifts the root's start x (m)."""
     config = EvalConfig(simulation=SimConfig(timestep=timestep))
     prepared = prepare(bp, config)
     model = prepared.model
     model.opt.timestep = timestep
     data = mujoco.MjData(model)
+    data.qpos[0] = nudge
     terrain = generate_terrain(config.terrain)
     bodies = np.array([model.body(f"m{i}").id for i in prepared.morphology.expressed])
     worst = {"penetration": 0.0, "speed": 0.0}
@@ -97,8 +102,16 @@ def evaluate_checked(bp: Blueprint, timestep: float) -> dict[str, float]:
             "seconds": time.perf_counter() - t0, **worst}
 
 
-def study(creatures: list[Blueprint], timestep: float) -> list[dict[str, float]]:
-    return [evaluate_checked(bp, timestep) for bp in creatures]
+def study(creatures: list[Blueprint], timestep: float, nudge: float = 0.0) -> list[dict[str, float]]:
+    return [evaluate_checked(bp, timestep, nudge) for bp in creatures]
+
+
+def relative_changes(rows: list[dict[str, float]], reference: list[dict[str, float]]) -> dict[str, float]:
+    rel = [abs(a["fitness"] - b["fitness"]) / b["fitness"] for a, b in zip(rows, reference, strict=True)]
+    mean_a = float(np.mean([r["fitness"] for r in rows]))
+    mean_b = float(np.mean([r["fitness"] for r in reference]))
+    return {"mean": float(np.mean(rel)), "median": float(np.median(rel)), "p90": float(np.quantile(rel, 0.9)),
+            "mean_fitness": abs(mean_a - mean_b) / mean_b}
 
 
 def summarise(rows: list[dict[str, float]]) -> dict[str, float]:
@@ -116,24 +129,23 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--json")
+    parser.add_argument("--candidates", type=float, nargs="+", default=list(CANDIDATES), help="timesteps (s)")
     args = parser.parse_args(argv)
     rand = random_creatures(10 if args.quick else 250)
     out: dict[str, object] = {"random": len(rand), "candidates": {}}
-    for dt in CANDIDATES:
+    for dt in args.candidates:
         evolved = evolved_creatures(5 if args.quick else 25, 8 if args.quick else 25, 20 if args.quick else 40, dt)
         r_rows, e_rows, fine_rows = study(rand, dt), study(evolved, dt), study(evolved, dt / 4)
-        rel = [abs(a["fitness"] - b["fitness"]) / b["fitness"] for a, b in zip(e_rows, fine_rows, strict=True)]
+        nudged = study(evolved, dt, NUDGE)
         out["candidates"][str(dt)] = {  # type: ignore[index]
             "substeps": round(0.02 / dt),
             "evolved_creatures": len(evolved),
             "random": summarise(r_rows),
             "evolved": summarise(e_rows),
             "evolved_4x_finer": summarise(fine_rows),
-            "evolved_rel_change_mean": float(np.mean(rel)),
-            "evolved_rel_change_median": float(np.median(rel)),
-            "evolved_rel_change_p90": float(np.quantile(rel, 0.9)),
-            "evolved_mean_fitness_rel_change": abs(summarise(e_rows)["mean_fitness"] - summarise(fine_rows)["mean_fitness"])
-            / summarise(fine_rows)["mean_fitness"],
+            "change_vs_4x_finer": relative_changes(e_rows, fine_rows),
+            # the chaos floor: the same timestep, the root started 1 um further right
+            "change_vs_nudged_start": relative_changes(nudged, e_rows),
         }
         print(json.dumps({str(dt): out["candidates"][str(dt)]}), flush=True)  # type: ignore[index]
     if args.json:

@@ -87,16 +87,24 @@ def test_step_cap() -> None:
 
 
 def test_numerical_trouble_is_flagged_not_raised() -> None:
-    # an absurd timestep makes the stiff servos blow up; the evaluation ends flagged
+    # an absurdly stiff, unclipped servo on a light tower at the coarsest timestep blows up;
+    # the evaluation ends flagged with the failure fitness instead of raising
+    from rem2d_mj.evaluation import prepare, run
+
     cfg = EvalConfig(simulation=SimConfig(timestep=0.02))
     heavy = Blueprint(
         (Node(Rectangle(1.0, 1.0)),)
         + tuple(Node(Disc(0.25), SineController(1.0, 0.0, 5.0, 0.0), parent=i, site=Site.TOP) for i in range(7))
     )
-    result = evaluate(heavy, cfg)
-    assert result.flags == ("exploded",)
+    prepared = prepare(heavy, cfg)
+    model = prepared.model
+    model.actuator_gainprm[:, 0] = 1e7
+    model.actuator_biasprm[:, 1] = -1e7
+    model.actuator_forcelimited[:] = 0
+    result = run(prepared, mujoco.MjData(model), cfg)
+    assert result.flags and result.flags[0] in ("exploded", "bad_state")
     assert result.fitness == FAILURE_FITNESS
-    assert not evaluate(heavy).flags  # the default timestep is stable
+    assert not evaluate(heavy).flags  # the default settings are stable
 
 
 def test_500_random_blueprints_simulate_without_crash_or_nan() -> None:

@@ -31,8 +31,10 @@ from rem2d_mj.analysis._plotting import encoding_label, sort_encodings
 from rem2d_mj.analysis.comparison import compare_encodings, format_p, plot_accumulated_best
 from rem2d_mj.analysis.curves import plot_diversity, plot_fitness_progression, plot_rate_sweep
 from rem2d_mj.analysis.heatmaps import plot_exploration
+from rem2d_mj.analysis.hybrid import plot_hybrid
 from rem2d_mj.analysis.media import MAX_FRAMES, render_best
 from rem2d_mj.analysis.patterns import plot_patterns
+from rem2d_mj.analysis.qd import plot_archive, plot_qd_progress
 from rem2d_mj.analysis.runs import Run, RunSet, Skip, collect_runs
 from rem2d_mj.analysis.stats import PairwiseTest
 from rem2d_mj.analysis.trees import plot_elite_blueprints
@@ -137,7 +139,18 @@ def write_summary_csv(runs: Sequence[Run], path: str | os.PathLike[str]) -> None
 FigureMaker = Callable[[], list[Path] | tuple[list[Path], list[Skip]]]
 # files an earlier report may have left that this one did not write again (removed, so the folder
 # never shows a stale figure next to a fresh index.html)
-OUTPUT_PATTERNS = ("fig[3-9]_*.png", "fig[3-9]_*.svg", "best_*.png", "best_*.mp4", "mann_whitney.csv")
+OUTPUT_PATTERNS = (
+    "fig[3-9]_*.png",
+    "fig[3-9]_*.svg",
+    "best_*.png",
+    "best_*.mp4",
+    "qd_*.png",
+    "qd_*.svg",
+    "hybrid_*.png",
+    "hybrid_*.svg",
+    "mann_whitney.csv",
+)
+MAX_ARCHIVES = 4  # MAP-Elites archive heat maps drawn per report
 
 
 class _Builder:
@@ -236,6 +249,38 @@ def _main_figures(b: _Builder, groups: dict[str, list[Run]], tests_csv: Path) ->
     )
 
 
+def _beyond_figures(b: _Builder, runset: RunSet) -> None:
+    """MAP-Elites archives and progress, and hybrid switches (only when such runs are given)."""
+    qd_runs = runset.map_elites_runs
+    if qd_runs:
+        b.attempt(
+            "qd_progress",
+            "MAP-Elites progress",
+            "MAP-Elites: coverage, QD-score and best fitness",
+            f"Quality-diversity progress of {len(qd_runs)} MAP-Elites run(s): archive coverage, QD-score (sum of "
+            "elite fitness) and best fitness per generation.",
+            functools.partial(plot_qd_progress, [r.path for r in qd_runs], b.out_dir),
+        )
+        for run in qd_runs[:MAX_ARCHIVES]:
+            b.attempt(
+                f"qd_archive_{run.path.name}",
+                f"MAP-Elites archive ({run.path.name})",
+                f"MAP-Elites archive of {encoding_label(run.encoding)}, seed {run.seed}",
+                "Elite fitness per cell of the archive (grey: empty).",
+                functools.partial(plot_archive, run.path, b.out_dir, name=f"qd_archive_{run.path.name}"),
+            )
+    hybrid = runset.hybrid_runs
+    if hybrid:
+        b.attempt(
+            "hybrid",
+            "Hybrid",
+            "Hybrid encodings: switching to the direct encoding",
+            f"{len(hybrid)} run(s) that switched from an indirect encoding to the direct one at the dashed line: "
+            "best fitness so far (solid) and mean fitness (dotted), and the population's mean TED.",
+            functools.partial(plot_hybrid, hybrid, b.out_dir / "hybrid_switch"),
+        )
+
+
 def _media(b: _Builder, groups: dict[str, list[Run]], videos: bool, max_frames: int) -> None:
     renderings, skipped = render_best(groups, b.out_dir, video=videos, max_frames=max_frames)
     b.skipped.extend(skipped)
@@ -311,6 +356,7 @@ def make_report(
     else:
         for label in ("Fig 5", "Fig 6", "Fig 7", "Fig 8", "Fig 9", "best creatures"):
             b.skip(label, "no runs outside sweeps")
+    _beyond_figures(b, runset)
     index = out / "index.html"
     written = {p for a in b.figures for p in a.files} | set(tables)
     for pattern in OUTPUT_PATTERNS:

@@ -101,6 +101,13 @@ class Run:
     planned_generations: int
     log: dict[str, NDArray[np.float64]] = field(repr=False)
     sweep: SweepCell | None = None
+    algorithm: str = "ea"  # or "map-elites"
+    switch_to_direct: int | None = None  # hybrid runs: the generation the run switched encodings
+
+    @property
+    def is_variant(self) -> bool:
+        """A MAP-Elites or hybrid run: shown in its own figures, not with the paper's EA runs."""
+        return self.algorithm != "ea" or self.switch_to_direct is not None
 
     @property
     def generations(self) -> int:
@@ -148,8 +155,18 @@ class RunSet:
 
     @property
     def main_runs(self) -> tuple[Run, ...]:
-        """Runs that are not sweep cells."""
-        return tuple(r for r in self.runs if r.sweep is None)
+        """The paper's EA runs that are not sweep cells."""
+        return tuple(r for r in self.runs if r.sweep is None and not r.is_variant)
+
+    @property
+    def map_elites_runs(self) -> tuple[Run, ...]:
+        """MAP-Elites runs."""
+        return tuple(r for r in self.runs if r.algorithm == "map-elites")
+
+    @property
+    def hybrid_runs(self) -> tuple[Run, ...]:
+        """Runs that switched from an indirect encoding to the direct one."""
+        return tuple(r for r in self.runs if r.switch_to_direct is not None and r.algorithm == "ea")
 
     @property
     def sweep_runs(self) -> tuple[Run, ...]:
@@ -225,6 +242,8 @@ def load_run(path: str | os.PathLike[str], sweep: SweepCell | None = None) -> Ru
         planned_generations=_planned_generations(ea, population),
         log=log,
         sweep=sweep,
+        algorithm=str((config.get("qd") or {}).get("algorithm", "ea")),
+        switch_to_direct=None if ea.get("switch_to_direct") is None else int(ea["switch_to_direct"]),
     )
 
 

@@ -5,7 +5,9 @@ An encoding is an object with a ``name`` and six operations on its genomes (see
 input untouched. All randomness comes from the ``numpy.random.Generator`` passed in.
 
 The four encodings of the paper are registered under short, stable keys: ``direct``,
-``lsystem``, ``cppn`` and ``ce``.
+``lsystem``, ``cppn`` and ``ce``. Two options go beyond the paper (docs/beyond-the-paper.md), both
+off by default: ``closed_loop`` (every encoding evolves feedback gains) and ``split_rate`` (the
+L-System's rule splitting).
 """
 
 from __future__ import annotations
@@ -48,7 +50,7 @@ class Encoding(Protocol):
         """A short human-readable summary of ``genome``."""
 
 
-def _factories() -> dict[str, Callable[[Limits], Encoding]]:
+def _factories() -> dict[str, Callable[..., Encoding]]:
     from rem2d_mj.encodings.cellular import CellularEncoding
     from rem2d_mj.encodings.cppn import CppnEncoding
     from rem2d_mj.encodings.direct import DirectEncoding
@@ -65,9 +67,24 @@ def _factories() -> dict[str, Callable[[Limits], Encoding]]:
 ENCODING_NAMES: tuple[str, ...] = ("direct", "lsystem", "cppn", "ce")
 
 
-def get_encoding(name: str, limits: Limits = DEFAULT_LIMITS) -> Encoding:
-    """The encoding registered as ``name`` (one of :data:`ENCODING_NAMES`)."""
+def get_encoding(
+    name: str, limits: Limits = DEFAULT_LIMITS, *, closed_loop: bool = False, split_rate: float = 0.0
+) -> Encoding:
+    """The encoding registered as ``name`` (one of :data:`ENCODING_NAMES`).
+
+    Args:
+        name: the encoding's key.
+        limits: depth and module limits of development.
+        closed_loop: evolve the controllers' feedback gains (every encoding; default: open loop).
+        split_rate: the L-System's rule-splitting probability per mutation, in [0, 1]; the other
+            encodings have no rules to split and ignore it.
+
+    Raises:
+        ConfigError: an unknown name, or (``lsystem``) a ``split_rate`` outside [0, 1].
+    """
     factories = _factories()
     if name not in factories:
         raise ConfigError(f"unknown encoding {name!r}{suggest(name, factories)}; choose from {', '.join(ENCODING_NAMES)}")
-    return factories[name](limits)
+    if name == "lsystem":
+        return factories[name](limits, closed_loop=closed_loop, split_rate=split_rate)
+    return factories[name](limits, closed_loop=closed_loop)

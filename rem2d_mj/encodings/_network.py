@@ -19,7 +19,8 @@ The 6 outputs ``o0 … o5`` (NaN read as 0) decide:
 * ``o1`` clipped to ``[-1, 1]``: its template ``floor((o1 + 1) / 2 * 8)``, clamped to 0…7; the
   child's module is that template's module;
 * ``o2 … o5`` clipped to ``[-1, 1]``: the joint's amplitude ``(o2 + 1) / 2``, phase ``o3`` rad,
-  frequency ``5 o4`` rad/s and offset ``pi o5`` rad, clamped to half the child's side-site angle.
+  frequency ``5 o4`` rad/s and offset ``pi o5`` rad, clamped to half the child's side-site angle;
+  the joint's closed-loop feedback gains (beyond the paper; zero unless evolved) are its template's.
 
 Growth stops at ``max_modules`` nodes (in creation order) and never goes below ``max_depth``
 levels. The inputs only take ``(max_depth - 1) x 8 x 3`` distinct values, so the network is
@@ -156,8 +157,11 @@ def develop_tree(network: NetworkFunction, templates: tuple[Template, ...], limi
                 if not choices.express[depth][t][s]:
                     continue
                 child_t = choices.template[depth][t][s]
-                module = templates[child_t].module
-                grown.append(_Grown(module, choices.controller(depth, t, s), parent, site, child_t))
+                template = templates[child_t]
+                controller = choices.controller(depth, t, s)
+                if template.controller.has_feedback:  # closed loop: the gains are the template's
+                    controller = controller.with_gains(template.controller.gains)
+                grown.append(_Grown(template.module, controller, parent, site, child_t))
                 children.append([])
                 children[parent].append(len(grown) - 1)
                 next_frontier.append(len(grown) - 1)

@@ -360,12 +360,15 @@ class CellularEncoding:
 
     Args:
         limits: depth (levels, root = 1) and module limits; development stops at them.
+        closed_loop: give the templates feedback gains and evolve them (default off: open loop);
+            a node takes its gains from the template it is made of.
     """
 
     name = "ce"
 
-    def __init__(self, limits: Limits = DEFAULT_LIMITS) -> None:
+    def __init__(self, limits: Limits = DEFAULT_LIMITS, *, closed_loop: bool = False) -> None:
         self.limits = limits
+        self.closed_loop = closed_loop
 
     def random_genome(self, rng: np.random.Generator) -> CellularGenome:
         """10 random schemes and 8 random templates.
@@ -380,7 +383,7 @@ class CellularEncoding:
             Scheme(_random_products(rng), (Division.SEQUENTIAL, Division.PARALLEL)[int(rng.integers(2))])
             for _ in range(N_SCHEMES)
         )
-        return CellularGenome(schemes, random_templates(rng))
+        return CellularGenome(schemes, random_templates(rng, feedback=self.closed_loop))
 
     def mutate(
         self, genome: CellularGenome, rates: MutationRates, rng: np.random.Generator
@@ -394,7 +397,8 @@ class CellularEncoding:
             rng: the only source of randomness.
         """
         schemes = tuple(_mutate_scheme(s, rates, rng) for s in genome.schemes)
-        return CellularGenome(schemes, mutate_templates(genome.templates, rates, rng))
+        templates = mutate_templates(genome.templates, rates, rng, feedback=self.closed_loop)
+        return CellularGenome(schemes, templates)
 
     def develop(self, genome: CellularGenome) -> Blueprint:
         """The blueprint the genome's network grows (deterministic; within ``limits``)."""

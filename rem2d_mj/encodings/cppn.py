@@ -293,12 +293,15 @@ class CppnEncoding:
 
     Args:
         limits: depth (levels, root = 1) and module limits; development stops at them.
+        closed_loop: give the templates feedback gains and evolve them (default off: open loop);
+            a node takes its gains from the template it is made of.
     """
 
     name = "cppn"
 
-    def __init__(self, limits: Limits = DEFAULT_LIMITS) -> None:
+    def __init__(self, limits: Limits = DEFAULT_LIMITS, *, closed_loop: bool = False) -> None:
         self.limits = limits
+        self.closed_loop = closed_loop
         self._configs: dict[tuple[float, float, float], DefaultGenomeConfig] = {}
         # development only reads a configuration, so it gets one that mutation never touches
         self._network_config = _network_config()
@@ -327,7 +330,7 @@ class CppnEncoding:
         neat_genome = DefaultGenome(GENOME_KEY)
         with _stdlib_random_from(rng):
             neat_genome.configure_new(config)
-        return _from_neat(neat_genome, random_templates(rng))
+        return _from_neat(neat_genome, random_templates(rng, feedback=self.closed_loop))
 
     def mutate(self, genome: CppnGenome, rates: MutationRates, rng: np.random.Generator) -> CppnGenome:
         """A mutated copy of ``genome``: neat's own mutation at the mapped rates, then the templates.
@@ -346,7 +349,8 @@ class CppnEncoding:
         neat_genome = _to_neat(genome)
         with _stdlib_random_from(rng):
             neat_genome.mutate(config)
-        return _from_neat(neat_genome, mutate_templates(genome.templates, rates, rng))
+        templates = mutate_templates(genome.templates, rates, rng, feedback=self.closed_loop)
+        return _from_neat(neat_genome, templates)
 
     def develop(self, genome: CppnGenome) -> Blueprint:
         """The blueprint the genome's network grows (deterministic; within ``limits``)."""

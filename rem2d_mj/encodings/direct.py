@@ -19,6 +19,9 @@ Mutation visits every node once, depth first, children before their parent's own
 tree at the moment of the draw: it is updated as soon as a node is added or a subtree removed, so
 the module limit holds at every step. A random genome is a copy of template 0 with a fresh random
 controller, mutated 5 times with rates (0.5, 0.5, 0.5) as in the original code.
+
+With ``closed_loop=True`` (beyond the paper) new controllers get random feedback gains and
+controller mutation perturbs them too (see :mod:`rem2d_mj.encodings.templates`).
 """
 
 from __future__ import annotations
@@ -124,11 +127,13 @@ class _Mutation:
         rates: MutationRates,
         limits: Limits,
         rng: np.random.Generator,
+        feedback: bool,
     ) -> None:
         self.templates = templates
         self.rates = rates
         self.limits = limits
         self.rng = rng
+        self.feedback = feedback
         self.n = root.size()
 
     def visit(self, branch: _Branch, depth: int) -> None:
@@ -149,11 +154,17 @@ class _Mutation:
                 if rng.random() < rate / self.n:
                     index = int(rng.integers(N_TEMPLATES))
                     module = self.templates[index].module
-                    branch.children.append(_Branch(module, random_controller(rng, module), index, site, []))
+                    controller = random_controller(rng, module, feedback=self.feedback)
+                    branch.children.append(_Branch(module, controller, index, site, []))
                     self.n += 1
         branch.module = mutate_module(branch.module, rate, self.rates.sigma, rng)
         branch.controller = mutate_controller(
-            branch.controller, self.rates.controller, self.rates.sigma, rng, branch.module
+            branch.controller,
+            self.rates.controller,
+            self.rates.sigma,
+            rng,
+            branch.module,
+            feedback=self.feedback,
         )
 
 
@@ -171,12 +182,14 @@ class DirectEncoding:
 
     Args:
         limits: depth (levels, root = 1) and module limits that mutation never breaks.
+        closed_loop: evolve the controllers' feedback gains too (default off: the paper's open loop).
     """
 
     name = "direct"
 
-    def __init__(self, limits: Limits = DEFAULT_LIMITS) -> None:
+    def __init__(self, limits: Limits = DEFAULT_LIMITS, *, closed_loop: bool = False) -> None:
         self.limits = limits
+        self.closed_loop = closed_loop
 
     def random_genome(self, rng: np.random.Generator) -> DirectGenome:
         """Template 0's module with a random controller, then 5 mutations at rates 0.5.
@@ -184,9 +197,10 @@ class DirectEncoding:
         Args:
             rng: the only source of randomness.
         """
-        templates = random_templates(rng)
+        templates = random_templates(rng, feedback=self.closed_loop)
         module = templates[0].module
-        genome = DirectGenome((Node(module, random_controller(rng, module), template=0),), templates)
+        root = Node(module, random_controller(rng, module, feedback=self.closed_loop), template=0)
+        genome = DirectGenome((root,), templates)
         for _ in range(N_INITIAL_MUTATIONS):
             genome = self.mutate(genome, INITIAL_RATES, rng)
         return genome
@@ -200,7 +214,7 @@ class DirectEncoding:
             rng: the only source of randomness.
         """
         root = _to_branches(genome.nodes)
-        _Mutation(root, genome.templates, rates, self.limits, rng).visit(root, 1)
+        _Mutation(root, genome.templates, rates, self.limits, rng, self.closed_loop).visit(root, 1)
         return DirectGenome(_to_nodes(root), genome.templates)
 
     def develop(self, genome: DirectGenome) -> Blueprint:

@@ -15,6 +15,16 @@ Mutation changes every template once (shape with the morphological rate ``M``, c
 controller rate ``C``), then each rule in turn, each operator with probability ``M``: add a product
 at a random free site with a random symbol, remove a random product, retarget a random product to
 a different random symbol.
+
+Rule splitting (beyond the paper; its Discussion proposes "splitting of rewrite rules"): with a
+``split_rate`` above 0, a mutation with ``M > 0`` ends, with probability ``split_rate``, with
+:func:`split_symbol`. It copies a symbol that at least two products name into a new symbol (its
+own template and rule, the same values) and redirects half of those products to the copy, so the
+two groups of modules can then be tuned apart. The genome then has more than 8 symbols (at most
+``MAX_SYMBOLS``); each extra symbol remembers the base template it descends from (its *origin*),
+which its nodes carry as their blueprint template index (0-7, for colouring). The split itself
+leaves the blueprint unchanged. With ``split_rate = 0`` (the default) no random number is drawn for
+it, so genomes and random streams are exactly the paper's.
 """
 
 from __future__ import annotations
@@ -38,11 +48,12 @@ from rem2d_mj.encodings.templates import (
     template_from_dict,
     template_kind,
 )
-from rem2d_mj.errors import BlueprintError, GenomeError, suggest
+from rem2d_mj.errors import BlueprintError, ConfigError, GenomeError, suggest
 from rem2d_mj.modules import SITES, Module, Site
 
 __all__ = [
     "LSYSTEM_VERSION",
+    "MAX_SYMBOLS",
     "LSystemEncoding",
     "LSystemGenome",
     "Product",
@@ -51,19 +62,21 @@ __all__ = [
     "random_rule",
     "remove_product",
     "retarget_product",
+    "split_symbol",
 ]
 
 LSYSTEM_VERSION = 1
 MAX_PRODUCTS = len(SITES)  # one product per site of the module
 AXIOM = 0  # the root's symbol
-JSON_KEYS = frozenset({"encoding", "version", "templates", "rules"})
+MAX_SYMBOLS = 16  # the 8 base symbols plus at most 8 split symbols
+JSON_KEYS = frozenset({"encoding", "version", "templates", "rules", "origins"})
 TEMPLATE_KEYS = ("module", "controller")
 PRODUCT_KEYS = ("site", "symbol")
 
 
 @dataclass(frozen=True, slots=True)
 class Product:
-    """One child in a rule: the ``symbol`` (0-7) that grows at ``site``."""
+    """One child in a rule: the ``symbol`` (0-7, or a split symbol 8 and up) that grows at ``site``."""
 
     site: Site
     symbol: int
@@ -79,21 +92,28 @@ class Rule:
 
     Args:
         products: the children the symbol's node grows.
+        alphabet: how many symbols the genome has (8 plus its split symbols); products name one
+            of them, and the operators draw new symbols from them.
 
     Raises:
-        GenomeError: more than 3 products, a repeated site, or a symbol outside 0-7.
+        GenomeError: more than 3 products, a repeated site, or a symbol outside the alphabet.
     """
 
     products: tuple[Product, ...] = ()
+    alphabet: int = N_TEMPLATES
 
     def __post_init__(self) -> None:
         if len(self.products) > MAX_PRODUCTS:
             raise GenomeError(f"rule: {len(self.products)} products exceed the {MAX_PRODUCTS} sites")
         if len({p.site for p in self.products}) != len(self.products):
             raise GenomeError("rule: two products share a site; each site holds at most one child")
+        if isinstance(self.alphabet, bool) or not isinstance(self.alphabet, int) or not (
+            N_TEMPLATES <= self.alphabet <= MAX_SYMBOLS
+        ):
+            raise GenomeError(f"rule: alphabet {self.alphabet!r} is outside [{N_TEMPLATES}, {MAX_SYMBOLS}]")
         for p in self.products:
-            if not 0 <= p.symbol < N_TEMPLATES:
-                raise GenomeError(f"rule: symbol {p.symbol!r} is outside [0, {N_TEMPLATES - 1}]")
+            if not 0 <= p.symbol < self.alphabet:
+                raise GenomeError(f"rule: symbol {p.symbol!r} is outside [0, {self.alphabet - 1}]")
 
     def free_sites(self) -> tuple[Site, ...]:
         """The sites without a product, in the order left, right, top."""
@@ -103,24 +123,53 @@ class Rule:
 
 @dataclass(frozen=True, slots=True)
 class LSystemGenome:
-    """An L-System genome: the 8 symbols' templates and their 8 rules.
+    """An L-System genome: one template and one rule per symbol (8, plus any split symbols).
 
     Args:
         templates: template ``k`` is the module and controller of every node of symbol ``k``.
-        rules: rule ``k`` says what a node of symbol ``k`` grows.
+        rules: rule ``k`` says what a node of symbol ``k`` grows; each rule's ``alphabet`` is set
+            to the genome's number of symbols.
+        origins: the base template (0-7) of each split symbol ``8, 9, ...``; empty for the paper's
+            8-symbol genome.
 
     Raises:
-        GenomeError: not exactly 8 templates or 8 rules.
+        GenomeError: more than ``MAX_SYMBOLS - 8`` split symbols, an origin outside 0-7, not one
+            template and one rule per symbol, or a product naming a symbol the genome lacks.
     """
 
     templates: tuple[Template, ...]
     rules: tuple[Rule, ...]
+    origins: tuple[int, ...] = ()
 
     def __post_init__(self) -> None:
+        extra = MAX_SYMBOLS - N_TEMPLATES
+        if len(self.origins) > extra:
+            raise GenomeError(f"lsystem.origins: {len(self.origins)} split symbols exceed the cap of {extra}")
+        for i, origin in enumerate(self.origins):
+            if isinstance(origin, bool) or not isinstance(origin, int) or not 0 <= origin < N_TEMPLATES:
+                raise GenomeError(
+                    f"lsystem.origins[{i}]: expected an int in [0, {N_TEMPLATES - 1}], got {origin!r}"
+                )
+        n = N_TEMPLATES + len(self.origins)
         for name in ("templates", "rules"):
             count = len(getattr(self, name))
-            if count != N_TEMPLATES:
-                raise GenomeError(f"lsystem.{name}: expected {N_TEMPLATES}, got {count}")
+            if count != n:
+                raise GenomeError(f"lsystem.{name}: expected {n}, got {count}")
+        for k, rule in enumerate(self.rules):
+            for p in rule.products:
+                if not 0 <= p.symbol < n:
+                    raise GenomeError(f"lsystem.rules[{k}]: symbol {p.symbol!r} is outside [0, {n - 1}]")
+        if any(rule.alphabet != n for rule in self.rules):
+            object.__setattr__(self, "rules", tuple(Rule(rule.products, n) for rule in self.rules))
+
+    @property
+    def n_symbols(self) -> int:
+        """The number of symbols: 8 plus the split symbols."""
+        return len(self.templates)
+
+    def origin(self, symbol: int) -> int:
+        """The base template (0-7) that ``symbol`` is or descends from."""
+        return symbol if symbol < N_TEMPLATES else self.origins[symbol - N_TEMPLATES]
 
 
 def random_rule(rng: np.random.Generator) -> Rule:
@@ -136,7 +185,7 @@ def add_product(rule: Rule, rng: np.random.Generator) -> Rule:
     if not free:
         return rule
     site = free[int(rng.integers(len(free)))]
-    return Rule((*rule.products, Product(site, int(rng.integers(N_TEMPLATES)))))
+    return Rule((*rule.products, Product(site, int(rng.integers(rule.alphabet)))), rule.alphabet)
 
 
 def remove_product(rule: Rule, rng: np.random.Generator) -> Rule:
@@ -144,7 +193,7 @@ def remove_product(rule: Rule, rng: np.random.Generator) -> Rule:
     if not rule.products:
         return rule
     index = int(rng.integers(len(rule.products)))
-    return Rule(rule.products[:index] + rule.products[index + 1 :])
+    return Rule(rule.products[:index] + rule.products[index + 1 :], rule.alphabet)
 
 
 def retarget_product(rule: Rule, rng: np.random.Generator) -> Rule:
@@ -153,12 +202,69 @@ def retarget_product(rule: Rule, rng: np.random.Generator) -> Rule:
         return rule
     index = int(rng.integers(len(rule.products)))
     old = rule.products[index]
-    symbol = int(rng.integers(N_TEMPLATES - 1))  # uniform over the other 7 symbols
+    symbol = int(rng.integers(rule.alphabet - 1))  # uniform over the other symbols
     if symbol >= old.symbol:
         symbol += 1
     products = list(rule.products)
     products[index] = replace(old, symbol=symbol)
-    return Rule(tuple(products))
+    return Rule(tuple(products), rule.alphabet)
+
+
+def split_symbol(genome: LSystemGenome, rng: np.random.Generator) -> LSystemGenome:
+    """Split a symbol that two or more products name into itself and a copy (rule splitting).
+
+    The symbol ``k`` is drawn uniformly among those named by at least two products (in any rules);
+    half of those products (rounded down, drawn at random) are redirected to a new symbol ``k'``
+    whose template, rule and origin are copies of ``k``'s, so the blueprint does not change. At
+    ``MAX_SYMBOLS`` symbols, ``k'`` replaces the first split symbol that no product names (a
+    dead symbol: no node can be made of it).
+
+    Args:
+        genome: left untouched.
+        rng: the only source of randomness.
+
+    Returns:
+        The split genome, or ``genome`` itself when no symbol is named twice or no symbol is free.
+    """
+    n = genome.n_symbols
+    if n < MAX_SYMBOLS:
+        new = n
+    else:
+        in_use = {p.symbol for rule in genome.rules for p in rule.products}
+        free = [k for k in range(N_TEMPLATES, n) if k not in in_use]
+        if not free:
+            return genome
+        new = free[0]
+    named: dict[int, list[tuple[int, int]]] = {}  # symbol -> (rule, product) positions naming it
+    for r, rule in enumerate(genome.rules):
+        if r != new:  # a reused symbol's old rule is dead: it is about to be replaced
+            for j, product in enumerate(rule.products):
+                named.setdefault(product.symbol, []).append((r, j))
+    candidates = sorted(k for k, refs in named.items() if len(refs) >= 2)
+    if not candidates:
+        return genome
+    k = candidates[int(rng.integers(len(candidates)))]
+    refs = named[k]
+    moved = {refs[int(i)] for i in rng.permutation(len(refs))[: len(refs) // 2]}
+    alphabet = max(n, new + 1)
+    rules = [
+        Rule(
+            tuple(replace(p, symbol=new) if (r, j) in moved else p for j, p in enumerate(rule.products)),
+            alphabet,
+        )
+        for r, rule in enumerate(genome.rules)
+    ]
+    templates = list(genome.templates)
+    origins = list(genome.origins)
+    if new == n:
+        templates.append(templates[k])
+        rules.append(rules[k])
+        origins.append(genome.origin(k))
+    else:
+        templates[new] = templates[k]
+        rules[new] = rules[k]
+        origins[new - N_TEMPLATES] = genome.origin(k)
+    return LSystemGenome(tuple(templates), tuple(rules), tuple(origins))
 
 
 class LSystemEncoding:
@@ -166,12 +272,28 @@ class LSystemEncoding:
 
     Args:
         limits: depth (levels, root = 1; ``max_depth - 1`` rewrites) and module limits of growth.
+        split_rate: probability in [0, 1] that a mutation (with ``M > 0``) ends with a rule split
+            (:func:`split_symbol`); 0, the default, is the paper's encoding.
+        closed_loop: give the templates feedback gains and evolve them (default off: open loop).
+
+    Raises:
+        ConfigError: ``split_rate`` is not a number in [0, 1].
     """
 
     name = "lsystem"
 
-    def __init__(self, limits: Limits = DEFAULT_LIMITS) -> None:
+    def __init__(
+        self, limits: Limits = DEFAULT_LIMITS, *, split_rate: float = 0.0, closed_loop: bool = False
+    ) -> None:
+        if (
+            isinstance(split_rate, bool)
+            or not isinstance(split_rate, (int, float))
+            or not 0.0 <= split_rate <= 1.0
+        ):
+            raise ConfigError(f"lsystem split_rate: expected a number in [0, 1], got {split_rate!r}")
         self.limits = limits
+        self.split_rate = float(split_rate)
+        self.closed_loop = closed_loop
 
     def random_genome(self, rng: np.random.Generator) -> LSystemGenome:
         """8 random templates and 8 random rules.
@@ -179,18 +301,18 @@ class LSystemEncoding:
         Args:
             rng: the only source of randomness.
         """
-        templates = random_templates(rng)
+        templates = random_templates(rng, feedback=self.closed_loop)
         return LSystemGenome(templates, tuple(random_rule(rng) for _ in range(N_TEMPLATES)))
 
     def mutate(self, genome: LSystemGenome, rates: MutationRates, rng: np.random.Generator) -> LSystemGenome:
-        """A mutated copy: every template once, then add/remove/retarget per rule with p = ``M``.
+        """A mutated copy: every template once, add/remove/retarget per rule with p = ``M``, maybe a split.
 
         Args:
             genome: left untouched.
             rates: ``morphology`` drives the shapes and the rules, ``controller`` the sine genes.
             rng: the only source of randomness.
         """
-        templates = mutate_templates(genome.templates, rates, rng)
+        templates = mutate_templates(genome.templates, rates, rng, feedback=self.closed_loop)
         rate = rates.morphology
         rules = []
         for old in genome.rules:
@@ -199,7 +321,11 @@ class LSystemEncoding:
                 if rng.random() < rate:
                     rule = operator(rule, rng)
             rules.append(rule)
-        return LSystemGenome(templates, tuple(rules))
+        child = LSystemGenome(templates, tuple(rules), genome.origins)
+        # no draw at all when splitting is off, so the paper's random stream is kept exactly
+        if self.split_rate > 0.0 and rate > 0.0 and rng.random() < self.split_rate:
+            child = split_symbol(child, rng)
+        return child
 
     def develop(self, genome: LSystemGenome) -> Blueprint:
         """Rewrite the axiom level by level, stopping at the depth and module limits."""
@@ -221,19 +347,26 @@ class LSystemEncoding:
                     template.controller,
                     None if parent is None else position[parent],
                     sites[i],
-                    symbols[i],
+                    genome.origin(symbols[i]),
                 )
             )
         return Blueprint(tuple(nodes), self.limits)
 
     def to_json(self, genome: LSystemGenome) -> dict[str, Any]:
-        """JSON form: ``encoding``, ``version``, ``templates`` and ``rules`` (8 lists of products)."""
-        return {
+        """JSON form: ``encoding``, ``version``, ``templates`` and ``rules`` (lists of products).
+
+        A genome with split symbols adds ``origins`` (one base template index per split symbol);
+        an 8-symbol genome's JSON is the paper encoding's, unchanged.
+        """
+        out: dict[str, Any] = {
             "encoding": self.name,
             "version": LSYSTEM_VERSION,
             "templates": [t.to_dict() for t in genome.templates],
             "rules": [[p.to_dict() for p in rule.products] for rule in genome.rules],
         }
+        if genome.origins:
+            out["origins"] = list(genome.origins)
+        return out
 
     def from_json(self, data: Any) -> LSystemGenome:
         """Parse the form written by :meth:`to_json`.
@@ -252,18 +385,25 @@ class LSystemEncoding:
             raise GenomeError(
                 f"lsystem.version: unsupported version {data.get('version')!r}; this reads {LSYSTEM_VERSION}"
             )
-        templates = _templates_from_json(data.get("templates"))
+        origins = _origins_from_json(data.get("origins", []))
+        n = N_TEMPLATES + len(origins)
+        templates = _templates_from_json(data.get("templates"), origins)
         raw = data.get("rules")
-        if not isinstance(raw, list) or len(raw) != N_TEMPLATES:
-            raise GenomeError(f"lsystem.rules: expected a list of {N_TEMPLATES} rules, got {_shape(raw)}")
-        rules = tuple(_rule_from_json(f"lsystem.rules[{k}]", rule) for k, rule in enumerate(raw))
-        return LSystemGenome(templates, rules)
+        if not isinstance(raw, list) or len(raw) != n:
+            raise GenomeError(f"lsystem.rules: expected a list of {n} rules, got {_shape(raw)}")
+        rules = tuple(_rule_from_json(f"lsystem.rules[{k}]", rule, n) for k, rule in enumerate(raw))
+        return LSystemGenome(templates, rules, origins)
 
     def describe(self, genome: LSystemGenome) -> str:
-        """For example ``lsystem: 9 modules, depth 4; rules 0>L3T1 1>- ...`` (site initial, symbol)."""
+        """For example ``lsystem: 9 modules, depth 4; rules 0>L3T1 1>- ... 8(3)>T8``.
+
+        Each rule is its symbol (a split symbol with its origin in brackets), then its products as
+        site initial and symbol.
+        """
         blueprint = self.develop(genome)
         rules = " ".join(
-            f"{k}>{''.join(f'{p.site.value[0].upper()}{p.symbol}' for p in rule.products) or '-'}"
+            f"{k}{f'({genome.origin(k)})' if k >= N_TEMPLATES else ''}>"
+            f"{''.join(f'{p.site.value[0].upper()}{p.symbol}' for p in rule.products) or '-'}"
             for k, rule in enumerate(genome.rules)
         )
         return f"lsystem: {len(blueprint)} modules, depth {blueprint.depth}; rules {rules}"
@@ -294,7 +434,7 @@ def _grow(
     return symbols, parents, sites, children
 
 
-def _rule_from_json(where: str, raw: Any) -> Rule:
+def _rule_from_json(where: str, raw: Any, alphabet: int) -> Rule:
     if not isinstance(raw, list):
         raise GenomeError(f"{where}: expected a list of products, got {_shape(raw)}")
     if len(raw) > MAX_PRODUCTS:
@@ -316,15 +456,30 @@ def _rule_from_json(where: str, raw: Any) -> Rule:
         if any(p.site is site for p in products):
             raise GenomeError(f"{at}.site: site {site.value!r} already has a product in this rule")
         symbol = item.get("symbol")
-        if isinstance(symbol, bool) or not isinstance(symbol, int) or not 0 <= symbol < N_TEMPLATES:
-            raise GenomeError(f"{at}.symbol: expected an int in [0, {N_TEMPLATES - 1}], got {symbol!r}")
+        if isinstance(symbol, bool) or not isinstance(symbol, int) or not 0 <= symbol < alphabet:
+            raise GenomeError(f"{at}.symbol: expected an int in [0, {alphabet - 1}], got {symbol!r}")
         products.append(Product(site, symbol))
-    return Rule(tuple(products))
+    return Rule(tuple(products), alphabet)
 
 
-def _templates_from_json(raw: Any) -> tuple[Template, ...]:
-    if not isinstance(raw, list) or len(raw) != N_TEMPLATES:
-        raise GenomeError(f"lsystem.templates: expected a list of {N_TEMPLATES} templates, got {_shape(raw)}")
+def _origins_from_json(raw: Any) -> tuple[int, ...]:
+    extra = MAX_SYMBOLS - N_TEMPLATES
+    if not isinstance(raw, list) or len(raw) > extra:
+        raise GenomeError(
+            f"lsystem.origins: expected a list of at most {extra} template indices, got {_shape(raw)}"
+        )
+    for i, origin in enumerate(raw):
+        if isinstance(origin, bool) or not isinstance(origin, int) or not 0 <= origin < N_TEMPLATES:
+            raise GenomeError(
+                f"lsystem.origins[{i}]: expected an int in [0, {N_TEMPLATES - 1}], got {origin!r}"
+            )
+    return tuple(raw)
+
+
+def _templates_from_json(raw: Any, origins: tuple[int, ...]) -> tuple[Template, ...]:
+    n = N_TEMPLATES + len(origins)
+    if not isinstance(raw, list) or len(raw) != n:
+        raise GenomeError(f"lsystem.templates: expected a list of {n} templates, got {_shape(raw)}")
     out = []
     for i, item in enumerate(raw):
         where = f"lsystem.templates[{i}]"
@@ -337,10 +492,12 @@ def _templates_from_json(raw: Any) -> tuple[Template, ...]:
             template = template_from_dict(dict(item))
         except BlueprintError as exc:
             raise GenomeError(where + str(exc).removeprefix("blueprint.nodes[0]")) from None
-        kind = template_kind(i)
+        origin = i if i < N_TEMPLATES else origins[i - N_TEMPLATES]
+        kind = template_kind(origin)
         if not isinstance(template.module, kind):
             got = template.module.type.value
-            raise GenomeError(f"{where}.module.type: template {i} must be a {kind.type.value}, got {got!r}")
+            what = f"template {i}" if i == origin else f"template {i} (split from {origin})"
+            raise GenomeError(f"{where}.module.type: {what} must be a {kind.type.value}, got {got!r}")
         _check_offset(where, template.module, template.controller)
         out.append(template)
     return tuple(out)

@@ -11,20 +11,26 @@ code's HEAD behaviour with its doubling bug fixed: each gene is hit with its rat
 | side-site angle | pi rad |
 | amplitude, phase, offset | 1 rad |
 | frequency | 5 rad/s (the original's 0.1 rad/step x 50 steps/s) |
+| feedback gains (closed loop only) | 1 |
 
 The controller offset is kept within ``+-angle/2`` of the owning module's side-site angle (and the
 global +-pi), as the original's clamp does.
+
+Closed loop (beyond the paper): with ``feedback=True`` random controllers also draw their three
+feedback gains uniformly in ``GAIN_RANGE`` and controller mutation perturbs them like the sine
+genes, after them. With ``feedback=False`` (the default) no gain is drawn or perturbed, so the
+random streams are exactly the paper's, and existing gains are kept as they are.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from rem2d_mj.errors import ConfigError
-from rem2d_mj.controller import AMPLITUDE_RANGE, FREQUENCY_RANGE, PHASE_RANGE, SineController
+from rem2d_mj.controller import AMPLITUDE_RANGE, FREQUENCY_RANGE, GAIN_RANGE, PHASE_RANGE, SineController
 from rem2d_mj.modules import (
     DISC_ANGLE_RANGE,
     DISC_RADIUS_RANGE,
@@ -53,6 +59,7 @@ __all__ = [
 
 N_TEMPLATES = 8  # 4 rectangles then 4 discs
 FREQUENCY_SCALE = 5.0  # rad/s per unit sigma (the original's 0.1 * sigma rad per 0.02 s step)
+GAIN_SCALE = 1.0  # feedback gain per unit sigma (half the gain range per unit)
 
 
 @dataclass(frozen=True, slots=True)
@@ -105,15 +112,25 @@ def random_module(kind: type[Rectangle] | type[Disc], rng: np.random.Generator) 
     return Disc(_uniform(rng, DISC_RADIUS_RANGE), _uniform(rng, DISC_ANGLE_RANGE))
 
 
-def random_controller(rng: np.random.Generator, module: Module) -> SineController:
-    """A controller uniform in the ranges, its offset within ``+-angle/2`` of ``module``."""
+def random_controller(rng: np.random.Generator, module: Module, *, feedback: bool = False) -> SineController:
+    """A controller uniform in the ranges, its offset within ``+-angle/2`` of ``module``.
+
+    Args:
+        rng: the only source of randomness.
+        module: the module the controller's joint moves.
+        feedback: also draw the three closed-loop gains (after the sine genes); else they are 0.
+    """
     bound = min(max_offset(module), math.pi)
-    return SineController(
+    controller = SineController(
         amplitude=_uniform(rng, AMPLITUDE_RANGE),
         phase=_uniform(rng, PHASE_RANGE),
         frequency=_uniform(rng, FREQUENCY_RANGE),
         offset=float(rng.uniform(-bound, bound)),
     )
+    if not feedback:
+        return controller
+    angle, contact, orientation = (_uniform(rng, GAIN_RANGE) for _ in range(3))
+    return replace(controller, angle_gain=angle, contact_gain=contact, orientation_gain=orientation)
 
 
 def _perturb(value: float, rate: float, scale: float, rng: np.random.Generator) -> float:
@@ -139,40 +156,68 @@ def mutate_module(module: Module, rate: float, sigma: float, rng: np.random.Gene
 
 
 def mutate_controller(
-    controller: SineController, rate: float, sigma: float, rng: np.random.Generator, module: Module
+    controller: SineController,
+    rate: float,
+    sigma: float,
+    rng: np.random.Generator,
+    module: Module,
+    *,
+    feedback: bool = False,
 ) -> SineController:
-    """Each controller gene with probability ``rate``: ``x + N(0, sigma * scale)``, then clipped."""
+    """Each controller gene with probability ``rate``: ``x + N(0, sigma * scale)``, then clipped.
+
+    Args:
+        controller: left untouched.
+        rate: probability of each gene being perturbed.
+        sigma: the perturbation's scale factor (see the module docstring).
+        rng: the only source of randomness.
+        module: the module the joint moves (bounds the offset).
+        feedback: also perturb the three closed-loop gains (after the sine genes); else they are kept.
+    """
     if rate <= 0.0:
         return controller.clipped(max_offset(module))
-    return SineController(
+    mutated = replace(
+        controller,
         amplitude=_perturb(controller.amplitude, rate, sigma, rng),
         phase=_perturb(controller.phase, rate, sigma, rng),
         frequency=_perturb(controller.frequency, rate, sigma * FREQUENCY_SCALE, rng),
         offset=_perturb(controller.offset, rate, sigma, rng),
-    ).clipped(max_offset(module))
+    )
+    if feedback:
+        mutated = replace(
+            mutated,
+            angle_gain=_perturb(controller.angle_gain, rate, sigma * GAIN_SCALE, rng),
+            contact_gain=_perturb(controller.contact_gain, rate, sigma * GAIN_SCALE, rng),
+            orientation_gain=_perturb(controller.orientation_gain, rate, sigma * GAIN_SCALE, rng),
+        )
+    return mutated.clipped(max_offset(module))
 
 
-def mutate_template(template: Template, rates: MutationRates, rng: np.random.Generator) -> Template:
+def mutate_template(
+    template: Template, rates: MutationRates, rng: np.random.Generator, *, feedback: bool = False
+) -> Template:
     """Mutate a template's shape (morphological rate) and controller (controller rate)."""
     module = mutate_module(template.module, rates.morphology, rates.sigma, rng)
-    controller = mutate_controller(template.controller, rates.controller, rates.sigma, rng, module)
+    controller = mutate_controller(
+        template.controller, rates.controller, rates.sigma, rng, module, feedback=feedback
+    )
     return Template(module, controller)
 
 
-def random_templates(rng: np.random.Generator) -> tuple[Template, ...]:
-    """Eight random templates: 0–3 rectangles, 4–7 discs."""
+def random_templates(rng: np.random.Generator, *, feedback: bool = False) -> tuple[Template, ...]:
+    """Eight random templates: 0–3 rectangles, 4–7 discs (with random feedback gains if ``feedback``)."""
     out = []
     for i in range(N_TEMPLATES):
         module = random_module(template_kind(i), rng)
-        out.append(Template(module, random_controller(rng, module)))
+        out.append(Template(module, random_controller(rng, module, feedback=feedback)))
     return tuple(out)
 
 
 def mutate_templates(
-    templates: tuple[Template, ...], rates: MutationRates, rng: np.random.Generator
+    templates: tuple[Template, ...], rates: MutationRates, rng: np.random.Generator, *, feedback: bool = False
 ) -> tuple[Template, ...]:
-    """Mutate every template once."""
-    return tuple(mutate_template(t, rates, rng) for t in templates)
+    """Mutate every template once (their feedback gains too if ``feedback``)."""
+    return tuple(mutate_template(t, rates, rng, feedback=feedback) for t in templates)
 
 
 def template_from_dict(data: dict[str, object]) -> Template:

@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from rem2d_mj.config import BACKENDS, RunConfig, load_config
+from rem2d_mj.config import ALGORITHMS, BACKENDS, DESCRIPTORS, RunConfig, load_config
 from rem2d_mj.encodings import ENCODING_NAMES
 from rem2d_mj.errors import ConfigError
 
@@ -25,8 +25,10 @@ def _progress_bar(total: int, initial: int, quiet: bool) -> Any:
     def update(row: dict[str, Any]) -> None:
         seconds = max(row["wall_seconds"], 1e-9)
         evals = row["simulated"] + row["cache_hits"]
-        bar.set_postfix(best=f"{row['best_so_far']:.2f}", mean=f"{row['fitness_mean']:.2f}",
-                        evals_s=f"{evals / seconds:.0f}", refresh=False)
+        shown = {"best": f"{row['best_so_far']:.2f}", "mean": f"{row['fitness_mean']:.2f}"}
+        if "coverage" in row:  # a MAP-Elites run
+            shown = {"best": shown["best"], "coverage": f"{row['coverage']:.3f}", "qd": f"{row['qd_score']:.1f}"}
+        bar.set_postfix(**shown, evals_s=f"{evals / seconds:.0f}", refresh=False)
         bar.update(1)
 
     update.close = bar.close  # type: ignore[attr-defined]
@@ -52,6 +54,10 @@ def _overrides(args: argparse.Namespace) -> dict[str, Any]:
         ea["plus_selection"] = True
     if getattr(args, "no_cache", False):
         ea["cache"] = False
+    if getattr(args, "split_rate", None) is not None:
+        ea["lsystem_split_rate"] = args.split_rate
+    if getattr(args, "closed_loop", False):
+        ea["closed_loop"] = True
     if ea:
         over["ea"] = ea
     evaluation: dict[str, Any] = {}
@@ -65,6 +71,20 @@ def _overrides(args: argparse.Namespace) -> dict[str, Any]:
         over["evaluation"] = evaluation
     if getattr(args, "save_every", None) is not None:
         over["store"] = {"save_every": args.save_every}
+    qd: dict[str, Any] = {}
+    for key in ("algorithm", "descriptors"):
+        if getattr(args, key, None) is not None:
+            qd[key] = getattr(args, key)
+    resolution = getattr(args, "resolution", None)
+    if resolution is not None:
+        qd["resolution"] = resolution * 2 if len(resolution) == 1 else resolution
+    bounds = getattr(args, "bounds", None)
+    if bounds is not None:
+        qd["bounds"] = [bounds[:2], bounds[2:]]
+    if qd and "algorithm" not in qd:
+        qd["algorithm"] = "map-elites"  # archive options imply MAP-Elites
+    if qd:
+        over["qd"] = qd
     return over
 
 
@@ -150,11 +170,22 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--elitism", type=int, help="parents copied unchanged into the next generation (default 0)")
     p.add_argument("--plus", action="store_true", help="(mu + lambda) selection instead of generational replacement")
     p.add_argument("--no-cache", dest="no_cache", action="store_true", help="re-simulate identical blueprints")
+    p.add_argument("--split-rate", dest="split_rate", type=float,
+                   help="L-System rule splitting probability per mutation (default 0: the paper's L-System)")
+    p.add_argument("--closed-loop", dest="closed_loop", action="store_true",
+                   help="evolve sensory feedback gains of the controllers (default: open loop)")
     p.add_argument("--backend", choices=BACKENDS, help="evaluation backend (default process)")
     p.add_argument("--workers", type=int, help="worker processes (default: one per core)")
     p.add_argument("--scheduler", help="Dask scheduler address (implies --backend dask)")
     p.add_argument("--timeout", type=float, help="seconds per evaluation before a worker counts as hung (default 120)")
     p.add_argument("--save-every", dest="save_every", type=int, help="save the whole population every k generations (default 1)")
+    p.add_argument("--algorithm", choices=ALGORITHMS, help="the optimiser (default ea; see docs/map-elites.md)")
+    p.add_argument("--descriptors", choices=DESCRIPTORS,
+                   help="MAP-Elites archive axes: morphology (x, y sums of the TED layout) or size (modules, leaves)")
+    p.add_argument("--resolution", type=int, nargs="+", metavar="CELLS",
+                   help="MAP-Elites cells per axis: one value for both axes or two (default: the descriptors')")
+    p.add_argument("--bounds", type=float, nargs=4, metavar=("LOW0", "HIGH0", "LOW1", "HIGH1"),
+                   help="MAP-Elites archive bounds per axis (default: the descriptors')")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("-o", "--output", type=Path, required=True, help="the run directory to create")
 

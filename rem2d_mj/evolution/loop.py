@@ -14,6 +14,9 @@ Randomness: one root seed spawns (numpy ``SeedSequence``) the initial-population
 variation generator and the seed of a private stdlib ``random`` state used by DEAP's selection
 (swapped in around each call and saved in every checkpoint), so a resumed run is bit-identical
 to an uninterrupted one and any backend or worker count gives the same results.
+
+``[qd] algorithm = "map-elites"`` runs :class:`~rem2d_mj.evolution.map_elites.MapElitesRun`
+instead: the same evaluation, cache and run directory, plus its archive.
 """
 
 from __future__ import annotations
@@ -125,7 +128,12 @@ class _Run:
         self.cache_hits = 0
 
     def _use_encoding(self, name: str, rates: MutationRates) -> None:
-        self.encoding: Encoding = get_encoding(name, self.config.limits)
+        self.encoding: Encoding = get_encoding(
+            name,
+            self.config.limits,
+            closed_loop=self.config.ea.closed_loop,
+            split_rate=self.config.ea.lsystem_split_rate,
+        )
         self.rates = rates
         self.toolbox = make_toolbox(self.encoding, rates, self.config.ea.tournament_size)
 
@@ -297,15 +305,7 @@ class _Run:
             "best_so_far": self.best_so_far,
             "python_random": [version, list(internal), gauss],
             "numpy_rng": self.var_rng.bit_generator.state,
-            "population": [
-                {
-                    "genome": self.encoding.to_json(ind.genome),
-                    "fitness": ind.value,
-                    "result": ind.result.to_dict() if ind.result else None,
-                    "error": ind.error,
-                }
-                for ind in self.population
-            ],
+            "population": [dump_individual(self.encoding, ind) for ind in self.population],
         }
 
     def restore(self, state: dict[str, Any]) -> None:
@@ -319,19 +319,11 @@ class _Run:
         version, internal, gauss = state["python_random"]
         self.py_random.setstate((version, tuple(internal), gauss))
         self.var_rng.bit_generator.state = state["numpy_rng"]
-        self.population = []
-        for item in state["population"]:
-            genome = self.encoding.from_json(item["genome"])
-            ind = Individual(genome, self.encoding.develop(genome))
-            result = item["result"]
-            ind.result = None if result is None else EvaluationResult(
-                fitness=result["fitness"], steps=result["steps"], final_x=result["final_x"],
-                caught=result["caught"], flags=tuple(result["flags"]), expressed=tuple(result["expressed"]),
-                culled=tuple(result["culled"]),
-            )
-            ind.error = item["error"]
-            ind.fitness.values = (float(item["fitness"]),)
-            self.population.append(ind)
+        self.population = [load_individual(self.encoding, item) for item in state["population"]]
+
+    def truncate(self) -> None:
+        """Drop what the run directory holds for generations after the last committed one."""
+        self.store.truncate_after(self.generation)
 
     # -- driver -----------------------------------------------------------------------------
     def run(self) -> RunSummary:
@@ -345,6 +337,41 @@ class _Run:
                 self.progress({**row, "total": total})
         return RunSummary(self.store.path, self.generation + 1, self.evaluations, self.best_so_far,
                           self.simulated, self.cache_hits)
+
+
+def dump_individual(encoding: Encoding, ind: Individual) -> dict[str, Any]:
+    """An evaluated individual as checkpoint JSON (its blueprint is developed again on load)."""
+    return {
+        "genome": encoding.to_json(ind.genome),
+        "fitness": ind.value,
+        "result": ind.result.to_dict() if ind.result else None,
+        "error": ind.error,
+    }
+
+
+def load_individual(encoding: Encoding, item: dict[str, Any]) -> Individual:
+    """The individual :func:`dump_individual` wrote, fitness and evaluation result included."""
+    genome = encoding.from_json(item["genome"])
+    ind = Individual(genome, encoding.develop(genome))
+    result = item["result"]
+    ind.result = None if result is None else EvaluationResult(
+        fitness=result["fitness"], steps=result["steps"], final_x=result["final_x"],
+        caught=result["caught"], flags=tuple(result["flags"]), expressed=tuple(result["expressed"]),
+        culled=tuple(result["culled"]),
+    )
+    ind.error = item["error"]
+    ind.fitness.values = (float(item["fitness"]),)
+    return ind
+
+
+def _run_class(config: RunConfig) -> type[_Run]:
+    """The run of ``config``'s algorithm: the generational EA or MAP-Elites (``[qd] algorithm``)."""
+    if config.qd.algorithm == "map-elites":
+        from rem2d_mj.evolution.map_elites import MapElitesRun, require_pyribs
+
+        require_pyribs()
+        return MapElitesRun
+    return _Run
 
 
 def _backend_for(config: RunConfig) -> Backend:
@@ -368,11 +395,12 @@ def evolve(
 ) -> RunSummary:
     """Run an evolution from scratch into ``run_dir`` (refused if it holds files, unless ``overwrite``)."""
     resolve_rates(config)  # validate before anything is written
+    run_class = _run_class(config)
     store = RunStore.create(run_dir, config.to_dict(), config.to_toml(), overwrite=overwrite)
     own = backend is None
     backend = backend or _backend_for(config)
     try:
-        return _Run(config, store, backend, progress).run()
+        return run_class(config, store, backend, progress).run()
     finally:
         if own:
             backend.close()
@@ -398,6 +426,7 @@ def resume(
     info = read_run_info(run_dir)
     config = from_dict(info["config"], f"{run_dir}/run.json")
     store = RunStore.open(run_dir)
+    run_class = _run_class(config)
     if generations is not None:
         config = config.replace(ea={"generations": generations, "evaluations": None})
         store.update_config(config.to_dict(), config.to_toml())
@@ -406,13 +435,11 @@ def resume(
     own = backend is None
     backend = backend or _backend_for(config)
     try:
-        run = _Run(config, store, backend, progress)
+        run = run_class(config, store, backend, progress)
         state = store.read_checkpoint()
-        if state is None:
-            store.truncate_after(-1)
-        else:
+        if state is not None:
             run.restore(state)
-            store.truncate_after(run.generation)
+        run.truncate()
         return run.run()
     finally:
         if own:

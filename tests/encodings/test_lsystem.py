@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 from dataclasses import replace
 
@@ -11,7 +12,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from rem2d_mj.blueprint import DEFAULT_LIMITS, Blueprint, Limits
+from rem2d_mj.encodings import get_encoding
 from rem2d_mj.encodings.lsystem import (
+    AXIOM,
+    MAX_SYMBOLS,
     LSystemEncoding,
     LSystemGenome,
     Product,
@@ -20,9 +24,16 @@ from rem2d_mj.encodings.lsystem import (
     random_rule,
     remove_product,
     retarget_product,
+    split_symbol,
 )
-from rem2d_mj.encodings.templates import MutationRates, mutate_templates, random_templates
-from rem2d_mj.errors import GenomeError
+from rem2d_mj.encodings.templates import (
+    N_TEMPLATES,
+    MutationRates,
+    mutate_template,
+    mutate_templates,
+    random_templates,
+)
+from rem2d_mj.errors import ConfigError, GenomeError
 from rem2d_mj.modules import SITES, Site
 
 LIMITS = (DEFAULT_LIMITS, Limits(3, 5), Limits(1, 1), Limits(2, 3), Limits(8, 40))
@@ -281,3 +292,203 @@ def test_rules_validate_themselves() -> None:
         Rule((Product(Site.TOP, 9),))
     with pytest.raises(GenomeError, match="expected 8"):
         LSystemGenome(random_templates(np.random.default_rng(0)), (Rule(),))
+
+
+# --- rule splitting (beyond the paper) --------------------------------------------------------------
+
+SPLIT_RATES = MutationRates(controller=0.2, morphology=0.2, sigma=0.2)
+THREE_THREES = Rule((Product(Site.LEFT, 3), Product(Site.RIGHT, 3), Product(Site.TOP, 3)))
+
+
+def _stream_digest(encoding: LSystemEncoding, seed: int = 12, steps: int = 25) -> str:
+    """A digest of a random genome, its mutations and the last blueprint (pinned below)."""
+    rng = np.random.default_rng(seed)
+    genome = encoding.random_genome(rng)
+    out = [encoding.to_json(genome)]
+    for _ in range(steps):
+        genome = encoding.mutate(genome, MutationRates(0.3, 0.3, 0.2), rng)
+        out.append(encoding.to_json(genome))
+    out.append(encoding.develop(genome).to_dict())
+    return hashlib.sha256(json.dumps(out, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def _assert_follows_split_rules(genome: LSystemGenome, blueprint: Blueprint) -> None:
+    """Like ``_assert_follows_rules`` for genomes with split symbols (nodes carry origins only)."""
+    symbols = [AXIOM]  # each node's symbol, rebuilt from the rules in pre-order
+    for i in range(1, len(blueprint)):
+        parent = blueprint[i].parent
+        assert parent is not None
+        (product,) = [p for p in genome.rules[symbols[parent]].products if p.site is blueprint[i].site]
+        symbols.append(product.symbol)
+    for i, node in enumerate(blueprint):
+        template = genome.templates[symbols[i]]
+        assert node.template == genome.origin(symbols[i])
+        assert (node.module, node.controller) == (template.module, template.controller)
+        if blueprint.node_depth(i) < blueprint.limits.max_depth:
+            grown = [blueprint[c].site for c in blueprint.children(i)]
+            assert grown == [p.site for p in genome.rules[symbols[i]].products]
+
+
+def test_split_rate_zero_keeps_the_papers_genomes_and_random_stream() -> None:
+    # digest of the encoding before rule splitting existed (same seed, same 25 mutations)
+    assert _stream_digest(LSystemEncoding()) == "e818decf43ec07b6"
+    assert _stream_digest(LSystemEncoding(split_rate=0.0)) == "e818decf43ec07b6"
+    assert _stream_digest(get_encoding("lsystem", split_rate=0.0)) == "e818decf43ec07b6"  # type: ignore[arg-type]
+    assert _stream_digest(LSystemEncoding(split_rate=0.5)) != "e818decf43ec07b6"
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_a_split_copies_a_symbol_named_twice_and_leaves_the_blueprint(seed: int) -> None:
+    encoding = LSystemEncoding(UNLIMITED_SIZE)
+    genome = _genome({0: THREE_THREES, 3: Rule((Product(Site.TOP, 5),)), 5: Rule((Product(Site.LEFT, 1),))}, seed)
+    split = split_symbol(genome, np.random.default_rng(seed))
+    assert split.n_symbols == 9 and split.origins == (3,)
+    assert split.templates[8] == split.templates[3]
+    assert split.rules[8].products == split.rules[3].products
+    assert [r.products for r in split.rules[3:8]] == [r.products for r in genome.rules[3:8]]
+    assert [p.site for p in split.rules[0].products] == list(SITES)
+    assert sorted(p.symbol for p in split.rules[0].products) == [3, 3, 8]  # half of 3 (rounded down)
+    assert encoding.develop(split) == encoding.develop(genome)
+    _assert_follows_split_rules(split, encoding.develop(split))
+
+
+def test_a_split_symbol_is_tuned_on_its_own() -> None:
+    encoding = LSystemEncoding(UNLIMITED_SIZE)
+    genome = _genome({0: THREE_THREES, 3: Rule((Product(Site.TOP, 5),))})
+    split = split_symbol(genome, np.random.default_rng(0))
+    moved = next(p.site for p in split.rules[0].products if p.symbol == 8)
+    # later mutations of symbol 8 (its template, then its rule) change only the nodes grown from it
+    rng = np.random.default_rng(1)
+    retuned = mutate_template(split.templates[8], MutationRates(1.0, 1.0, 0.3), rng)
+    regrown = Rule((Product(Site.LEFT, 6), Product(Site.RIGHT, 6)))
+    new = replace(
+        split,
+        templates=(*split.templates[:8], retuned),
+        rules=(*split.rules[:8], regrown),
+    )
+    before, after = encoding.develop(split), encoding.develop(new)
+    _assert_follows_split_rules(new, after)
+    for blueprint in (before, after):
+        assert [blueprint[c].template for c in blueprint.children(0)] == [3, 3, 3]  # colour of their origin
+    for i, j in zip(before.children(0), after.children(0), strict=True):
+        if before[i].site is moved:
+            assert after[j].module == retuned.module and after[j].controller == retuned.controller
+            assert [after[c].template for c in after.children(j)] == [6, 6]
+        else:
+            assert [before[k] for k in before.subtree(i)] == [after[k] for k in after.subtree(j)]
+
+
+def test_split_needs_a_symbol_named_twice() -> None:
+    genome = _genome({0: Rule((Product(Site.LEFT, 1), Product(Site.TOP, 2))), 1: Rule((Product(Site.TOP, 3),))})
+    assert split_symbol(genome, np.random.default_rng(0)) is genome
+
+
+def test_at_the_cap_a_split_reuses_an_unnamed_split_symbol() -> None:
+    rng = np.random.default_rng(4)
+    # symbol 1 names itself, so every copy of its rule adds references that can be split again
+    genome = _genome({0: Rule((Product(Site.LEFT, 1), Product(Site.TOP, 1))), 1: FULL})
+    for _ in range(MAX_SYMBOLS):
+        genome = split_symbol(genome, rng)
+    assert genome.n_symbols == MAX_SYMBOLS == 16
+    assert split_symbol(genome, rng) is genome  # every split symbol is named: no room
+    # free split symbol 10 by renaming its products, and give symbol 2 two references
+    rules = [
+        Rule(tuple(replace(p, symbol=2) if p.symbol == 10 else p for p in rule.products), rule.alphabet)
+        for rule in genome.rules
+    ]
+    rules[2] = Rule((Product(Site.LEFT, 2), Product(Site.RIGHT, 2)), MAX_SYMBOLS)
+    freed = replace(genome, rules=tuple(rules))
+    assert not any(p.symbol == 10 for rule in freed.rules for p in rule.products)
+    split = split_symbol(freed, rng)
+    assert split.n_symbols == MAX_SYMBOLS
+    assert any(p.symbol == 10 for rule in split.rules for p in rule.products)
+    copied = [
+        k
+        for k in range(MAX_SYMBOLS)
+        if k != 10 and (split.templates[k], split.rules[k].products) == (split.templates[10], split.rules[10].products)
+    ]
+    assert copied and all(split.origin(k) == split.origin(10) for k in copied)
+    assert _develops_equal(freed, split)
+
+
+def _develops_equal(a: LSystemGenome, b: LSystemGenome) -> bool:
+    encoding = LSystemEncoding(UNLIMITED_SIZE)
+    return encoding.develop(a) == encoding.develop(b)
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=SEEDS, limits=st.sampled_from(LIMITS))
+def test_mutation_with_splitting_stays_within_limits_and_round_trips(seed: int, limits: Limits) -> None:
+    encoding = LSystemEncoding(limits, split_rate=0.5)
+    rng = np.random.default_rng(seed)
+    genome = encoding.random_genome(rng)
+    for _ in range(60):
+        before = encoding.to_json(genome)
+        child = encoding.mutate(genome, SPLIT_RATES, rng)
+        assert encoding.to_json(genome) == before
+        assert N_TEMPLATES <= child.n_symbols <= MAX_SYMBOLS
+        blueprint = encoding.develop(child)
+        assert len(blueprint) <= limits.max_modules and blueprint.depth <= limits.max_depth
+        assert all(node.template is not None and 0 <= node.template < N_TEMPLATES for node in blueprint)
+        genome = child
+    _assert_follows_split_rules(genome, LSystemEncoding(UNLIMITED_SIZE).develop(genome))
+    again = _roundtrip(encoding, genome)
+    assert again == genome
+    assert encoding.develop(again) == encoding.develop(genome)
+
+
+def test_splits_happen_and_zero_rates_still_return_an_equal_genome() -> None:
+    encoding = LSystemEncoding(split_rate=1.0)
+    rng = np.random.default_rng(3)
+    genome = encoding.random_genome(rng)
+    assert encoding.mutate(genome, MutationRates(0.0, 0.0, 0.2), rng) == genome
+    sizes = []
+    for _ in range(40):
+        genome = encoding.mutate(genome, SPLIT_RATES, rng)
+        sizes.append(genome.n_symbols)
+    assert max(sizes) > N_TEMPLATES
+    assert "8(" in encoding.describe(genome)
+    data = encoding.to_json(genome)
+    assert len(data["origins"]) == genome.n_symbols - N_TEMPLATES == len(data["templates"]) - N_TEMPLATES
+
+
+def test_paper_genome_json_has_no_origins_and_rules_know_their_alphabet() -> None:
+    encoding = LSystemEncoding()
+    genome = encoding.random_genome(np.random.default_rng(0))
+    assert "origins" not in encoding.to_json(genome)
+    assert Rule((Product(Site.TOP, 9),), alphabet=10).products[0].symbol == 9
+    with pytest.raises(GenomeError, match=r"^lsystem.rules\[0\]: symbol 9 is outside \[0, 8\]"):
+        LSystemGenome(
+            (*genome.templates, genome.templates[2]), (Rule((Product(Site.TOP, 9),), 10), *genome.rules), (2,)
+        )
+    nine = LSystemGenome((*genome.templates, genome.templates[2]), (*genome.rules, Rule()), (2,))
+    assert {rule.alphabet for rule in nine.rules} == {9}  # rules take the genome's alphabet
+    with pytest.raises(ConfigError, match=r"split_rate: expected a number in \[0, 1\], got 1.5"):
+        LSystemEncoding(split_rate=1.5)
+
+
+@pytest.mark.parametrize(
+    ("change", "field"),
+    [
+        ({"origins": [3, 8]}, "lsystem.origins[1]: expected an int in [0, 7], got 8"),
+        ({"origins": "3"}, "lsystem.origins: expected a list of at most 8 template indices"),
+        ({"origins": [3, 3]}, "lsystem.templates: expected a list of 10 templates, got a list of 9"),
+        ({"origins": [5]}, "lsystem.templates[8].module.type: template 8 (split from 5) must be a disc"),
+        ({"rules": 8}, "lsystem.rules: expected a list of 9 rules, got a list of 8"),
+        ({"symbol": 9}, "lsystem.rules[0][0].symbol: expected an int in [0, 8], got 9"),
+    ],
+)
+def test_bad_split_json_names_the_field(change: dict[str, object], field: str) -> None:
+    encoding = LSystemEncoding()
+    genome = split_symbol(_genome({0: THREE_THREES}), np.random.default_rng(0))
+    data = json.loads(json.dumps(encoding.to_json(genome)))
+    assert data["origins"] == [3]
+    if "rules" in change:
+        data["rules"] = data["rules"][:8]
+    elif "symbol" in change:
+        data["rules"][0][0]["symbol"] = change["symbol"]
+    else:
+        data.update(change)
+    with pytest.raises(GenomeError) as info:
+        encoding.from_json(data)
+    assert str(info.value).startswith(field)

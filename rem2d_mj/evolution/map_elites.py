@@ -1,0 +1,432 @@
+"""MAP-Elites over the morphological map: the fittest creature found in each cell of a 2-D grid.
+
+MAP-Elites (Mouret & Clune 2015) keeps an archive, a grid over two descriptors of a creature,
+holding the best individual found per cell. The paper rasterised its Figure 9 coordinates into
+such a map only after the runs; here the map is the optimiser. Descriptors (``[qd] descriptors``)
+are computed from the developed blueprint, so they need no simulation:
+
+* ``morphology``: the Figure 9 coordinate, the sum of the x and the sum of the y coordinates of
+  the blueprint's nodes in the tree edit distance layout
+  (:func:`rem2d_mj.diversity.morphological_coordinates`; one unit is one tree edge). Default grid
+  20 x 20 over x in [-105, 105] and y in [-100, 110]: every tree within the paper's limits (at
+  most 20 modules, depth 8) lies inside (the exact extremes, by exhaustive search over the
+  layout, are x +-101.0 and y -98.8 ... 106.9; random and mutated genomes of the four encodings
+  reached |x| <= 82 and y -74 ... 97, see docs/map-elites.md).
+* ``size``: the number of modules and the number of leaves of the blueprint; one cell per integer
+  from 1 to ``max_modules`` on both axes (bounds ``[0.5, max_modules + 0.5]``).
+
+A descriptor outside the bounds counts in the nearest edge cell (pyribs' rule).
+
+Generation 0 evaluates ``[ea] population`` random genomes. Each later generation draws
+``population`` parents uniformly, with replacement, from the filled cells, mutates each with the
+encoding at the run's rates (Table 1 unless given) and evaluates the offspring through the same
+backend and exact fitness cache as the EA. An offspring enters an empty cell or replaces the
+cell's elite when strictly fitter; of several offspring entering one cell in the same generation
+the first of the fittest wins. A failed evaluation (an error or numerical trouble) never enters
+the archive. Insertion and storage are pyribs' ``GridArchive``.
+
+Per generation ``qd_log.csv`` records the coverage (filled cells / cells), the QD-score (the sum
+of the elites' fitness minus :data:`QD_SCORE_OFFSET`; fitness is never below the failure
+fitness 0, so the offset is 0 and the QD-score is the plain sum), the best and mean elite fitness,
+the evaluations and how many cells were filled or improved; ``archive.json`` holds every elite
+(cell index, descriptor, fitness, genome, blueprint). The EA's files are written as well, with the
+generation's evaluated offspring as its "population", so fitness curves, elites, population files
+and the best creature read as for any run.
+
+Randomness: parents, mutations and the random genomes drawn after generation 0 come from the
+run's variation generator (numpy, saved in each checkpoint); the initial population from the
+loop's initial-population generator. Parents are drawn from the elites in cell-index order, never
+through pyribs' own sampling, and the archive is rebuilt from the checkpoint's elites on resume,
+so a resumed run is bit-identical to an uninterrupted one.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from types import ModuleType
+from typing import Any
+
+import numpy as np
+
+from rem2d_mj.atomic import atomic_path, write_json_atomic
+from rem2d_mj.blueprint import Blueprint, Limits
+from rem2d_mj.config import QDConfig, RunConfig
+from rem2d_mj.diversity import morphological_coordinates
+from rem2d_mj.errors import ConfigError, StoreError
+from rem2d_mj.evolution.loop import CHECKPOINT_FORMAT, ProgressFn, _Run, dump_individual, load_individual
+from rem2d_mj.evolution.toolbox import Individual
+from rem2d_mj.fitness import FAILURE_FITNESS
+from rem2d_mj.parallel import Backend
+from rem2d_mj.store import RunStore, read_csv
+
+__all__ = [
+    "ARCHIVE_FILE",
+    "ARCHIVE_FORMAT",
+    "QD_LOG_FIELDS",
+    "QD_LOG_FILE",
+    "Archive",
+    "DescriptorSpace",
+    "Elite",
+    "MapElitesRun",
+    "archive_stats",
+    "describe",
+    "descriptor_space",
+    "require_pyribs",
+]
+
+ARCHIVE_FILE = "archive.json"
+ARCHIVE_FORMAT = "rem2d-mj/archive"
+ARCHIVE_VERSION = 1
+QD_LOG_FILE = "qd_log.csv"
+QD_LOG_FIELDS = (
+    "generation",
+    "evaluations",
+    "filled",
+    "coverage",
+    "qd_score",
+    "best_fitness",
+    "elite_fitness_mean",
+    "new_cells",
+    "improved",
+)
+DESCRIPTOR_NAMES = {"morphology": ("x_sum", "y_sum"), "size": ("modules", "leaves")}
+MORPHOLOGY_RESOLUTION = (20, 20)  # cells along x sum, y sum
+MORPHOLOGY_BOUNDS = ((-105.0, 105.0), (-100.0, 110.0))  # layout units (tree edges); see the docstring
+QD_SCORE_OFFSET = FAILURE_FITNESS  # the lowest fitness there is (0 m): the QD-score is the plain sum
+_ARCHIVE_CHILD = 3  # the archive's SeedSequence child; the loop uses children 0, 1 and 2
+_PYRIBS_MISSING = (
+    "config [qd] algorithm: 'map-elites' needs pyribs, which is not installed; pip install 'rem2d-mj[qd]'"
+)
+
+
+def require_pyribs() -> None:
+    """Raise a one-line :class:`~rem2d_mj.ConfigError` naming the pip extra if pyribs is missing."""
+    _pyribs()
+
+
+def _pyribs() -> ModuleType:
+    try:
+        import ribs.archives
+    except ImportError:
+        raise ConfigError(_PYRIBS_MISSING) from None
+    return ribs.archives
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class DescriptorSpace:
+    """The archive's grid: what each axis measures, its cells and its bounds.
+
+    ``names`` are the axes' keys (``x_sum``, ``y_sum`` or ``modules``, ``leaves``); ``bounds``
+    are (low, high) per axis, inclusive.
+    """
+
+    descriptors: str
+    names: tuple[str, str]
+    resolution: tuple[int, int]
+    bounds: tuple[tuple[float, float], tuple[float, float]]
+
+    @property
+    def n_cells(self) -> int:
+        """The number of cells of the grid."""
+        return self.resolution[0] * self.resolution[1]
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON form (the keys of ``archive.json`` that describe the grid)."""
+        return {
+            "descriptors": self.descriptors,
+            "names": list(self.names),
+            "resolution": list(self.resolution),
+            "bounds": [list(b) for b in self.bounds],
+            "n_cells": self.n_cells,
+        }
+
+
+def descriptor_space(qd: QDConfig, limits: Limits) -> DescriptorSpace:
+    """The grid of ``qd``: its resolution and bounds, or the descriptors' defaults."""
+    if qd.descriptors == "size":
+        n = limits.max_modules
+        resolution, bounds = (n, n), ((0.5, n + 0.5), (0.5, n + 0.5))
+    else:
+        resolution, bounds = MORPHOLOGY_RESOLUTION, MORPHOLOGY_BOUNDS
+    return DescriptorSpace(
+        descriptors=qd.descriptors,
+        names=DESCRIPTOR_NAMES[qd.descriptors],
+        resolution=qd.resolution or resolution,
+        bounds=qd.bounds or bounds,
+    )
+
+
+def describe(descriptors: str, blueprint: Blueprint) -> tuple[float, float]:
+    """The descriptor of ``blueprint``: (x sum, y sum) for ``morphology``, (modules, leaves) for ``size``."""
+    if descriptors == "size":
+        return float(len(blueprint)), float(len(blueprint.leaves()))
+    return morphological_coordinates(blueprint)
+
+
+def _is_valid(ind: Individual) -> bool:
+    return ind.error is None and ind.result is not None and not ind.result.flags
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Elite:
+    """The individual that holds a cell.
+
+    ``index`` is the flat cell index (``cell[0] * resolution[1] + cell[1]``), ``cell`` the grid
+    cell, ``fitness`` in m, ``generation`` the one in which the individual entered the archive.
+    """
+
+    index: int
+    cell: tuple[int, int]
+    descriptor: tuple[float, float]
+    fitness: float
+    generation: int
+    individual: Individual
+
+
+class Archive:
+    """A grid of elites: the fittest successfully evaluated individual per cell.
+
+    Storage and insertion are pyribs' ``GridArchive`` (an individual enters an empty cell or
+    replaces a strictly less fit elite; within one batch the first of the fittest wins). The run
+    samples parents itself, from :meth:`elites` in cell-index order.
+
+    Args:
+        space: the grid.
+        seed: seed of pyribs' internal generator (derived from the run's root seed; the run never
+            samples through it).
+
+    Raises:
+        ConfigError: pyribs is not installed.
+    """
+
+    def __init__(self, space: DescriptorSpace, *, seed: int) -> None:
+        self.space = space
+        self._grid = _pyribs().GridArchive(
+            solution_dim=(),
+            dims=list(space.resolution),
+            ranges=list(space.bounds),
+            solution_dtype=object,
+            qd_score_offset=QD_SCORE_OFFSET,
+            seed=seed,
+            extra_fields={"generation": ((), np.int64)},
+        )
+
+    def __len__(self) -> int:
+        return len(self._grid)
+
+    def add(self, individuals: Sequence[Individual], generations: Sequence[int]) -> tuple[int, int]:
+        """Offer evaluated ``individuals`` (found in ``generations``) to the archive, in order.
+
+        Returns:
+            The number of cells newly filled and the number of elites replaced.
+        """
+        entries = [(ind, gen) for ind, gen in zip(individuals, generations, strict=True) if _is_valid(ind)]
+        if not entries:
+            return 0, 0
+        before = self._fitness_by_cell()
+        descriptors = [describe(self.space.descriptors, ind.blueprint) for ind, _ in entries]
+        solutions = np.empty(len(entries), dtype=object)
+        for i, (ind, _) in enumerate(entries):
+            solutions[i] = ind
+        self._grid.add(
+            solutions,
+            np.array([ind.value for ind, _ in entries], dtype=np.float64),
+            np.array(descriptors, dtype=np.float64),
+            generation=np.array([gen for _, gen in entries], dtype=np.int64),
+        )
+        after = self._fitness_by_cell()
+        # counted per cell: pyribs' add status counts every batch member that beat the old elite
+        improved = sum(1 for index, value in before.items() if after[index] > value)
+        return len(after) - len(before), improved
+
+    def _fitness_by_cell(self) -> dict[int, float]:
+        data = self._grid.data()
+        return dict(zip(data["index"].tolist(), data["objective"].tolist(), strict=True))
+
+    def elites(self) -> list[Elite]:
+        """Every elite, in cell-index order (independent of the order they were added in)."""
+        data = self._grid.data()
+        order = np.argsort(data["index"], kind="stable")
+        indices = data["index"][order]
+        cells = self._grid.int_to_grid_index(indices) if len(indices) else np.zeros((0, 2), dtype=np.int64)
+        return [
+            Elite(
+                index=int(indices[k]),
+                cell=(int(cells[k][0]), int(cells[k][1])),
+                descriptor=(float(data["measures"][i][0]), float(data["measures"][i][1])),
+                fitness=float(data["objective"][i]),
+                generation=int(data["generation"][i]),
+                individual=data["solution"][i],
+            )
+            for k, i in enumerate(order)
+        ]
+
+
+def archive_stats(elites: Sequence[Elite], space: DescriptorSpace) -> dict[str, float | int]:
+    """Filled cells, coverage, QD-score, best and mean elite fitness (NaN while the archive is empty).
+
+    Summed in cell-index order, so a rebuilt archive gives bit-identical numbers.
+    """
+    fitness = np.array([e.fitness for e in elites], dtype=np.float64)
+    return {
+        "filled": len(elites),
+        "coverage": len(elites) / space.n_cells,
+        "qd_score": float(np.sum(fitness - QD_SCORE_OFFSET)),
+        "best_fitness": float(fitness.max()) if len(fitness) else math.nan,
+        "elite_fitness_mean": float(fitness.mean()) if len(fitness) else math.nan,
+    }
+
+
+def _write_rows(path: Path, rows: Sequence[dict[str, Any]], *, fresh: bool) -> None:
+    """Append ``rows`` to the CSV file ``path`` (durably), or, if ``fresh``, replace it atomically."""
+    if fresh:
+        with atomic_path(path) as tmp, open(tmp, "w", newline="", encoding="utf-8") as fh:
+            writer = csv.DictWriter(fh, fieldnames=QD_LOG_FIELDS)
+            writer.writeheader()
+            writer.writerows({k: row[k] for k in QD_LOG_FIELDS} for row in rows)
+        return
+    with open(path, "a", newline="", encoding="utf-8") as fh:
+        writer = csv.DictWriter(fh, fieldnames=QD_LOG_FIELDS)
+        writer.writerows({k: row[k] for k in QD_LOG_FIELDS} for row in rows)
+        fh.flush()
+        os.fsync(fh.fileno())
+
+
+class MapElitesRun(_Run):
+    """One MAP-Elites run's state between generations.
+
+    The EA's run with another variation step: parents come from the archive, not a tournament.
+
+    Args:
+        config: the run's configuration (``[qd] algorithm = "map-elites"``).
+        store: the run directory.
+        backend: where evaluations run.
+        progress: called with each generation's log row (the EA's keys and :data:`QD_LOG_FIELDS`).
+
+    Raises:
+        ConfigError: pyribs is not installed.
+    """
+
+    def __init__(
+        self, config: RunConfig, store: RunStore, backend: Backend, progress: ProgressFn | None
+    ) -> None:
+        super().__init__(config, store, backend, progress)
+        self.space = descriptor_space(config.qd, config.limits)
+        self.archive = self._new_archive()
+        self.new_cells = 0
+        self.improved = 0
+
+    def _new_archive(self) -> Archive:
+        seq = np.random.SeedSequence(self.config.seed).spawn(_ARCHIVE_CHILD + 1)[_ARCHIVE_CHILD]
+        return Archive(self.space, seed=int(seq.generate_state(1)[0]))
+
+    def _insert(self, individuals: Sequence[Individual]) -> None:
+        self.new_cells, self.improved = self.archive.add(individuals, [self.generation] * len(individuals))
+
+    # -- one generation ---------------------------------------------------------------------
+    def initial(self) -> dict[str, Any]:
+        """Generation 0: evaluate a random population and insert it."""
+        timing = super().initial()
+        self._insert(self.population)
+        return timing
+
+    def step(self) -> dict[str, Any]:
+        """A later generation: mutate parents drawn from the archive, evaluate, insert."""
+        elites = self.archive.elites()
+        n = self.config.ea.population
+        if elites:
+            picks = self.var_rng.integers(len(elites), size=n)
+            self.population = [self.toolbox.mutate(elites[i].individual, rng=self.var_rng) for i in picks]
+        else:  # every evaluation so far failed: draw random genomes again
+            self.population = [self.toolbox.individual(self.var_rng) for _ in range(n)]
+        timing = self.evaluate(self.population)
+        for ind in self.population:
+            if ind.value > self.best_so_far:
+                self._new_best(ind)
+        self._insert(self.population)
+        return timing
+
+    def _archive_document(self, elites: Sequence[Elite], stats: dict[str, float | int]) -> dict[str, Any]:
+        return {
+            "format": ARCHIVE_FORMAT,
+            "version": ARCHIVE_VERSION,
+            "generation": self.generation,
+            "evaluations": self.evaluations,
+            "encoding": self.encoding.name,
+            **self.space.to_dict(),
+            **stats,
+            "cells": [
+                {
+                    "index": e.index,
+                    "cell": list(e.cell),
+                    "descriptor": list(e.descriptor),
+                    "fitness": e.fitness,
+                    "generation": e.generation,
+                    "genome": self.encoding.to_json(e.individual.genome),
+                    "blueprint": e.individual.blueprint.to_dict(),
+                }
+                for e in elites
+            ],
+        }
+
+    def _write_archive(self) -> dict[str, float | int]:
+        elites = self.archive.elites()
+        stats = archive_stats(elites, self.space)
+        write_json_atomic(self.store.path / ARCHIVE_FILE, self._archive_document(elites, stats))
+        return stats
+
+    def commit(self, timing: dict[str, Any], wall: float) -> dict[str, Any]:
+        """Write the generation: archive files, the EA's files, then the checkpoint; returns the log row."""
+        stats = self._write_archive()
+        qd_row = {"generation": self.generation, "evaluations": self.evaluations, **stats,
+                  "new_cells": self.new_cells, "improved": self.improved}
+        _write_rows(self.store.path / QD_LOG_FILE, [qd_row], fresh=self.generation == 0)
+        row = super().commit(timing, wall)  # the EA's files, then the checkpoint: the commit point
+        return {**row, **qd_row}
+
+    # -- checkpoints ------------------------------------------------------------------------
+    def checkpoint(self) -> dict[str, Any]:
+        """Everything needed to continue: counters, the variation generator's state, every elite."""
+        return {
+            "format": CHECKPOINT_FORMAT,
+            "version": 1,
+            "algorithm": "map-elites",
+            "generation": self.generation,
+            "evaluations": self.evaluations,
+            "finished": self.generation >= self.config.ea.n_generations - 1,
+            "encoding": self.encoding.name,
+            "best_so_far": self.best_so_far,
+            "numpy_rng": self.var_rng.bit_generator.state,
+            "archive": [
+                {"generation": e.generation, **dump_individual(self.encoding, e.individual)}
+                for e in self.archive.elites()
+            ],
+        }
+
+    def restore(self, state: dict[str, Any]) -> None:
+        """Continue from :meth:`checkpoint`'s ``state`` (the archive is rebuilt from its elites)."""
+        if state.get("format") != CHECKPOINT_FORMAT or state.get("algorithm") != "map-elites":
+            raise StoreError(f"{self.store.path}/checkpoint.json: not a rem2d-mj MAP-Elites checkpoint")
+        self.generation = int(state["generation"])
+        self.evaluations = int(state["evaluations"])
+        self.best_so_far = float(state["best_so_far"])
+        self.var_rng.bit_generator.state = state["numpy_rng"]
+        items = state["archive"]
+        self.archive = self._new_archive()
+        self.archive.add([load_individual(self.encoding, item) for item in items],
+                         [int(item["generation"]) for item in items])
+
+    def truncate(self) -> None:
+        """Also drop later ``qd_log.csv`` rows and write ``archive.json`` as of the checkpoint."""
+        super().truncate()
+        path = self.store.path / QD_LOG_FILE
+        _write_rows(path, [r for r in read_csv(path) if r["generation"] <= self.generation], fresh=True)
+        if self.generation < 0:
+            (self.store.path / ARCHIVE_FILE).unlink(missing_ok=True)
+        else:
+            self._write_archive()

@@ -1,0 +1,109 @@
+"""A creature as a triangle mesh: its expressed modules in the build pose, written as GLB or STL.
+
+Each expressed module becomes the solid of its MJCF geom (:mod:`rem2d_mj.mjcf`): a rectangle a box
+of ``width`` x ``2 MODULE_THICKNESS`` x ``height``, a disc a cylinder of ``radius`` and length
+``2 MODULE_THICKNESS`` along y. It sits where :func:`rem2d_mj.morphology.place` builds it, in the
+world frame of the simulation (metres, x forward, z up; the root's centre at (5, 0, 7)), so the
+mesh lines up with the creature's MJCF model. Culled modules are left out, as in the model.
+
+The format follows the file's suffix. GLB keeps one node per module, named like its MJCF body
+(``m{i}``, ``i`` the blueprint index, with geometry ``m{i}_geom``) and coloured like its MJCF
+material (viridis by template index, read from the scene template). STL has no names or colours:
+all modules are one mesh. glTF viewers take y as up, so they show the creature lying on its back.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from functools import lru_cache
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import trimesh
+
+from rem2d_mj.atomic import atomic_path
+from rem2d_mj.blueprint import Blueprint
+from rem2d_mj.errors import RenderError
+from rem2d_mj.mjcf import MODULE_THICKNESS, names, scene_xml_path
+from rem2d_mj.modules import Disc, Rectangle
+from rem2d_mj.morphology import PlacedModule, place
+
+__all__ = ["DISC_SECTIONS", "MESH_FORMATS", "creature_scene", "export_mesh", "module_mesh"]
+
+DISC_SECTIONS = 64  # facets around a disc's rim: its volume is 0.16 % below the true cylinder's
+MESH_FORMATS = {".glb": "glb", ".stl": "stl"}  # file suffix -> trimesh file type
+_DISC_AXIS_TO_Y = np.array(  # trimesh's cylinders lie along z; a disc's axis is y
+    [[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, -1.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]]
+)
+
+
+@lru_cache(maxsize=1)
+def _material_colours() -> dict[str, tuple[int, ...]]:
+    """The scene template's material colours as 8-bit RGBA, by material name."""
+    spec = mujoco.MjSpec.from_file(str(scene_xml_path()))
+    return {m.name: tuple(round(255 * float(c)) for c in m.rgba) for m in spec.materials}
+
+
+def _pose(placed: PlacedModule) -> np.ndarray:
+    """The 4 x 4 world transform of a module's centre (its planar angle turns x towards z)."""
+    c, s = math.cos(placed.angle), math.sin(placed.angle)
+    return np.array(
+        [[c, 0.0, -s, placed.x], [0.0, 1.0, 0.0, 0.0], [s, 0.0, c, placed.z], [0.0, 0.0, 0.0, 1.0]]
+    )
+
+
+def module_mesh(placed: PlacedModule) -> trimesh.Trimesh:
+    """The solid of one placed module in its module frame (centre at the origin), coloured.
+
+    The colour is the module's MJCF material: ``template{t}`` for template index ``t``, else the
+    neutral colour of its shape.
+    """
+    module = placed.node.module
+    if isinstance(module, Rectangle):
+        mesh = trimesh.creation.box(extents=(module.width, 2.0 * MODULE_THICKNESS, module.height))
+    else:
+        assert isinstance(module, Disc)
+        mesh = trimesh.creation.cylinder(
+            radius=module.radius, height=2.0 * MODULE_THICKNESS, sections=DISC_SECTIONS
+        )
+        mesh.apply_transform(_DISC_AXIS_TO_Y)
+    template = placed.node.template
+    material = f"template{template}" if template is not None else module.type.value
+    mesh.visual.face_colors = _material_colours()[material]
+    return mesh
+
+
+def creature_scene(blueprint: Blueprint) -> trimesh.Scene:
+    """The expressed modules of ``blueprint`` in the build pose, one named, coloured node each."""
+    scene = trimesh.Scene()
+    for placed in place(blueprint).modules:
+        n = names(placed.index)
+        scene.add_geometry(
+            module_mesh(placed), node_name=n["body"], geom_name=n["geom"], transform=_pose(placed)
+        )
+    return scene
+
+
+def export_mesh(blueprint: Blueprint, path: str | os.PathLike[str]) -> None:
+    """Write ``blueprint``'s expressed modules in the build pose to ``path`` (atomically).
+
+    Args:
+        blueprint: the creature.
+        path: a ``.glb`` (named, coloured nodes) or ``.stl`` (one uncoloured mesh) file.
+
+    Raises:
+        RenderError: the suffix is neither ``.glb`` nor ``.stl``.
+    """
+    path = Path(path)
+    file_type = MESH_FORMATS.get(path.suffix.lower())
+    if file_type is None:
+        raise RenderError(f"{path}: unknown mesh format {path.suffix!r}; use .glb or .stl")
+    if file_type == "stl":
+        meshes = [module_mesh(p).apply_transform(_pose(p)) for p in place(blueprint).modules]
+        data = trimesh.util.concatenate(meshes).export(file_obj=None, file_type="stl")
+    else:
+        data = creature_scene(blueprint).export(file_type="glb")
+    with atomic_path(path) as tmp:
+        tmp.write_bytes(data)
