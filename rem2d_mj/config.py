@@ -179,6 +179,10 @@ class EvaluationConfig:
         _int("[evaluation] workers", self.workers, 0)
         if not isinstance(self.scheduler, str):
             raise ConfigError(f"config [evaluation] scheduler: expected an address string, got {self.scheduler!r}")
+        if self.scheduler and self.backend != "dask":
+            raise ConfigError(
+                f"config [evaluation] scheduler: a scheduler address needs backend = \"dask\", got {self.backend!r}"
+            )
         if _rate("[evaluation] timeout", self.timeout, None) <= 0:
             raise ConfigError(f"config [evaluation] timeout: expected a number > 0, got {self.timeout!r}")
         _int("[evaluation] retries", self.retries, 0)
