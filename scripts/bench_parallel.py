@@ -20,7 +20,6 @@ import sys
 import time
 
 import mujoco
-import numpy as np
 
 sys.path.insert(0, os.path.dirname(__file__))
 from bench import small_set  # noqa: E402

@@ -1,0 +1,46 @@
+"""The physics settings the timestep study chose are the ones the code uses, and they are stable."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from rem2d_mj.evaluation import EvalConfig, Evaluator, prepare
+from rem2d_mj.simulation import substeps_for
+from rem2d_mj.terrain import generate_terrain
+from tests.strategies import random_blueprint
+
+CHOSEN_TIMESTEP = 0.01  # s (docs/performance.md)
+CHOSEN_SUBSTEPS = 2
+CHOSEN_KV = 10.0  # N m s/rad
+
+
+def test_the_scene_uses_the_chosen_settings() -> None:
+    model = prepare(random_blueprint(np.random.default_rng(0), max_modules=3)).model
+    assert model.opt.timestep == CHOSEN_TIMESTEP and substeps_for(model) == CHOSEN_SUBSTEPS
+    assert model.opt.integrator == mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    if model.nu:
+        assert np.allclose(-model.actuator_biasprm[:, 2], CHOSEN_KV)
+        assert np.allclose(model.actuator_gainprm[:, 0], 1.9 * CHOSEN_KV)
+
+
+def test_stability_criteria_on_a_sample() -> None:
+    # the study's criteria: no flagged evaluation, no module centre below the ground, no blow-up
+    terrain = generate_terrain()
+    rng = np.random.default_rng(99)
+    ev = Evaluator(EvalConfig())
+    for _ in range(40):
+        bp = random_blueprint(rng)
+        worst = {"below": 0.0, "speed": 0.0}
+
+        def check(step: int, d: mujoco.MjData, wall: float) -> None:
+            xyz = d.xpos[2:]  # world and the wall come first
+            inside = (xyz[:, 0] > terrain.x[0]) & (xyz[:, 0] < terrain.x[-1])
+            ground = np.interp(xyz[inside, 0], terrain.x, terrain.z)
+            if inside.any():
+                worst["below"] = max(worst["below"], float((ground - xyz[inside, 2]).max()))
+            worst["speed"] = max(worst["speed"], float(np.abs(d.qvel[:2]).max()))
+
+        result = ev(bp, on_step=check)
+        assert not result.flags
+        assert worst["below"] < 0.05 and worst["speed"] < 50.0
