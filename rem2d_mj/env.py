@@ -48,7 +48,7 @@ from rem2d_mj.blueprint import Blueprint, Node, load_blueprint
 from rem2d_mj.controller import MAX_TARGET, SineController
 from rem2d_mj.evaluation import EvalConfig, prepare
 from rem2d_mj.modules import Disc, Rectangle, Site
-from rem2d_mj.simulation import substeps_for
+from rem2d_mj.simulation import route_mujoco_warnings, substeps_for
 
 __all__ = ["ENV_ID", "Rem2dEnv", "default_blueprint", "register_envs"]
 
@@ -89,6 +89,7 @@ class Rem2dEnv(gym.Env[np.ndarray, np.ndarray]):
         self.config = config or EvalConfig()
         self.render_mode = render_mode
         self._width, self._height = width, height
+        route_mujoco_warnings()
         self._prepared = prepare(blueprint, self.config)
         self.model = self._prepared.model
         if self.config.simulation.timestep is not None:

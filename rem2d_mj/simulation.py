@@ -24,6 +24,7 @@ and reading them never changes the dynamics.
 
 from __future__ import annotations
 
+import logging
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -154,6 +155,17 @@ class _Feedback:
         return feedback_targets(open_loop, self._gains, self._angles, self._contacts, self._orientation)
 
 
+def route_mujoco_warnings() -> None:
+    """Send MuJoCo's warning messages to the ``rem2d_mj.simulation`` logger (debug level).
+
+    By default MuJoCo prints them and appends them to ``MUJOCO_LOG.TXT`` in the working directory;
+    here they are already counted in ``data.warning`` and flag the evaluation. An application's
+    own handler, if set first, is left alone.
+    """
+    if mujoco.get_mju_user_warning() is None:
+        mujoco.set_mju_user_warning(logging.getLogger("rem2d_mj.simulation").debug)
+
+
 def simulate(
     model: mujoco.MjModel,
     data: mujoco.MjData,
@@ -180,6 +192,7 @@ def simulate(
         gains: closed-loop feedback gains ``(k_angle, k_contact, k_orient)`` per actuator, shape
             (nu, 3); ``None`` (the default) runs open loop on the precomputed targets.
     """
+    route_mujoco_warnings()
     if config.timestep is not None:
         model.opt.timestep = config.timestep
     substeps = substeps_for(model)
