@@ -26,7 +26,6 @@ controller mutation perturbs them too (see :mod:`rem2d_mj.encodings.templates`).
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -39,12 +38,12 @@ from rem2d_mj.encodings.templates import (
     N_TEMPLATES,
     MutationRates,
     Template,
-    max_offset,
     mutate_controller,
     mutate_module,
     random_controller,
     random_templates,
-    template_from_dict,
+    check_offset,
+    template_from_json,
     template_kind,
 )
 from rem2d_mj.errors import BlueprintError, GenomeError, suggest
@@ -57,7 +56,6 @@ INITIAL_RATES = MutationRates(controller=0.5, morphology=0.5, sigma=0.5)  # the 
 N_INITIAL_MUTATIONS = 5
 REMOVE_FACTOR = 0.5  # removal takes a whole subtree, so half the add probability (paper)
 JSON_KEYS = frozenset({"encoding", "version", "templates", "nodes"})
-TEMPLATE_KEYS = ("module", "controller")
 
 
 @dataclass(frozen=True, slots=True)
@@ -257,7 +255,7 @@ class DirectEncoding:
         except BlueprintError as exc:
             raise GenomeError("direct" + str(exc).removeprefix("blueprint")) from None
         for i, node in enumerate(blueprint.nodes):
-            _check_offset(f"direct.nodes[{i}]", node.module, node.controller)
+            check_offset(f"direct.nodes[{i}]", node.module, node.controller)
         return DirectGenome(blueprint.nodes, templates)
 
     def describe(self, genome: DirectGenome) -> str:
@@ -275,20 +273,11 @@ def _templates_from_json(raw: Any) -> tuple[Template, ...]:
     out = []
     for i, item in enumerate(raw):
         where = f"direct.templates[{i}]"
-        if not isinstance(item, Mapping):
-            raise GenomeError(f"{where}: expected an object")
-        for key in item:
-            if key not in TEMPLATE_KEYS:
-                raise GenomeError(f"{where}: unknown key {key!r}{suggest(str(key), TEMPLATE_KEYS)}")
-        try:
-            template = template_from_dict(dict(item))
-        except BlueprintError as exc:
-            raise GenomeError(where + str(exc).removeprefix("blueprint.nodes[0]")) from None
+        template = template_from_json(where, item)
         kind = template_kind(i)
         if not isinstance(template.module, kind):
             got = template.module.type.value
             raise GenomeError(f"{where}.module.type: template {i} must be a {kind.type.value}, got {got!r}")
-        _check_offset(where, template.module, template.controller)
         out.append(template)
     return tuple(out)
 
@@ -297,13 +286,3 @@ def _shape(value: Any) -> str:
     if value is None:
         return "nothing"
     return f"a list of {len(value)}" if isinstance(value, list) else f"a {type(value).__name__}"
-
-
-def _check_offset(where: str, module: Module, controller: SineController) -> None:
-    # Mutation keeps |offset| <= angle / 2; a genome outside that would change under rates of 0.
-    bound = min(max_offset(module), math.pi)
-    if abs(controller.offset) > bound:
-        raise GenomeError(
-            f"{where}.controller.offset: {controller.offset!r} is outside +-{bound:.6g} "
-            "(half the module's side-site angle)"
-        )

@@ -29,7 +29,6 @@ it, so genomes and random streams are exactly the paper's.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from typing import Any
@@ -37,19 +36,17 @@ from typing import Any
 import numpy as np
 
 from rem2d_mj.blueprint import DEFAULT_LIMITS, Blueprint, Limits, Node
-from rem2d_mj.controller import SineController
 from rem2d_mj.encodings.templates import (
     N_TEMPLATES,
     MutationRates,
     Template,
-    max_offset,
     mutate_templates,
     random_templates,
-    template_from_dict,
+    template_from_json,
     template_kind,
 )
-from rem2d_mj.errors import BlueprintError, ConfigError, GenomeError, suggest
-from rem2d_mj.modules import SITES, Module, Site
+from rem2d_mj.errors import ConfigError, GenomeError, suggest
+from rem2d_mj.modules import SITES, Site
 
 __all__ = [
     "LSYSTEM_VERSION",
@@ -70,7 +67,6 @@ MAX_PRODUCTS = len(SITES)  # one product per site of the module
 AXIOM = 0  # the root's symbol
 MAX_SYMBOLS = 16  # the 8 base symbols plus at most 8 split symbols
 JSON_KEYS = frozenset({"encoding", "version", "templates", "rules", "origins"})
-TEMPLATE_KEYS = ("module", "controller")
 PRODUCT_KEYS = ("site", "symbol")
 
 
@@ -483,22 +479,13 @@ def _templates_from_json(raw: Any, origins: tuple[int, ...]) -> tuple[Template, 
     out = []
     for i, item in enumerate(raw):
         where = f"lsystem.templates[{i}]"
-        if not isinstance(item, Mapping):
-            raise GenomeError(f"{where}: expected an object")
-        for key in item:
-            if key not in TEMPLATE_KEYS:
-                raise GenomeError(f"{where}: unknown key {key!r}{suggest(str(key), TEMPLATE_KEYS)}")
-        try:
-            template = template_from_dict(dict(item))
-        except BlueprintError as exc:
-            raise GenomeError(where + str(exc).removeprefix("blueprint.nodes[0]")) from None
+        template = template_from_json(where, item)
         origin = i if i < N_TEMPLATES else origins[i - N_TEMPLATES]
         kind = template_kind(origin)
         if not isinstance(template.module, kind):
             got = template.module.type.value
             what = f"template {i}" if i == origin else f"template {i} (split from {origin})"
             raise GenomeError(f"{where}.module.type: {what} must be a {kind.type.value}, got {got!r}")
-        _check_offset(where, template.module, template.controller)
         out.append(template)
     return tuple(out)
 
@@ -507,13 +494,3 @@ def _shape(value: Any) -> str:
     if value is None:
         return "nothing"
     return f"a list of {len(value)}" if isinstance(value, list) else f"a {type(value).__name__}"
-
-
-def _check_offset(where: str, module: Module, controller: SineController) -> None:
-    # Mutation keeps |offset| <= angle / 2; a genome outside that would change under rates of 0.
-    bound = min(max_offset(module), math.pi)
-    if abs(controller.offset) > bound:
-        raise GenomeError(
-            f"{where}.controller.offset: {controller.offset!r} is outside +-{bound:.6g} "
-            "(half the module's side-site angle)"
-        )

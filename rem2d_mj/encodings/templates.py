@@ -29,7 +29,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from rem2d_mj.errors import ConfigError
+from rem2d_mj.errors import BlueprintError, ConfigError, GenomeError, suggest
 from rem2d_mj.controller import AMPLITUDE_RANGE, FREQUENCY_RANGE, GAIN_RANGE, PHASE_RANGE, SineController
 from rem2d_mj.modules import (
     DISC_ANGLE_RANGE,
@@ -42,9 +42,10 @@ from rem2d_mj.modules import (
 )
 
 __all__ = [
-    "N_TEMPLATES",
     "MutationRates",
+    "N_TEMPLATES",
     "Template",
+    "check_offset",
     "max_offset",
     "mutate_controller",
     "mutate_module",
@@ -54,6 +55,7 @@ __all__ = [
     "random_module",
     "random_templates",
     "template_from_dict",
+    "template_from_json",
     "template_kind",
 ]
 
@@ -228,3 +230,34 @@ def template_from_dict(data: dict[str, object]) -> Template:
         {"format": "rem2d-mj/blueprint", "version": 1, "nodes": [{"parent": None, "site": None, **data}]}
     ).nodes[0]
     return Template(node.module, node.controller)
+
+
+TEMPLATE_KEYS = ("module", "controller")
+
+
+def check_offset(where: str, module: Module, controller: SineController) -> None:
+    """Raise :class:`GenomeError` unless ``|offset| <= angle / 2`` (what mutation keeps).
+
+    A genome outside that bound would change under mutation rates of 0.
+    """
+    bound = min(max_offset(module), math.pi)
+    if abs(controller.offset) > bound:
+        raise GenomeError(
+            f"{where}.controller.offset: {controller.offset!r} is outside +-{bound:.6g} "
+            "(half the module's side-site angle)"
+        )
+
+
+def template_from_json(where: str, item: object) -> Template:
+    """Parse one template of a genome's JSON; every problem is a :class:`GenomeError` naming ``where``."""
+    if not isinstance(item, dict):
+        raise GenomeError(f"{where}: expected an object")
+    for key in item:
+        if key not in TEMPLATE_KEYS:
+            raise GenomeError(f"{where}: unknown key {key!r}{suggest(str(key), TEMPLATE_KEYS)}")
+    try:
+        template = template_from_dict(dict(item))
+    except BlueprintError as exc:
+        raise GenomeError(where + str(exc).removeprefix("blueprint.nodes[0]")) from None
+    check_offset(where, template.module, template.controller)
+    return template
