@@ -43,6 +43,7 @@ __all__ = [
     "Limits",
     "Node",
     "load_blueprint",
+    "preorder",
     "save_blueprint",
 ]
 
@@ -253,14 +254,22 @@ class Blueprint:
         return cls.from_dict(data, limits=limits)
 
 
-def _is_preorder(children: list[list[int]]) -> bool:
+def preorder(children: Sequence[Sequence[int]]) -> list[int]:
+    """Node indices of a tree (``children[i]`` = node ``i``'s children, root 0) in pre-order.
+
+    Encodings grow trees in other orders; this gives the depth-first order blueprints require.
+    """
     order: list[int] = []
     stack = [0]
     while stack:
         i = stack.pop()
         order.append(i)
         stack.extend(reversed(children[i]))
-    return order == list(range(len(children)))
+    return order
+
+
+def _is_preorder(children: list[list[int]]) -> bool:
+    return preorder(children) == list(range(len(children)))
 
 
 def _reject_unknown(where: str, data: Mapping[str, Any], allowed: set[str]) -> None:

@@ -38,7 +38,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from rem2d_mj.blueprint import Blueprint, Limits, Node
+from rem2d_mj.blueprint import Blueprint, Limits, Node, preorder
 from rem2d_mj.controller import SineController
 from rem2d_mj.encodings.templates import N_TEMPLATES, Template, max_offset, template_from_dict, template_kind
 from rem2d_mj.errors import BlueprintError, GenomeError, Rem2dError, suggest
@@ -181,12 +181,7 @@ class _Grown(NamedTuple):
 
 def _preorder(grown: list[_Grown], children: list[list[int]], limits: Limits) -> Blueprint:
     """Renumber breadth-first nodes depth first (children in site order), as blueprints require."""
-    order: list[int] = []
-    stack = [0]
-    while stack:
-        i = stack.pop()
-        order.append(i)
-        stack.extend(reversed(children[i]))
+    order = preorder(children)
     new_index = {old: new for new, old in enumerate(order)}
     nodes = []
     for old in order:

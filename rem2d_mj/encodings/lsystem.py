@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from rem2d_mj.blueprint import DEFAULT_LIMITS, Blueprint, Limits, Node
+from rem2d_mj.blueprint import DEFAULT_LIMITS, Blueprint, Limits, Node, preorder
 from rem2d_mj.encodings.templates import (
     N_TEMPLATES,
     MutationRates,
@@ -326,12 +326,7 @@ class LSystemEncoding:
     def develop(self, genome: LSystemGenome) -> Blueprint:
         """Rewrite the axiom level by level, stopping at the depth and module limits."""
         symbols, parents, sites, children = _grow(genome.rules, self.limits)
-        order: list[int] = []
-        stack = [0]
-        while stack:
-            i = stack.pop()
-            order.append(i)
-            stack.extend(reversed(children[i]))
+        order = preorder(children)
         position = {old: new for new, old in enumerate(order)}
         nodes = []
         for i in order:
