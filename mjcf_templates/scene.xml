@@ -12,7 +12,7 @@
   <size memory="512K"/>
 
   <!-- Gravity -10 m/s^2 as in the original's Box2D world. Timestep and substeps were chosen by
-       the stability study in docs/timestep.md: 0.01 s physics, 2 substeps per 0.02 s control
+       the stability study in docs/performance.md: 0.01 s physics, 2 substeps per 0.02 s control
        step (the original's 50 Hz). implicitfast integrates the servo damping implicitly. -->
   <option timestep="0.01" integrator="implicitfast" gravity="0 0 -10" iterations="30"
           ls_iterations="10" tolerance="1e-8"/>

@@ -14,6 +14,7 @@ from functools import cached_property
 import mujoco
 import numpy as np
 
+from rem2d_mj._libmujoco import compile_into, sizes
 from rem2d_mj.blueprint import Blueprint
 from rem2d_mj.controller import SineController, sine_targets
 from rem2d_mj.fitness import fitness
@@ -110,9 +111,13 @@ class Evaluator:
     """Evaluates blueprints under one configuration, reusing MuJoCo data between models.
 
     Making an ``mujoco.MjData`` through the Python bindings costs about a millisecond, more than
-    compiling a creature. Models with the same size signature (the same numbers of expressed modules
-    of each shape) can share one ``MjData`` (as ``mujoco.rollout`` does); it is reset with
-    ``mj_resetData`` before each evaluation, so results are identical to a fresh one.
+    compiling a creature, and the ``MjModel`` wrapper another half. Models with the same size
+    signature (the same numbers of expressed modules of each shape and the same tree sizes) can
+    share one ``MjData`` (as ``mujoco.rollout`` does); it is reset with ``mj_resetData`` before each
+    evaluation, so results are identical to a fresh one. Each new model is compiled into a kept
+    wrapper of the same sizes (``_libmujoco.compile_into``), so the model an evaluation uses is
+    only valid until the next one, and its by-name lookups are stale (the bindings cache names
+    per wrapper; nothing in an evaluation uses them). Use :func:`prepare` for a model to keep.
 
     Args:
         config: terrain and simulation settings.
@@ -121,6 +126,7 @@ class Evaluator:
     def __init__(self, config: EvalConfig = EvalConfig()) -> None:
         self.config = config
         self._pool: OrderedDict[int, mujoco.MjData] = OrderedDict()
+        self._models: OrderedDict[bytes, mujoco.MjModel] = OrderedDict()
 
     def data_for(self, model: mujoco.MjModel) -> mujoco.MjData:
         """A reset ``MjData`` for ``model`` (reused when one of the same signature exists)."""
@@ -134,9 +140,26 @@ class Evaluator:
             self._pool.popitem(last=False)
         return data
 
+    def _compile(self, spec: mujoco.MjSpec) -> mujoco.MjModel:
+        """``spec`` compiled into a reused model wrapper of the same sizes (see ``_libmujoco``)."""
+        models = self._models
+        model = compile_into(spec, models)
+        models.move_to_end(sizes(model))
+        while len(models) > DATA_POOL_SIZE:
+            models.popitem(last=False)
+        return model
+
     def __call__(self, blueprint: Blueprint, *, on_step: StepHook | None = None) -> EvaluationResult:
-        """Simulate ``blueprint`` on the course and score it."""
-        prepared = prepare(blueprint, self.config)
+        """Simulate ``blueprint`` on the course and score it.
+
+        With ``on_step``, the model and data are made fresh (a hook may look elements up by name,
+        and the bindings cache names per wrapper); without, they are reused.
+        """
+        if on_step is not None:
+            return evaluate(blueprint, self.config, on_step=on_step)
+        morphology = place(blueprint)
+        spec = build_spec(morphology, self.config.terrain)
+        prepared = Prepared(morphology, spec, self._compile(spec))
         return run(prepared, self.data_for(prepared.model), self.config, on_step=on_step)
 
 

@@ -33,6 +33,7 @@ import mujoco
 import numpy as np
 
 from rem2d_mj.controller import CONTROL_DT, feedback_targets
+from rem2d_mj._libmujoco import timers_off
 from rem2d_mj.errors import ConfigError
 
 __all__ = [
@@ -195,6 +196,19 @@ def simulate(
     route_mujoco_warnings()
     if config.timestep is not None:
         model.opt.timestep = config.timestep
+    with timers_off():  # data.timer is not needed here, and reading the clock costs ~2 us a step
+        return _step_loop(model, data, targets, config, root_x0, on_step, gains)
+
+
+def _step_loop(
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    targets: TargetFn,
+    config: SimConfig,
+    root_x0: float,
+    on_step: StepHook | None,
+    gains: np.ndarray | None,
+) -> Trajectory:
     substeps = substeps_for(model)
     nu = model.nu
     xs = np.empty(config.max_steps, dtype=np.float64)
@@ -205,22 +219,23 @@ def simulate(
     caught = False
     chunk = np.empty((0, nu))
     chunk_start = 1
+    chunk_end = 0  # last control step of the current chunk of targets
     wall_speed, bonus_x, max_steps = config.wall_speed, config.bonus_x, config.max_steps
     feedback = None if gains is None or not nu else _Feedback(model, data, gains)
+    step_fn = mujoco.mj_step
     step = 0
     previous_x = root_x0 + qpos.item(0)
     for step in range(1, max_steps + 1):
-        offset = step - chunk_start
-        if offset >= len(chunk):
+        if step > chunk_end:
             chunk_start = step
             chunk = targets(step, min(TARGET_CHUNK, max_steps - step + 1))
-            offset = 0
+            chunk_end = step + len(chunk) - 1
         if feedback is not None:
-            ctrl[:] = feedback(chunk[offset])
+            ctrl[:] = feedback(chunk[step - chunk_start])
         elif nu:
-            ctrl[:] = chunk[offset]
+            ctrl[:] = chunk[step - chunk_start]
         try:
-            mujoco.mj_step(model, data, nstep=substeps)
+            step_fn(model, data, substeps)
         except mujoco.FatalError:
             flags.append("fatal_error")
             break

@@ -1,5 +1,6 @@
 """Benchmark the evaluation path (not a test): evaluations/s, physics steps/s, build+compile time,
-and the ratio of a full evaluation to bare ``mj_step`` on the same compiled models.
+and the ratio of a whole evaluation (develop included) to bare ``mj_step`` on the same compiled
+models, stepped by ``mujoco.rollout`` with MuJoCo's profiling timers off.
 
 Blueprint sets (fixed seeds):
 * ``small``: 200 random creatures, 50 per encoding, each a random genome mutated 3 times at its
@@ -18,19 +19,24 @@ import json
 import statistics
 import sys
 import time
+from typing import Any
 
 import mujoco
 import numpy as np
 from mujoco import rollout
 
 from rem2d_mj import Blueprint, EvalConfig, SimConfig, get_encoding
+from rem2d_mj._libmujoco import timers_off
 from rem2d_mj.evaluation import Evaluator, prepare
 from rem2d_mj.evolution.presets import TABLE1
-from rem2d_mj.encodings import ENCODING_NAMES, MutationRates
+from rem2d_mj.encodings import ENCODING_NAMES, Encoding, MutationRates
 from rem2d_mj.simulation import substeps_for
 
 
-def small_set(n_per_encoding: int, seed: int = 0) -> list[Blueprint]:
+Creature = tuple[Encoding, Any]  # an encoding and one of its genomes
+
+
+def small_set(n_per_encoding: int, seed: int = 0) -> list[Creature]:
     rng = np.random.default_rng(seed)
     out = []
     for name in ENCODING_NAMES:
@@ -41,33 +47,45 @@ def small_set(n_per_encoding: int, seed: int = 0) -> list[Blueprint]:
             g = enc.random_genome(rng)
             for _ in range(3):
                 g = enc.mutate(g, rates, rng)
-            out.append(enc.develop(g))
+            out.append((enc, g))
     return out
 
 
-def large_set(n: int, seed: int = 1) -> list[Blueprint]:
+def large_set(n: int, seed: int = 1) -> list[Creature]:
     """Random 20-module L-System creatures (its growth often reaches the limit)."""
     rng = np.random.default_rng(seed)
     enc = get_encoding("lsystem")
-    out: list[Blueprint] = []
+    out: list[Creature] = []
     while len(out) < n:
-        bp = enc.develop(enc.random_genome(rng))
-        if len(bp) == 20:
-            out.append(bp)
+        g = enc.random_genome(rng)
+        if len(enc.develop(g)) == 20:
+            out.append((enc, g))
     return out
 
 
-def measure(blueprints: list[Blueprint], config: EvalConfig, repeats: int) -> dict[str, float]:
+def developed(creatures: list[Creature]) -> list[Blueprint]:
+    """The blueprints of ``creatures``."""
+    return [enc.develop(g) for enc, g in creatures]
+
+
+def measure(creatures: list[Creature], config: EvalConfig, repeats: int) -> dict[str, float]:
+    """Time the whole evaluation (develop, place, build, compile, simulate, score) against bare MuJoCo."""
     ev = Evaluator(config)
-    for bp in blueprints[:5]:
-        ev(bp)  # warm the data pool and caches
+    for enc, g in creatures[:5]:
+        ev(enc.develop(g))  # warm the pools and caches
     t_full = []
-    steps = []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        results = [ev(bp) for bp in blueprints]
+        results = [ev(enc.develop(g)) for enc, g in creatures]
         t_full.append(time.perf_counter() - t0)
     steps = [r.steps for r in results]
+    blueprints = developed(creatures)
+    t_develop = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for enc, g in creatures:
+            enc.develop(g)
+        t_develop.append(time.perf_counter() - t0)
     t_build = []
     models = []
     for bp in blueprints:
@@ -75,7 +93,7 @@ def measure(blueprints: list[Blueprint], config: EvalConfig, repeats: int) -> di
         models.append(prepare(bp, config).model)
         t_build.append(time.perf_counter() - t0)
     # bare MuJoCo: the same models under the same controls for the same number of physics steps,
-    # in one mujoco.rollout call each (no Python per step, no build, no checks)
+    # in one mujoco.rollout call each (no Python per step, no build, no checks, no profiling timers)
     controls = []
     for bp, model, n in zip(blueprints, models, steps, strict=True):
         if config.simulation.timestep is not None:
@@ -90,24 +108,27 @@ def measure(blueprints: list[Blueprint], config: EvalConfig, repeats: int) -> di
             data = ev.data_for(model)
             state0 = np.empty((1, mujoco.mj_stateSize(model, spec)))
             mujoco.mj_getState(model, data, state0[0], spec)
-            t0 = time.perf_counter()
-            rollout.rollout(model, data, state0, ctrl)
-            total += time.perf_counter() - t0
+            with timers_off():
+                t0 = time.perf_counter()
+                rollout.rollout(model, data, state0, ctrl)
+                total += time.perf_counter() - t0
         t_bare.append(total)
-    full, bare = min(t_full), min(t_bare)
+    full, bare, develop = min(t_full), min(t_bare), min(t_develop)
     physics_steps = sum(steps) * substeps_for(models[0])
     return {
-        "creatures": len(blueprints),
+        "creatures": len(creatures),
         "modules_mean": float(np.mean([len(b) for b in blueprints])),
         "control_steps_mean": float(np.mean(steps)),
-        "ms_per_evaluation": 1e3 * full / len(blueprints),
-        "evaluations_per_s": len(blueprints) / full,
+        "ms_per_evaluation": 1e3 * full / len(creatures),
+        "evaluations_per_s": len(creatures) / full,
+        "develop_ms_mean": 1e3 * develop / len(creatures),
         "physics_steps_per_s_full": physics_steps / full,
         "physics_steps_per_s_bare": physics_steps / bare,
         "us_per_physics_step_bare": 1e6 * bare / physics_steps,
         "build_compile_ms_median": 1e3 * statistics.median(t_build),
         "build_compile_ms_max": 1e3 * max(t_build),
         "full_over_bare": full / bare,
+        "full_without_develop_over_bare": (full - develop) / bare,
         "mean_fitness": float(np.mean([r.fitness for r in results])),
     }
 

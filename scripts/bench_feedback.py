@@ -26,7 +26,7 @@ from functools import partial
 
 import mujoco
 import numpy as np
-from bench import large_set, small_set
+from bench import developed, large_set, small_set
 
 from rem2d_mj import Blueprint, EvalConfig, SimConfig
 from rem2d_mj.controller import sine_targets
@@ -105,9 +105,9 @@ def main(argv: list[str] | None = None) -> int:
     repeats = 1 if args.quick else 5
     out = {
         "mujoco": mujoco.__version__,
-        "small": measure(small_set(10 if args.quick else 50), EvalConfig(), repeats),
+        "small": measure(developed(small_set(10 if args.quick else 50)), EvalConfig(), repeats),
         "large": measure(
-            large_set(3 if args.quick else 10), EvalConfig(simulation=SimConfig(wall_speed=0.0, max_steps=2500)), repeats
+            developed(large_set(3 if args.quick else 10)), EvalConfig(simulation=SimConfig(wall_speed=0.0, max_steps=2500)), repeats
         ),
     }
     print(json.dumps(out, indent=1))

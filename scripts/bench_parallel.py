@@ -22,7 +22,7 @@ import time
 import mujoco
 
 sys.path.insert(0, os.path.dirname(__file__))
-from bench import small_set  # noqa: E402
+from bench import developed, small_set  # noqa: E402
 
 from rem2d_mj import EvalConfig  # noqa: E402
 from rem2d_mj.evolution._worker import evaluate_task  # noqa: E402
@@ -68,7 +68,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--no-dask", action="store_true")
     args = parser.parse_args(argv)
-    population = small_set(25)
+    population = developed(small_set(25))
     config = EvalConfig()
     tasks = [(config, bp) for bp in population]
     serial = rate("serial", tasks, 1, args.repeats)
