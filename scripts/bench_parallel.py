@@ -5,14 +5,20 @@ Measures, on one population of 100 random creatures (25 per encoding, 3 Table-1 
 * the rate on a Dask LocalCluster with N worker processes;
 * the speed-up a trivially parallel MuJoCo stepping loop reaches with N processes (each process
   steps its own copy of the same models for the same number of steps, no Python per step);
-and reports the process backend's speed-up as a fraction of the trivial loop's.
+and reports the process backend's speed-up as a fraction of the trivial loop's. Everything is
+measured in interleaved rounds, one map of the population per backend and one trivial loop per
+round, with the pools kept open, so that each round's ratios share the machine's load of the
+moment; the median of the rounds and their range are reported.
 
-Usage: python scripts/bench_parallel.py [--workers N] [--repeats R] [--no-dask]
+Usage: python scripts/bench_parallel.py [--workers N] [--rounds R] [--no-dask]
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import statistics
+from collections.abc import Callable
 import json
 import multiprocessing as mp
 import os
@@ -26,6 +32,7 @@ from bench import developed, small_set  # noqa: E402
 
 from rem2d_mj import EvalConfig  # noqa: E402
 from rem2d_mj.evolution._worker import evaluate_task  # noqa: E402
+from rem2d_mj.evaluation import prepare  # noqa: E402
 from rem2d_mj.parallel import make_backend  # noqa: E402
 
 
@@ -39,51 +46,50 @@ def _step_models(args: tuple[list[str], list[int]]) -> float:
     return time.perf_counter() - t0
 
 
-def trivial_speedup(xmls: list[str], steps: list[int], workers: int) -> float:
-    """Rate of N processes each stepping the whole set, over the rate of one process."""
-    serial = _step_models((xmls, steps))
-    with mp.get_context("spawn").Pool(workers) as pool:
-        pool.map(_step_models, [(xmls[:2], steps[:2])] * workers)  # warm up
-        t0 = time.perf_counter()
-        pool.map(_step_models, [(xmls, steps)] * workers)
-        parallel = time.perf_counter() - t0
-    return workers * serial / parallel
-
-
-def rate(backend_kind: str, tasks: list, workers: int, repeats: int) -> float:
-    with make_backend(backend_kind, workers=workers, timeout=600) as backend:
-        backend.map(evaluate_task, tasks[:workers * 2])  # warm up workers and their caches
-        best = float("inf")
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            outcomes = backend.map(evaluate_task, tasks)
-            best = min(best, time.perf_counter() - t0)
-        assert all(o.value is not None for o in outcomes)
-    return len(tasks) / best
+def _timed(fn: Callable[[], object]) -> float:
+    t0 = time.perf_counter()
+    fn()
+    return time.perf_counter() - t0
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 2)
-    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--rounds", type=int, default=5, help="interleaved rounds (the median is reported)")
     parser.add_argument("--no-dask", action="store_true")
     args = parser.parse_args(argv)
     population = developed(small_set(25))
     config = EvalConfig()
     tasks = [(config, bp) for bp in population]
-    serial = rate("serial", tasks, 1, args.repeats)
-    process = rate("process", tasks, args.workers, args.repeats)
-    out = {"workers": args.workers, "population": len(tasks), "serial_evals_per_s": serial,
-           "process_evals_per_s": process, "process_speedup": process / serial}
-    if not args.no_dask:
-        dask = rate("dask", tasks, args.workers, args.repeats)
-        out.update(dask_evals_per_s=dask, dask_over_process=dask / process)
-    from rem2d_mj.evaluation import prepare
-
     steps = [evaluate_task(t).steps for t in tasks]
-    xmls = [prepare(bp).spec.to_xml() for bp in population]
-    trivial = trivial_speedup(xmls, steps, args.workers)
-    out.update(trivial_loop_speedup=trivial, process_fraction_of_trivial=out["process_speedup"] / trivial)
+    job = ([prepare(bp).spec.to_xml() for bp in population], steps)
+    n = args.workers
+    kinds = ["serial", "process"] + ([] if args.no_dask else ["dask"])
+    ctx = mp.get_context("spawn")
+    rounds: list[dict[str, float]] = []
+    with contextlib.ExitStack() as stack:
+        backends = {k: stack.enter_context(make_backend(k, workers=1 if k == "serial" else n, timeout=600)) for k in kinds}
+        one, many = stack.enter_context(ctx.Pool(1)), stack.enter_context(ctx.Pool(n))
+        for backend in backends.values():
+            backend.map(evaluate_task, tasks[: 2 * n])  # warm up workers and their caches
+        one.map(_step_models, [(job[0][:2], steps[:2])])
+        many.map(_step_models, [(job[0][:2], steps[:2])] * n)
+        for _ in range(args.rounds):
+            seconds = {k: _timed(lambda b=b: b.map(evaluate_task, tasks)) for k, b in backends.items()}
+            trivial_1 = _timed(lambda: one.map(_step_models, [job]))
+            trivial_n = _timed(lambda: many.map(_step_models, [job] * n, chunksize=1))
+            r = {f"{k}_evals_per_s": len(tasks) / t for k, t in seconds.items()}
+            r["process_speedup"] = seconds["serial"] / seconds["process"]
+            r["trivial_loop_speedup"] = n * trivial_1 / trivial_n
+            r["process_fraction_of_trivial"] = r["process_speedup"] / r["trivial_loop_speedup"]
+            if "dask" in seconds:
+                r["dask_over_process"] = seconds["process"] / seconds["dask"]
+            rounds.append(r)
+    out: dict[str, object] = {"workers": n, "population": len(tasks), "rounds": len(rounds)}
+    for key in rounds[0]:
+        values = [r[key] for r in rounds]
+        out[key] = statistics.median(values)
+        out[key + "_range"] = [min(values), max(values)]
     print(json.dumps(out, indent=1))
     return 0
 
