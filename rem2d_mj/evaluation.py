@@ -7,9 +7,11 @@ of them has feedback gains) until the wall of death catches the root, and scores
 
 from __future__ import annotations
 
+import ctypes
+import sys
 from collections import OrderedDict
 from dataclasses import dataclass, field
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import mujoco
 import numpy as np
@@ -107,6 +109,28 @@ def prepare(blueprint: Blueprint, config: EvalConfig = EvalConfig()) -> Prepared
     return Prepared(morphology, spec, spec.compile())
 
 
+M_MMAP_THRESHOLD = -3  # glibc mallopt parameter
+MMAP_THRESHOLD = 128 * 1024  # bytes: glibc's initial threshold, kept fixed
+
+
+@lru_cache(maxsize=1)
+def _fixed_mmap_threshold() -> bool:
+    """On glibc, keep serving blocks of 128 KB and more by ``mmap`` (so freeing returns them).
+
+    glibc raises its mmap threshold after the first large block is freed, after which the
+    0.6 MB ``MjData`` buffers that the pool drops and makes again come from the heap, which then
+    fragments: a worker's memory grew by about 2 KB per evaluation for as long as it ran.
+    With the threshold fixed it stays flat (``scripts/memory_check.py``). Elsewhere, a no-op.
+    """
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        libc = ctypes.CDLL(None)
+        return bool(libc.mallopt(M_MMAP_THRESHOLD, MMAP_THRESHOLD))
+    except (OSError, AttributeError):
+        return False
+
+
 class Evaluator:
     """Evaluates blueprints under one configuration, reusing MuJoCo data between models.
 
@@ -124,6 +148,7 @@ class Evaluator:
     """
 
     def __init__(self, config: EvalConfig = EvalConfig()) -> None:
+        _fixed_mmap_threshold()
         self.config = config
         self._pool: OrderedDict[int, mujoco.MjData] = OrderedDict()
         self._models: OrderedDict[bytes, mujoco.MjModel] = OrderedDict()

@@ -56,8 +56,10 @@ __all__ = [
 
 BACKEND_NAMES = ("serial", "process", "dask")
 POLL_INTERVAL_S = 0.1  # a map wakes up this often (or when all is done) to collect results and spot hangs
-CHUNKS_PER_WORKER = 4  # a map sends each worker about this many chunks: few enough to keep the
-# per-item overhead well under a 5 ms evaluation, enough to balance uneven evaluation times
+CHUNK_SHARE = 2  # each chunk takes 1 / (CHUNK_SHARE * workers) of the items still to send (at
+# least one): big chunks first keep the per-item overhead well under a 5 ms evaluation, small
+# ones last let the workers finish together however uneven the evaluation times
+DASK_SMALLEST_CHUNK = 8  # items: a Dask task costs ~10 ms of round trips on a loaded machine
 WORKER_EXIT_WAIT_S = 10.0  # how long the Dask backend waits for the scheduler to drop an ended worker
 MAX_UNATTRIBUTED_BREAKS = 3  # pool deaths in a row with no evaluation running before giving up
 CRASH_ERROR = "worker crashed"
@@ -338,10 +340,20 @@ def _evaluate(fn: Callable[[T], R], index: int, item: T) -> tuple[int, bool, R |
         return index, False, _describe(exc)
 
 
-def _chunked(indices: list[int], workers: int) -> list[list[int]]:
-    """Split ``indices`` into about ``CHUNKS_PER_WORKER`` chunks per worker, in order."""
-    size = max(1, math.ceil(len(indices) / (max(1, workers) * CHUNKS_PER_WORKER)))
-    return [indices[start : start + size] for start in range(0, len(indices), size)]
+def _chunked(indices: list[int], workers: int, smallest: int = 1) -> list[list[int]]:
+    """Split ``indices`` into chunks of decreasing size, in order (guided self-scheduling).
+
+    Each chunk takes ``1 / (CHUNK_SHARE * workers)`` of the items left: 100 items on 2 workers
+    go in 14 chunks, 25, 19, 14, 11, 8, 6, 5, 3, 3, 2, 1, 1, 1, 1.
+    """
+    share = CHUNK_SHARE * max(1, workers)
+    chunks = []
+    start = 0
+    while start < len(indices):
+        size = max(smallest, math.ceil((len(indices) - start) / share))
+        chunks.append(indices[start : start + size])
+        start += size
+    return chunks
 
 
 def _run_chunk(fn: Callable[[T], R], chunk: list[tuple[int, T]]) -> _ChunkResults[R]:
@@ -378,7 +390,8 @@ class ProcessBackend(Backend):
     forkserver's preload list to this module; that takes effect only if this process's
     forkserver has not started yet. The pool lives until :meth:`close`.
 
-    A map call sends the items in chunks, about four per worker. Before each item, the worker
+    A map call sends the items in chunks of decreasing size (see ``_chunked``), so that the
+    workers finish together at the end of a map. Before each item, the worker
     reports which item it starts, which makes timeouts per evaluation and crash attribution
     exact:
 
@@ -719,10 +732,10 @@ _QUIET_LOCAL_CLUSTER = {
 class DaskBackend(Backend):
     """Evaluates items on a Dask distributed cluster.
 
-    A map call sends the items in chunks, about four per worker thread, as tasks of
-    ``client.map(..., pure=False)``: a task costs the scheduler, the client and the worker a
-    few milliseconds, as much as an evaluation, so one task per item would waste half the
-    cluster. An exception in ``fn`` fails that item's attempt only, and the item is retried as
+    A map call sends the items in chunks of decreasing size, at least ``DASK_SMALLEST_CHUNK``
+    items, as tasks of ``client.map(..., pure=False)``: a task costs the scheduler, the client
+    and the worker a few milliseconds, as much as an evaluation, so one task per item would
+    waste half the cluster. An exception in ``fn`` fails that item's attempt only, and the item is retried as
     a chunk of its own, under a new key.
 
     A chunk task that fails as a whole (``KilledWorker`` after its worker died, a result that
@@ -839,7 +852,7 @@ class DaskBackend(Backend):
         spared: set[str] = set()  # keys of tasks on workers ended because of another, hung task
         while not self._hung.empty():  # reports of earlier calls
             self._hung.get()
-        submit(_chunked(list(range(len(items))), self._threads()))
+        submit(_chunked(list(range(len(items))), self._threads(), DASK_SMALLEST_CHUNK))
         while pending:
             try:
                 self._distributed.wait(list(pending), timeout=POLL_INTERVAL_S, return_when="ALL_COMPLETED")

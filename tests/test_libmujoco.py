@@ -87,3 +87,11 @@ def test_evaluator_with_reused_models_equals_fresh_evaluations() -> None:
     reused = [evaluator(bp) for bp in creatures + creatures[::-1]]
     fresh = [evaluate(bp) for bp in creatures + creatures[::-1]]
     assert reused == fresh
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc only")
+def test_evaluator_fixes_the_mmap_threshold_on_linux() -> None:
+    from rem2d_mj.evaluation import _fixed_mmap_threshold
+
+    Evaluator()
+    assert _fixed_mmap_threshold()

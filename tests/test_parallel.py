@@ -230,3 +230,16 @@ def test_dask_missing_names_the_extra(monkeypatch: pytest.MonkeyPatch) -> None:
 def test_outcome_rejects_inconsistent_attempts() -> None:
     with pytest.raises(ValueError, match="inconsistent"):
         Outcome(value=None, error="x", attempts=2, retried=False)
+
+
+@pytest.mark.parametrize("n, workers, smallest", [(100, 2, 1), (100, 2, 8), (7, 4, 1), (1, 8, 1), (0, 2, 1), (250, 16, 3)])
+def test_chunks_cover_the_items_in_order_and_shrink(n: int, workers: int, smallest: int) -> None:
+    from rem2d_mj.parallel import _chunked
+
+    chunks = _chunked(list(range(n)), workers, smallest)
+    assert [i for chunk in chunks for i in chunk] == list(range(n))
+    sizes = [len(c) for c in chunks]
+    assert sizes == sorted(sizes, reverse=True) or sizes[:-1] == sorted(sizes[:-1], reverse=True)
+    assert all(s >= smallest for s in sizes[:-1])
+    if n >= 2 * workers * 4:
+        assert sizes[0] > sizes[-1]  # big first, small last
