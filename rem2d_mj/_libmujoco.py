@@ -23,7 +23,8 @@ from __future__ import annotations
 import ctypes
 import glob
 import os
-from collections.abc import Iterator, MutableMapping
+from collections import OrderedDict
+from collections.abc import Iterator
 from contextlib import contextmanager
 from functools import lru_cache
 
@@ -89,14 +90,19 @@ def sizes(model: mujoco.MjModel) -> bytes:
     return np.asarray(model._sizes, dtype=np.int64).tobytes()
 
 
+@lru_cache(maxsize=1)
+def _time_callback() -> ctypes.c_void_p | None:
+    lib = _library()
+    return None if lib is None else ctypes.c_void_p.in_dll(lib, "mjcb_time")
+
+
 @contextmanager
 def timers_off() -> Iterator[None]:
     """Inside the block, MuJoCo skips its profiling timers (``data.timer`` stays as it was)."""
-    lib = _library()
-    if lib is None:
+    callback = _time_callback()
+    if callback is None:
         yield
         return
-    callback = ctypes.c_void_p.in_dll(lib, "mjcb_time")
     saved = callback.value
     callback.value = None
     try:
@@ -105,30 +111,35 @@ def timers_off() -> Iterator[None]:
         callback.value = saved
 
 
-def compile_into(spec: mujoco.MjSpec, pool: MutableMapping[bytes, mujoco.MjModel]) -> mujoco.MjModel:
+def compile_into(
+    spec: mujoco.MjSpec, pool: OrderedDict[bytes, mujoco.MjModel], capacity: int | None = None
+) -> mujoco.MjModel:
     """Compile ``spec``, reusing the wrapper in ``pool`` (keyed by :func:`sizes`) of the same sizes.
 
     A reused wrapper is overwritten in place, so a model returned here is only valid until the
-    next call with the same pool; a new one is added to ``pool``. Compile errors are raised by
-    ``spec.compile()``, exactly as without the fast path.
+    next call with the same pool; a new one is added to ``pool``. The pool is kept in least
+    recently used order and, with ``capacity``, to at most that many wrappers. Compile errors
+    are raised by ``spec.compile()``, exactly as without the fast path.
     """
     lib = _library()
-    if lib is None:
-        model = spec.compile()
-        pool[sizes(model)] = model
-        return model
-    raw = lib.mj_compile(spec._address, None)
+    raw = lib.mj_compile(spec._address, None) if lib is not None else None
     if not raw:
-        return spec.compile()  # raises the bindings' error for this spec
-    try:
-        target = pool.get(_raw_sizes(raw, _N_SIZES).tobytes())
-        if target is None:
-            target = mujoco.MjModel._from_model_ptr(raw)
-            raw = None  # the wrapper owns it now
-            pool[sizes(target)] = target
-        else:
-            lib.mj_copyModel(target._address, raw)
-        return target
-    finally:
-        if raw is not None:
-            lib.mj_deleteModel(raw)
+        model = spec.compile()  # without the fast path; or raises the bindings' error for this spec
+        key = sizes(model)
+    else:
+        try:
+            key = _raw_sizes(raw, _N_SIZES).tobytes()
+            model = pool.get(key)
+            if model is None:
+                model = mujoco.MjModel._from_model_ptr(raw)
+                raw = None  # the wrapper owns it now
+            else:
+                lib.mj_copyModel(model._address, raw)
+        finally:
+            if raw is not None:
+                lib.mj_deleteModel(raw)
+    pool[key] = model
+    pool.move_to_end(key)
+    while capacity is not None and len(pool) > capacity:
+        pool.popitem(last=False)
+    return model

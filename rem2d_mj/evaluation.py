@@ -16,7 +16,7 @@ from functools import cached_property, lru_cache
 import mujoco
 import numpy as np
 
-from rem2d_mj._libmujoco import compile_into, sizes
+from rem2d_mj._libmujoco import compile_into
 from rem2d_mj.blueprint import Blueprint
 from rem2d_mj.controller import SineController, sine_targets
 from rem2d_mj.fitness import fitness
@@ -165,15 +165,6 @@ class Evaluator:
             self._pool.popitem(last=False)
         return data
 
-    def _compile(self, spec: mujoco.MjSpec) -> mujoco.MjModel:
-        """``spec`` compiled into a reused model wrapper of the same sizes (see ``_libmujoco``)."""
-        models = self._models
-        model = compile_into(spec, models)
-        models.move_to_end(sizes(model))
-        while len(models) > DATA_POOL_SIZE:
-            models.popitem(last=False)
-        return model
-
     def __call__(self, blueprint: Blueprint, *, on_step: StepHook | None = None) -> EvaluationResult:
         """Simulate ``blueprint`` on the course and score it.
 
@@ -184,7 +175,7 @@ class Evaluator:
             return evaluate(blueprint, self.config, on_step=on_step)
         morphology = place(blueprint)
         spec = build_spec(morphology, self.config.terrain)
-        prepared = Prepared(morphology, spec, self._compile(spec))
+        prepared = Prepared(morphology, spec, compile_into(spec, self._models, DATA_POOL_SIZE))
         return run(prepared, self.data_for(prepared.model), self.config, on_step=on_step)
 
 

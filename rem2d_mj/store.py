@@ -37,6 +37,7 @@ import json
 import os
 import platform
 import time
+import zlib
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
@@ -56,6 +57,7 @@ __all__ = [
     "read_jsonl",
     "read_population",
     "read_run_info",
+    "read_text",
     "saved_generations",
 ]
 
@@ -139,19 +141,30 @@ def _json_lines(text: str) -> Iterator[dict[str, Any]]:
             return  # a torn last line of a run in progress
 
 
-def read_jsonl(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
-    """Records of a JSON Lines file (optionally gzipped); a torn last line is skipped."""
-    path = Path(path)
+def read_text(path: Path) -> str:
+    """The text of ``path``, gunzipped if its name ends in ``.gz``.
+
+    Raises:
+        FileNotFoundError: there is no such file.
+        StoreError: the file cannot be read or decompressed.
+    """
     try:
         if path.suffix == ".gz":
             with gzip.open(path, "rt", encoding="utf-8") as fh:
-                text = fh.read()
-        else:
-            text = path.read_text(encoding="utf-8")
+                return fh.read()
+        return path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise
+    except (OSError, EOFError, zlib.error, UnicodeDecodeError) as exc:
+        raise StoreError(f"{path}: unreadable ({exc})") from None
+
+
+def read_jsonl(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
+    """Records of a JSON Lines file (optionally gzipped); a torn last line is skipped."""
+    try:
+        text = read_text(Path(path))
     except FileNotFoundError:
         return []
-    except (OSError, EOFError) as exc:
-        raise StoreError(f"{path}: unreadable ({exc})") from None
     return list(_json_lines(text))
 
 

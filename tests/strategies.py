@@ -6,7 +6,7 @@ import math
 
 from hypothesis import strategies as st
 
-from rem2d_mj.blueprint import Blueprint, Limits, Node
+from rem2d_mj.blueprint import Blueprint, Limits, Node, preorder
 from rem2d_mj.controller import AMPLITUDE_RANGE, FREQUENCY_RANGE, PHASE_RANGE, SineController
 from rem2d_mj.modules import (
     DISC_ANGLE_RANGE,
@@ -54,12 +54,7 @@ def blueprints(draw: st.DrawFn, max_modules: int = 20, max_depth: int = 8) -> Bl
         children[idx] = []
         depth[idx] = depth[parent] + 1
         free.extend((idx, s) for s in SITES)
-    order: list[int] = []
-    stack = [0]
-    while stack:
-        i = stack.pop()
-        order.append(i)
-        stack.extend(reversed(children[i]))
+    order = preorder([children[i] for i in range(len(tree))])
     new_index = {old: new for new, old in enumerate(order)}
     nodes = []
     for old in order:
@@ -102,11 +97,7 @@ def random_blueprint(rng, max_modules: int = 20, max_depth: int = 8) -> Blueprin
     for i, p in enumerate(parents):
         if p is not None:
             children[p].append(i)
-    order, stack = [], [0]
-    while stack:
-        i = stack.pop()
-        order.append(i)
-        stack.extend(reversed(children[i]))
+    order = preorder([children[i] for i in range(len(parents))])
     new = {old: k for k, old in enumerate(order)}
     nodes = [
         Node(module(), controller(), None if parents[o] is None else new[parents[o]], sites[o],  # type: ignore[arg-type]

@@ -20,11 +20,9 @@ encoding's Table 1 preset, which is taken from :mod:`rem2d_mj.evolution.presets`
 
 from __future__ import annotations
 
-import gzip
 import json
 import math
 import os
-import zlib
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -35,7 +33,15 @@ from numpy.typing import NDArray
 
 from rem2d_mj.errors import Rem2dError, StoreError
 from rem2d_mj.evolution.presets import PAPER_SIGMA, TABLE1
-from rem2d_mj.store import LOG_FIELDS, is_run_dir, population_path, read_csv, read_run_info, saved_generations
+from rem2d_mj.store import (
+    LOG_FIELDS,
+    is_run_dir,
+    population_path,
+    read_csv,
+    read_run_info,
+    read_text,
+    saved_generations,
+)
 
 __all__ = [
     "NotEnoughData",
@@ -340,12 +346,8 @@ def _complete_lines(path: Path) -> list[str]:
         StoreError: the file cannot be read or decompressed.
     """
     try:
-        if path.suffix == ".gz":
-            with gzip.open(path, "rt", encoding="utf-8") as fh:
-                text = fh.read()
-        else:
-            text = path.read_text(encoding="utf-8")
-    except (OSError, EOFError, zlib.error, UnicodeDecodeError) as exc:
+        text = read_text(path)
+    except FileNotFoundError as exc:
         raise StoreError(f"{path}: unreadable ({exc})") from None
     lines = text.split("\n")
     return [line for line in lines[:-1] if line.strip()]  # the last piece has no newline: torn or empty
