@@ -11,12 +11,15 @@
        about 100 KB (the default, 13 MB, would make the reused data pool cost GBs). -->
   <size memory="512K"/>
 
-  <!-- Gravity -10 m/s^2 as in the original's Box2D world. Timestep and substeps were chosen by
-       the stability study in docs/performance.md: 0.01 s physics, 2 substeps per 0.02 s control
-       step (the original's 50 Hz). implicitfast integrates the servo damping implicitly. -->
-  <option timestep="0.01" integrator="implicitfast" gravity="0 0 -10" iterations="30"
-          ls_iterations="10" tolerance="1e-8"/>
-
+  <!-- Gravity -10 m/s^2 and one 0.02 s physics step per 50 Hz control step, as the original's
+       Box2D world: MuJoCo's semi-implicit Euler step then integrates a creature in flight exactly
+       as Box2D's does (joint angles and root pose agree to about 1e-3 until the first contact; see
+       docs/fidelity.md). rem2d_mj.simulation.SimConfig.timestep replaces the value for a study
+       (any divisor of 0.02 s); the model a run writes carries the value it was simulated with.
+       The solver runs to convergence (Box2D ran 180 velocity iterations), so the motors, joint
+       limits and contacts below act as hard constraints. -->
+  <option timestep="0.02" integrator="implicitfast" gravity="0 0 -10" iterations="50"
+          ls_iterations="20" tolerance="1e-10"/>
   <visual>
     <global offwidth="1280" offheight="720" azimuth="90" elevation="0"/>
     <quality shadowsize="0"/>
@@ -25,25 +28,54 @@
   </visual>
 
   <default>
+    <!-- "Hard" constraints: a time constant below two timesteps, which MuJoCo's refsafe rule raises
+         to exactly two timesteps: the stiffest stable setting, which removes a velocity error in one
+         step (as Box2D's velocity solver does) and a penetration in a few. Impedance close to 1 leaves
+         almost no constraint softness. The values hold at any timestep. -->
     <!-- Modules touch the terrain but never each other (the paper excludes module-module
          collisions): module contype 2 / conaffinity 1, terrain contype 1 / conaffinity 2.
-         Friction 0.5 is the original's effective module-ground friction sqrt(0.1 * 2.5). -->
+         Friction 0.5 is the original's effective module-ground friction sqrt(0.1 * 2.5);
+         restitution is 0 there and here (critically damped contacts). -->
     <default class="module">
-      <geom contype="2" conaffinity="1" condim="3" friction="0.5 0.005 0.0001" group="2"/>
+      <geom contype="2" conaffinity="1" condim="3" friction="0.5 0.005 0.0001" group="2"
+            solref="1e-6 1" solimp="0.99 0.999 0.001 0.5 2"/>
       <!-- Joint limits +-pi/2 about the build pose, as the original's revolute joints. -->
       <joint type="hinge" axis="0 -1 0" limited="true" range="-1.5707963267948966 1.5707963267948966"
-             armature="0.001" damping="0"/>
-      <!-- The original's servo is a velocity motor: speed 1.9 (target - angle) rad/s with at most
-           50 N m. A position actuator with kp = 1.9 kv gives force kv (1.9 (target - q) - qdot),
-           clipped to +-50 N m. kv = 10 N m s/rad was chosen by the timestep study
-           (docs/performance.md): stiffer servos (kv = 40) track the speed more tightly but their
-           implicit damping behaves differently at 0.01 s than at finer steps, and evolution
-           exploits that (+19 % fitness); at kv = 10 the 0.01 s and 0.0025 s results agree. -->
-      <position kp="19" kv="10" forcelimited="true" forcerange="-50 50"
-                ctrllimited="true" ctrlrange="-1.5707963267948966 1.5707963267948966"/>
+             armature="0" damping="0" solreflimit="1e-6 1" solimplimit="0.99 0.999 0.001 0.5 2"/>
+      <!-- Contact distance as Box2D's: its polygons and edges carry a 0.01 m skin each and its
+           solver lets contacts sink 0.005 m into it (linear slop), so a box rests 0.015 m above
+           the ground and a circle (no skin) 0.005 m. A contact is made within this margin. -->
+      <default class="rectangle">
+        <geom type="box" margin="0.015"/>
+      </default>
+      <default class="disc">
+        <geom type="cylinder" margin="0.005"/>
+      </default>
     </default>
+    <!-- The joint motor, as the original's Box2D revolute motor: a velocity constraint that applies
+         any torque up to 50 N m to make the joint turn at its commanded speed. In MuJoCo: a fixed
+         tendon (hinge angle minus the angle of a "clock" joint) whose friction loss is 50 N m, so
+         the solver holds the hinge's speed equal to the clock's unless that needs more than 50 N m.
+         Each control step, rem2d_mj.servo sets the clock's speed to 1.9 (target - angle) rad/s, as
+         the original sets motorSpeed. The clock is a separate body on the world with a large
+         inertia (rem2d_mj.mjcf.CLOCK_INERTIA), so the motor's reaction turns it by next to nothing
+         and the creature feels the torque on the parent and the child only, as from a motor
+         between them. -->
+    <default class="servo">
+      <tendon frictionloss="50" solreffriction="1e-6 1" solimpfriction="0.9999 0.9999 0.001 0.5 2"/>
+    </default>
+    <default class="clock">
+      <joint type="hinge" axis="0 1 0" limited="false" armature="0" damping="0"/>
+    </default>
+    <!-- The ground the creatures touch: one box per straight run of the terrain polyline, its top
+         face on the polyline (the original's chain of Box2D edges). Not drawn (group 3). -->
     <default class="terrain">
-      <geom contype="1" conaffinity="2" condim="3" friction="0.5 0.005 0.0001" material="ground" group="0"/>
+      <geom type="box" contype="1" conaffinity="2" condim="3" friction="0.5 0.005 0.0001"
+            solref="1e-6 1" solimp="0.99 0.999 0.001 0.5 2" material="ground" group="3"/>
+    </default>
+    <!-- The ground as drawn: a heightfield whose columns are the terrain points (no contacts). -->
+    <default class="terrain_surface">
+      <geom contype="0" conaffinity="0" material="ground" group="0"/>
     </default>
   </default>
 

@@ -1,13 +1,18 @@
-"""Sine controllers: ``y(t) = A sin(w t + phi) + D`` per joint, clipped to +-pi/2.
+"""Sine controllers: ``y(t) = A sin(w t + phi) + D`` per joint, the joint's target angle.
 
 The original (Box2D) code advances an internal phase by ``w`` rad per control step and updates
 the controller *before* each physics step, so the target used during control step ``k`` (counted
 from 1) is ``A sin(k w + phi) + D``. rem2d-mj stores the frequency in rad/s instead of rad/step
 (``w_step = w * CONTROL_DT``); the targets are the same numbers.
 
+Targets are not clipped: the joint's limits (+-pi/2 about the build pose, ``JOINT_LIMIT``) bound
+the angle, as in the original, whose motor keeps pushing towards a target past a limit (its
+commanded speed is proportional to the whole error; see :mod:`rem2d_mj.servo`). A sine target
+lies within +-``MAX_TARGET``.
+
 Closed loop (beyond the paper, its Discussion's "sensory feedback loop"): three optional gains add
-what the joint senses to the sine, ``clip(A sin(w t + phi) + D + k_angle q + k_contact c + k_orient
-theta, +-pi/2)``, where ``q`` is the joint's own angle (rad, 0 in the build pose), ``c`` is 1 while
+what the joint senses to the sine, ``A sin(w t + phi) + D + k_angle q + k_contact c + k_orient
+theta``, where ``q`` is the joint's own angle (rad, 0 in the build pose), ``c`` is 1 while
 the module it moves touches the ground and 0 otherwise, and ``theta`` is the root's orientation
 (rad, wrapped to [-pi, pi]); :mod:`rem2d_mj.simulation` says when they are sensed. All three gains
 default to 0, the paper's open-loop controller.
@@ -27,6 +32,7 @@ __all__ = [
     "FEEDBACK_GAINS",
     "FREQUENCY_RANGE",
     "GAIN_RANGE",
+    "JOINT_LIMIT",
     "MAX_TARGET",
     "OFFSET_RANGE",
     "PHASE_RANGE",
@@ -36,11 +42,12 @@ __all__ = [
 ]
 
 CONTROL_DT = 0.02  # s: the original's 50 Hz control (and Box2D) step
-MAX_TARGET = math.pi / 2  # rad: the paper's maximum joint angle; targets are clipped to +-this
+JOINT_LIMIT = math.pi / 2  # rad: the paper's maximum joint angle (the hinges' limits)
 AMPLITUDE_RANGE = (0.0, 1.0)  # rad (the original's MAX_AMP)
 PHASE_RANGE = (-1.0, 1.0)  # rad (the original's MAX_PHASE is 1 rad, not pi)
 FREQUENCY_RANGE = (-5.0, 5.0)  # rad/s (the original's 0.1 rad per 0.02 s step)
 OFFSET_RANGE = (-math.pi, math.pi)  # rad (the original's MAX_OFFSET; encodings clamp to angle/2)
+MAX_TARGET = AMPLITUDE_RANGE[1] + OFFSET_RANGE[1]  # rad: the largest |target| of a sine controller
 GAIN_RANGE = (-1.0, 1.0)  # closed-loop gains: rad/rad (angle, orientation) and rad (contact)
 FEEDBACK_GAINS = ("angle_gain", "contact_gain", "orientation_gain")  # in the order of the law
 
@@ -125,12 +132,10 @@ def sine_targets(
     *,
     start: int = 1,
     dt: float = CONTROL_DT,
-    clip: bool = True,
 ) -> np.ndarray:
     """Joint targets for control steps ``start … start + n_steps - 1``, shape (n_steps, n_joints).
 
-    Step ``k`` uses time ``t = k * dt``; targets are clipped to ``+-MAX_TARGET`` unless ``clip`` is
-    false (the open-loop part of a closed-loop target, which :func:`feedback_targets` clips).
+    Step ``k`` uses time ``t = k * dt``.
     """
     n = len(controllers)
     if n == 0:
@@ -139,8 +144,7 @@ def sine_targets(
         [(c.amplitude, c.phase, c.frequency, c.offset) for c in controllers], dtype=np.float64
     )
     t = (np.arange(start, start + n_steps, dtype=np.float64) * dt)[:, None]
-    y = params[:, 0] * np.sin(t * params[:, 2] + params[:, 1]) + params[:, 3]
-    return np.clip(y, -MAX_TARGET, MAX_TARGET) if clip else y
+    return params[:, 0] * np.sin(t * params[:, 2] + params[:, 1]) + params[:, 3]
 
 
 def feedback_targets(
@@ -150,20 +154,17 @@ def feedback_targets(
     contacts: np.ndarray,
     orientation: float,
 ) -> np.ndarray:
-    """Closed-loop joint targets of one control step, shape (n_joints,), clipped to ``+-MAX_TARGET``.
+    """Closed-loop joint targets of one control step, shape (n_joints,).
 
     Args:
-        open_loop: the unclipped sine part ``A sin(w t + phi) + D``, shape (n_joints,).
+        open_loop: the sine part ``A sin(w t + phi) + D``, shape (n_joints,).
         gains: ``(k_angle, k_contact, k_orient)`` per joint, shape (n_joints, 3).
         angles: each joint's angle in rad, shape (n_joints,).
         contacts: 1.0 where the module a joint moves touches the ground, else 0.0, shape (n_joints,).
         orientation: the root's orientation in rad, in [-pi, pi].
     """
-    # in place, and minimum/maximum rather than np.clip: this runs once per control step, and the
-    # result is the same numbers as np.clip's
+    # in place: this runs once per control step
     y = open_loop + gains[:, 0] * angles
     y += gains[:, 1] * contacts
     y += gains[:, 2] * orientation
-    np.maximum(y, -MAX_TARGET, out=y)
-    np.minimum(y, MAX_TARGET, out=y)
     return y

@@ -6,8 +6,10 @@ control step (the physics substeps as in :mod:`rem2d_mj.simulation`). A vertical
 moves right at 2 m/s from x = 0; the episode ends when it passes the creature's root module.
 
 ## Action Space
-``Box(-pi/2, pi/2, (n_joints,))``: the target angle of every joint (radians, about the build
-pose), in actuator order (the expressed modules in blueprint order, root excluded).
+``Box(-MAX_TARGET, MAX_TARGET, (n_joints,))`` with ``MAX_TARGET = 1 + pi``: the target angle of
+every joint (radians, about the build pose; the joints stop at +-pi/2), in motor order (the
+expressed modules in blueprint order, root excluded). Each step commands the motors towards them
+as the evaluation does (:mod:`rem2d_mj.servo`).
 
 ## Observation Space
 ``Box(-inf, inf, (2 n_joints + 6,))``: joint angles, joint speeds, then the root's x, z and
@@ -48,6 +50,7 @@ from rem2d_mj.blueprint import Blueprint, Node, load_blueprint
 from rem2d_mj.controller import MAX_TARGET, SineController
 from rem2d_mj.evaluation import EvalConfig, prepare
 from rem2d_mj.modules import Disc, Rectangle, Site
+from rem2d_mj.servo import Servo
 from rem2d_mj.simulation import route_mujoco_warnings, substeps_for
 
 __all__ = ["ENV_ID", "Rem2dEnv", "default_blueprint", "register_envs"]
@@ -92,16 +95,15 @@ class Rem2dEnv(gym.Env[np.ndarray, np.ndarray]):
         route_mujoco_warnings()
         self._prepared = prepare(blueprint, self.config)
         self.model = self._prepared.model
-        if self.config.simulation.timestep is not None:
-            self.model.opt.timestep = self.config.simulation.timestep
         self.data = mujoco.MjData(self.model)
         self._substeps = substeps_for(self.model)
         root = self._prepared.morphology.modules[0]
         self._root0 = (root.x, root.z)
-        n = self.model.nu
-        self._hinges = np.array([self.model.actuator_trnid[i, 0] for i in range(n)], dtype=int)
-        self._qadr = self.model.jnt_qposadr[self._hinges]
-        self._dadr = self.model.jnt_dofadr[self._hinges]
+        self._servo = Servo.of(self.model)
+        n = self._servo.n
+        hinges = self.model.wrap_objid[self.model.tendon_adr]
+        self._qadr = self.model.jnt_qposadr[hinges]
+        self._dadr = self.model.jnt_dofadr[hinges]
         self.action_space = gym.spaces.Box(-MAX_TARGET, MAX_TARGET, shape=(n,), dtype=np.float64)
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(2 * n + 6,), dtype=np.float64)
         self._warnings = [
@@ -111,6 +113,7 @@ class Rem2dEnv(gym.Env[np.ndarray, np.ndarray]):
         self._renderer: mujoco.Renderer | None = None
         self._camera: Any = None
         self._step = 0
+        self._wall = 0.0
 
     @property
     def root_x(self) -> float:
@@ -128,14 +131,15 @@ class Rem2dEnv(gym.Env[np.ndarray, np.ndarray]):
         mujoco.mj_resetData(self.model, self.data)
         mujoco.mj_forward(self.model, self.data)
         self._step = 0
+        self._wall = 0.0
         return self._observation(), {"root_x": self.root_x, "wall_x": 0.0}
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        """One control step with joint targets ``action`` (clipped to +-pi/2)."""
+        """One control step with joint targets ``action`` (clipped to the action space)."""
         sim = self.config.simulation
         before = self.root_x
-        if self.model.nu:
-            self.data.ctrl[:] = np.clip(np.asarray(action, dtype=np.float64), -MAX_TARGET, MAX_TARGET)
+        if self._servo.n:
+            self._servo.drive(self.data, np.clip(np.asarray(action, dtype=np.float64), -MAX_TARGET, MAX_TARGET))
         self._step += 1
         flags: list[str] = []
         try:
@@ -145,7 +149,8 @@ class Rem2dEnv(gym.Env[np.ndarray, np.ndarray]):
         if any(w.number for w in self._warnings):
             flags.append("bad_state")
         x = self.root_x
-        wall = sim.wall_speed * self._step
+        self._wall += sim.wall_speed  # a running sum, as in rem2d_mj.simulation
+        wall = self._wall
         obs = self._observation()
         if not flags and not np.isfinite(obs).all():
             flags.append("non_finite")
@@ -167,7 +172,7 @@ class Rem2dEnv(gym.Env[np.ndarray, np.ndarray]):
             self._renderer = _render.make_renderer(self.model, self._width, self._height)
             self._camera = _render.follow_camera(*self._root0)
         wall_id = self.model.body("wall").mocapid[0]
-        self.data.mocap_pos[wall_id] = [self.config.simulation.wall_speed * self._step, 0.0, 0.0]
+        self.data.mocap_pos[wall_id] = [self._wall, 0.0, 0.0]
         mujoco.mj_kinematics(self.model, self.data)
         q = self.data.qpos
         self._renderer.update_scene(self.data, self._camera.follow(self._root0[0] + q[0], self._root0[1] + q[1]))

@@ -83,7 +83,7 @@ class Prepared:
 
     @cached_property
     def controllers(self) -> tuple[SineController, ...]:
-        """The joints' controllers in actuator order (the expressed modules but the root)."""
+        """The joints' controllers in motor order (the expressed modules but the root)."""
         return tuple(m.node.controller for m in self.morphology.modules[1:])
 
     @cached_property
@@ -94,18 +94,18 @@ class Prepared:
         return np.array([c.gains for c in self.controllers], dtype=np.float64)
 
     def targets(self, start: int, n: int) -> np.ndarray:
-        """Joint targets of control steps ``start … start + n - 1`` (actuator order).
+        """Joint targets of control steps ``start … start + n - 1`` (motor order).
 
-        For a closed-loop creature (``gains`` is not ``None``) this is the unclipped sine part,
-        to which the simulation adds the feedback before clipping.
+        For a closed-loop creature (``gains`` is not ``None``) this is the sine part, to which the
+        simulation adds the feedback.
         """
-        return sine_targets(self.controllers, n, start=start, clip=self.gains is None)
+        return sine_targets(self.controllers, n, start=start)
 
 
 def prepare(blueprint: Blueprint, config: EvalConfig = EvalConfig()) -> Prepared:
     """Place, build and compile ``blueprint``."""
     morphology = place(blueprint)
-    spec = build_spec(morphology, config.terrain)
+    spec = build_spec(morphology, config.terrain, timestep=config.simulation.timestep)
     return Prepared(morphology, spec, spec.compile())
 
 
@@ -174,7 +174,7 @@ class Evaluator:
         if on_step is not None:
             return evaluate(blueprint, self.config, on_step=on_step)
         morphology = place(blueprint)
-        spec = build_spec(morphology, self.config.terrain)
+        spec = build_spec(morphology, self.config.terrain, timestep=self.config.simulation.timestep)
         prepared = Prepared(morphology, spec, compile_into(spec, self._models, DATA_POOL_SIZE))
         return run(prepared, self.data_for(prepared.model), self.config, on_step=on_step)
 

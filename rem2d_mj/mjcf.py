@@ -1,14 +1,23 @@
 """From placed modules and terrain to MuJoCo: an ``MjSpec`` built from the scene template.
 
 The scene (options, defaults, materials, lights, the wall of death) is XML in
-``mjcf_templates/scene.xml``. This module parses it once per process, adds the terrain as a
-heightfield whose columns are exactly the terrain points (so its surface is the original's
-polyline), and for each creature copies that base spec and adds bodies, joints and actuators.
+``mjcf_templates/scene.xml``. This module parses it once per process and adds the terrain twice:
+as the ground the creatures touch, one box per straight run of the polyline with its top face on
+the run (``terrain_{k}``, the original's chain of Box2D edges), and as the ground drawn, a
+heightfield whose columns are exactly the terrain points (``terrain``, no contacts). A
+heightfield alone would be the same surface, but MuJoCo collides with it prism by prism, and the
+prisms' internal faces pushed resting modules sideways (a lone module dropped on the flat start
+drifted by up to 0.5 m); the boxes have no internal faces on a straight run.
+
+For each creature it copies that base spec and adds bodies, hinge joints and the joint motors
+(:mod:`rem2d_mj.servo`): per joint a "clock" body ``m{i}_clock`` on the world with the joint
+``m{i}_clock``, and the fixed tendon ``m{i}_servo`` (hinge minus clock) whose friction loss is
+the motor's torque limit.
 
 Names come from :func:`names`: body ``m{i}`` (``i`` = blueprint index), geom ``m{i}_geom``, hinge
-and actuator ``m{i}_hinge``, root joints ``root_x``, ``root_z`` and ``root_rot``, plus
-``terrain`` and ``wall``. Every creature model can be written with :func:`to_xml` and re-loaded
-with ``mujoco.MjModel.from_xml_string`` (or opened in MuJoCo's viewer).
+``m{i}_hinge``, root joints ``root_x``, ``root_z`` and ``root_rot``, plus ``terrain`` and
+``wall``. Every creature model can be written with :func:`to_xml` and re-loaded with
+``mujoco.MjModel.from_xml_string`` (or opened in MuJoCo's viewer).
 """
 
 from __future__ import annotations
@@ -20,7 +29,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from rem2d_mj.modules import Disc, Rectangle
+from rem2d_mj.modules import Disc, ModuleType, Rectangle
 from rem2d_mj.morphology import Morphology
 from rem2d_mj.terrain import Terrain, TerrainConfig, generate_terrain
 
@@ -29,6 +38,10 @@ __all__ = ["MODULE_THICKNESS", "build_model", "build_spec", "names", "scene_xml_
 MODULE_THICKNESS = 0.1  # m: half-thickness (along y) of the 2D modules' 3D geoms
 TERRAIN_HALF_WIDTH = 1.0  # m: half-extent of the heightfield along y
 TERRAIN_BASE = 1.0  # m: depth of the heightfield's solid base below its lowest point
+GROUND_DEPTH = 0.5  # m: half-thickness of the ground boxes (below the surface; deeper than any step's travel)
+VALLEY_OVERLAP = 0.2  # m: how far neighbouring ground boxes reach into each other at a valley
+CLOCK_MASS = 1.0  # kg: a clock body's mass (it only turns about its own axis)
+CLOCK_INERTIA = 1000.0  # kg m^2: a clock's inertia; the motor's reaction (<= 50 N m for 0.02 s) changes its speed by < 1e-3 rad/s
 SCENE_FILE = "scene.xml"
 
 
@@ -44,7 +57,13 @@ def scene_xml_path() -> Path:
 def names(index: int) -> dict[str, str]:
     """Element names of the module built from blueprint node ``index``."""
     body = f"m{index}"
-    return {"body": body, "geom": f"{body}_geom", "joint": f"{body}_hinge", "actuator": f"{body}_hinge"}
+    return {
+        "body": body,
+        "geom": f"{body}_geom",
+        "joint": f"{body}_hinge",
+        "clock": f"{body}_clock",
+        "servo": f"{body}_servo",
+    }
 
 
 def _quat(angle: float) -> list[float]:
@@ -60,6 +79,48 @@ def _base_spec(terrain_config: TerrainConfig) -> mujoco.MjSpec:
 
 
 def _add_terrain(spec: mujoco.MjSpec, terrain: Terrain) -> None:
+    _add_ground(spec, terrain)
+    _add_surface(spec, terrain)
+
+
+def _add_ground(spec: mujoco.MjSpec, terrain: Terrain) -> None:
+    """One box per straight run of the polyline, its top face on the run.
+
+    At a valley (the polyline turns upwards) the two boxes are lengthened into each other, by up
+    to ``VALLEY_OVERLAP``, below their neighbour's surface: otherwise a wedge between their end faces
+    opens under the corner, and a module pressed into it meets the end faces' sideways normals.
+    """
+    ground = spec.find_default("terrain")
+    corners = terrain.corners()
+    runs = [(terrain.x[a], terrain.z[a], terrain.x[b], terrain.z[b]) for a, b in zip(corners[:-1], corners[1:])]
+    angles = [math.atan2(zb - za, xb - xa) for xa, za, xb, zb in runs]
+    lengths = [math.hypot(xb - xa, zb - za) for xa, za, xb, zb in runs]
+
+    def overlap(k: int, j: int) -> float:  # how far run k reaches into its neighbour j at a valley
+        if not 0 <= j < len(runs) or (angles[max(k, j)] - angles[min(k, j)]) <= 0.0:
+            return 0.0
+        return min(VALLEY_OVERLAP, 0.5 * lengths[j])
+
+    for k, (xa, za, xb, zb) in enumerate(runs):
+        angle = angles[k]
+        ux, uz = math.cos(angle), math.sin(angle)  # along the run
+        nx, nz = -uz, ux  # the run's upward normal
+        back, ahead = overlap(k, k - 1), overlap(k, k + 1)
+        half = (lengths[k] + back + ahead) / 2.0
+        shift = (ahead - back) / 2.0
+        geom = spec.worldbody.add_geom(default=ground)
+        geom.name = f"terrain_{k}"
+        geom.size = [half, TERRAIN_HALF_WIDTH, GROUND_DEPTH]
+        geom.pos = [
+            (xa + xb) / 2.0 + shift * ux - GROUND_DEPTH * nx,
+            0.0,
+            (za + zb) / 2.0 + shift * uz - GROUND_DEPTH * nz,
+        ]
+        geom.quat = _quat(angle)
+
+
+def _add_surface(spec: mujoco.MjSpec, terrain: Terrain) -> None:
+    """The drawn ground: a heightfield whose columns are the terrain points."""
     z = np.asarray(terrain.z)
     zmin, zmax = float(z.min()), float(z.max())
     span = max(zmax - zmin, 1e-6)
@@ -70,17 +131,27 @@ def _add_terrain(spec: mujoco.MjSpec, terrain: Terrain) -> None:
     half_length = (terrain.x[-1] - terrain.x[0]) / 2.0
     hfield.size = [half_length, TERRAIN_HALF_WIDTH, span, TERRAIN_BASE]
     hfield.userdata = list(np.tile((z - zmin) / span, 2))
-    geom = spec.worldbody.add_geom(default=spec.find_default("terrain"))
+    geom = spec.worldbody.add_geom(default=spec.find_default("terrain_surface"))
     geom.name = "terrain"
     geom.type = mujoco.mjtGeom.mjGEOM_HFIELD
     geom.hfieldname = "terrain"
     geom.pos = [terrain.x[0] + half_length, 0.0, zmin]
 
 
-def build_spec(morphology: Morphology, terrain_config: TerrainConfig = TerrainConfig()) -> mujoco.MjSpec:
-    """A new ``MjSpec`` of the scene, the terrain and the creature of ``morphology``."""
+def build_spec(
+    morphology: Morphology, terrain_config: TerrainConfig = TerrainConfig(), *, timestep: float | None = None
+) -> mujoco.MjSpec:
+    """A new ``MjSpec`` of the scene, the terrain and the creature of ``morphology``.
+
+    ``timestep`` (s) replaces the template's physics step in the model's options; ``None`` keeps it.
+    """
     spec = _base_spec(terrain_config).copy()
+    if timestep is not None:
+        spec.option.timestep = timestep
     module_class = spec.find_default("module")
+    clock_class = spec.find_default("clock")
+    servo_class = spec.find_default("servo")
+    shape_class = {shape: spec.find_default(shape.value) for shape in ModuleType}
     bodies: dict[int, tuple[mujoco.MjsBody, float, float, float]] = {}
     for placed in morphology.modules:
         n = names(placed.index)
@@ -90,9 +161,8 @@ def build_spec(morphology: Morphology, terrain_config: TerrainConfig = TerrainCo
             for name, axis in (("root_x", [1, 0, 0]), ("root_z", [0, 0, 1])):
                 joint = body.add_joint(default=module_class)
                 joint.name, joint.type, joint.axis, joint.limited = name, mujoco.mjtJoint.mjJNT_SLIDE, axis, 0
-                joint.armature = 0.0
             joint = body.add_joint(default=module_class)
-            joint.name, joint.limited, joint.armature = "root_rot", 0, 0.0
+            joint.name, joint.limited = "root_rot", 0
         else:
             parent_body, px, pz, pangle = bodies[placed.parent]
             dx, dz = placed.x - px, placed.z - pz
@@ -103,35 +173,49 @@ def build_spec(morphology: Morphology, terrain_config: TerrainConfig = TerrainCo
             joint = body.add_joint(default=module_class)
             joint.name = n["joint"]
             joint.pos = [0.0, 0.0, -placed.node.module.half_height]
-            actuator = spec.add_actuator(default=module_class)
-            actuator.name = n["actuator"]
-            actuator.target = n["joint"]
-            actuator.trntype = mujoco.mjtTrn.mjTRN_JOINT
+            _add_motor(spec, n, clock_class, servo_class)
         body.name = n["body"]
         module = placed.node.module
         body.mass = module.mass
         body.inertia = [module.inertia] * 3
         body.explicitinertial = True
         body.ipos = [0.0, 0.0, 0.0]
-        geom = body.add_geom(default=module_class)
+        geom = body.add_geom(default=shape_class[module.type])
         geom.name = n["geom"]
         if isinstance(module, Rectangle):
-            geom.type = mujoco.mjtGeom.mjGEOM_BOX
             geom.size = [module.width / 2, MODULE_THICKNESS, module.height / 2]
         else:
             assert isinstance(module, Disc)
-            geom.type = mujoco.mjtGeom.mjGEOM_CYLINDER
             geom.size = [module.radius, MODULE_THICKNESS, 0.0]
             geom.quat = [math.sqrt(0.5), math.sqrt(0.5), 0.0, 0.0]  # cylinder axis along y
         template = placed.node.template
         geom.material = f"template{template}" if template is not None else module.type.value
         bodies[placed.index] = (body, placed.x, placed.z, placed.angle)
+    spec.nuserdata = len(morphology.modules) - 1  # the joint targets (rem2d_mj.servo)
     return spec
 
 
-def build_model(morphology: Morphology, terrain_config: TerrainConfig = TerrainConfig()) -> mujoco.MjModel:
+def _add_motor(spec: mujoco.MjSpec, n: dict[str, str], clock_class: mujoco.MjsDefault, servo_class: mujoco.MjsDefault) -> None:
+    """The clock body and the friction tendon that make the hinge ``n["joint"]`` a velocity motor."""
+    clock = spec.worldbody.add_body(default=clock_class)
+    clock.name = n["clock"]
+    clock.mass = CLOCK_MASS
+    clock.inertia = [CLOCK_INERTIA] * 3
+    clock.explicitinertial = True
+    clock.ipos = [0.0, 0.0, 0.0]  # (the XML writer leaves out an inertial without a position)
+    joint = clock.add_joint(default=clock_class)
+    joint.name = n["clock"]
+    tendon = spec.add_tendon(default=servo_class)
+    tendon.name = n["servo"]
+    tendon.wrap_joint(n["joint"], 1.0)
+    tendon.wrap_joint(n["clock"], -1.0)
+
+
+def build_model(
+    morphology: Morphology, terrain_config: TerrainConfig = TerrainConfig(), *, timestep: float | None = None
+) -> mujoco.MjModel:
     """Compile the creature of ``morphology`` on the terrain of ``terrain_config``."""
-    return build_spec(morphology, terrain_config).compile()
+    return build_spec(morphology, terrain_config, timestep=timestep).compile()
 
 
 def to_xml(spec: mujoco.MjSpec) -> str:

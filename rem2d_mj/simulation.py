@@ -1,8 +1,11 @@
 """Stepping a compiled creature under its joint targets until the wall of death catches it.
 
-Control runs at the original's 50 Hz (``CONTROL_DT``); each control step holds the joint targets
-for ``substeps`` physics steps of the model's timestep. The wall of death starts at x = 0 and
-moves ``WALL_SPEED`` metres per control step *before* the physics step, as in the original; the
+Control runs at the original's 50 Hz (``CONTROL_DT``); at the start of each control step the
+joint motors are commanded towards that step's targets (:mod:`rem2d_mj.servo`) and the model
+then takes ``substeps`` physics steps of its timestep (the model carries its timestep:
+:func:`rem2d_mj.mjcf.build_spec` writes ``SimConfig.timestep`` into it). The wall of death starts at x = 0 and
+moves ``WALL_SPEED`` metres per control step *before* the physics step, summed step by step as in
+the original (so after 125 steps it is at 5.0000000000000036, just past a motionless root); the
 evaluation ends after the first control step at whose end the wall is past the root's centre, when
 the root runs past ``BONUS_X``, or after ``max_steps`` control steps.
 
@@ -35,6 +38,7 @@ import numpy as np
 from rem2d_mj.controller import CONTROL_DT, feedback_targets
 from rem2d_mj._libmujoco import timers_off
 from rem2d_mj.errors import ConfigError
+from rem2d_mj.servo import Servo
 
 __all__ = [
     "BONUS_X",
@@ -69,7 +73,8 @@ class SimConfig:
     """Simulation settings.
 
     Args:
-        timestep: physics step in s; ``None`` keeps the scene template's value.
+        timestep: physics step in s, a divisor of the 0.02 s control step; ``None`` keeps the
+            scene template's value.
         max_steps: cap on control steps (the original: 10,000).
         wall_speed: wall-of-death speed in m per control step.
         bonus_x: root x past which the evaluation ends with a time bonus.
@@ -124,16 +129,17 @@ class _Feedback:
     each physics step.
 
     Args:
-        model: the compiled creature; actuator ``j`` drives a hinge whose body has one geom.
+        model: the compiled creature; motor ``j`` drives a hinge whose body has one geom.
         data: the state the sensors read.
-        gains: ``(k_angle, k_contact, k_orient)`` per actuator, shape (nu, 3).
+        servo: the creature's motors.
+        gains: ``(k_angle, k_contact, k_orient)`` per motor, shape (n, 3).
     """
 
-    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, gains: np.ndarray) -> None:
-        joints = model.actuator_trnid[:, 0]
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, servo: Servo, gains: np.ndarray) -> None:
+        joints = model.wrap_objid[model.tendon_adr]
         self._data = data
         self._gains = np.array(gains, dtype=np.float64)
-        self._qpos = model.jnt_qposadr[joints]
+        self._qpos = servo.hinge_qpos
         self._geoms = model.body_geomadr[model.jnt_bodyid[joints]]
         self._touching = np.zeros(model.ngeom)
         mujoco.mj_kinematics(model, data)
@@ -152,7 +158,7 @@ class _Feedback:
         self._orientation = math.remainder(qpos.item(ROOT_ROT_QPOS), 2.0 * math.pi)
 
     def __call__(self, open_loop: np.ndarray) -> np.ndarray:
-        """The targets of one control step from its unclipped sine part, shape (nu,)."""
+        """The targets of one control step from its sine part, shape (n,)."""
         return feedback_targets(open_loop, self._gains, self._angles, self._contacts, self._orientation)
 
 
@@ -184,18 +190,15 @@ def simulate(
             rotation hinge).
         data: state to start from (usually freshly made); it is advanced in place.
         targets: ``targets(start, n)`` gives the joint targets of control steps
-            ``start … start + n - 1`` as an (n, nu) array; with ``gains``, their unclipped sine
-            part.
+            ``start … start + n - 1`` as an (n, n_motors) array; with ``gains``, their sine part.
         config: simulation settings.
         root_x0: the root's x when the x slide is 0 (its build position).
         on_step: called as ``on_step(k, data, wall_x)`` after control step ``k`` (for rendering
             and tests); leave ``None`` for speed.
-        gains: closed-loop feedback gains ``(k_angle, k_contact, k_orient)`` per actuator, shape
-            (nu, 3); ``None`` (the default) runs open loop on the precomputed targets.
+        gains: closed-loop feedback gains ``(k_angle, k_contact, k_orient)`` per motor, shape
+            (n_motors, 3); ``None`` (the default) runs open loop on the precomputed targets.
     """
     route_mujoco_warnings()
-    if config.timestep is not None:
-        model.opt.timestep = config.timestep
     with timers_off():  # data.timer is not needed here, and reading the clock costs ~2 us a step
         return _step_loop(model, data, targets, config, root_x0, on_step, gains)
 
@@ -210,9 +213,10 @@ def _step_loop(
     gains: np.ndarray | None,
 ) -> Trajectory:
     substeps = substeps_for(model)
-    nu = model.nu
+    servo = Servo.of(model)
+    nu = servo.n
     xs = np.empty(config.max_steps, dtype=np.float64)
-    qpos, qvel, ctrl = data.qpos, data.qvel, data.ctrl
+    qpos, qvel = data.qpos, data.qvel
     # MuJoCo resets the state (and counts a warning) on NaN/huge positions, speeds or accelerations.
     warnings = [data.warning[int(w)] for w in _RESET_WARNINGS]
     flags: list[str] = []
@@ -221,7 +225,8 @@ def _step_loop(
     chunk_start = 1
     chunk_end = 0  # last control step of the current chunk of targets
     wall_speed, bonus_x, max_steps = config.wall_speed, config.bonus_x, config.max_steps
-    feedback = None if gains is None or not nu else _Feedback(model, data, gains)
+    wall = 0.0
+    feedback = None if gains is None or not nu else _Feedback(model, data, servo, gains)
     step_fn = mujoco.mj_step
     step = 0
     previous_x = root_x0 + qpos.item(0)
@@ -231,9 +236,9 @@ def _step_loop(
             chunk = targets(step, min(TARGET_CHUNK, max_steps - step + 1))
             chunk_end = step + len(chunk) - 1
         if feedback is not None:
-            ctrl[:] = feedback(chunk[step - chunk_start])
+            servo.drive(data, feedback(chunk[step - chunk_start]))
         elif nu:
-            ctrl[:] = chunk[step - chunk_start]
+            servo.drive(data, chunk[step - chunk_start])
         try:
             step_fn(model, data, substeps)
         except mujoco.FatalError:
@@ -254,7 +259,7 @@ def _step_loop(
             break
         previous_x = x
         xs[step - 1] = x
-        wall = wall_speed * step
+        wall += wall_speed  # a running sum, as the original's (125 steps: 5.0000000000000036)
         if on_step is not None:
             on_step(step, data, wall)
         if wall > x or x < 0.0:

@@ -36,6 +36,7 @@ SLOPE_DECAY = 0.5  # slope kept from one point to the next
 SLOPE_PULL = 0.01  # m: slope added towards HEIGHT per point
 FLAT_SPACING = (5, 10)  # held point every randint(5, 10) points (upper bound exclusive)
 MODES = ("legacy", "modern")
+COLLINEAR_TOLERANCE = 1e-12  # m^2: |cross product| of two segments below which they are one line
 
 
 @dataclass(frozen=True, slots=True)
@@ -76,6 +77,18 @@ class Terrain:
     def length(self) -> float:
         """x of the last point (m); there is no ground beyond it."""
         return float(self.x[-1])
+
+    def corners(self) -> tuple[int, ...]:
+        """Indices of the polyline's vertices where its direction changes, both ends included.
+
+        Consecutive segments on one straight line (the flat start, points 0-20) share no corner, so
+        the ground between two corners is one straight run.
+        """
+        x, z = self.x, self.z
+        dx, dz = np.diff(x), np.diff(z)
+        turn = dx[:-1] * dz[1:] - dz[:-1] * dx[1:]  # cross product of consecutive segments
+        inner = np.flatnonzero(np.abs(turn) > COLLINEAR_TOLERANCE) + 1
+        return (0, *(int(i) for i in inner), len(x) - 1)
 
     def height_at(self, x: float) -> float:
         """Ground height at ``x`` (linear between points; ``nan`` outside the course)."""

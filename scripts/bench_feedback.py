@@ -51,7 +51,7 @@ def sensing_evaluation(ev: Evaluator, blueprint: Blueprint, config: EvalConfig) 
     prepared = prepare(blueprint, config)
 
     def unclipped(start: int, n: int) -> np.ndarray:
-        return sine_targets(prepared.controllers, n, start=start, clip=False)
+        return sine_targets(prepared.controllers, n, start=start)
 
     trajectory = simulate(
         prepared.model,

@@ -16,7 +16,7 @@ from rem2d_mj import simulation
 from rem2d_mj.blueprint import Blueprint, Node
 from rem2d_mj.cli import main
 from rem2d_mj.config import EAConfig, RunConfig, load_config
-from rem2d_mj.controller import MAX_TARGET, SineController, sine_targets
+from rem2d_mj.controller import SineController, sine_targets
 from rem2d_mj.encodings import ENCODING_NAMES, MutationRates, get_encoding
 from rem2d_mj.encodings.templates import mutate_controller, random_controller
 from rem2d_mj.errors import BlueprintError, ConfigError, RenderError
@@ -89,10 +89,11 @@ def test_zero_gains_on_the_closed_loop_path_are_bit_identical_to_open_loop() -> 
     config = SimConfig(max_steps=300, wall_speed=0.0)
     open_loop = simulate(model, mujoco.MjData(model), prepared.targets, config, root_x0=root.x)
 
-    def unclipped(start: int, n: int) -> np.ndarray:
-        return sine_targets(prepared.controllers, n, start=start, clip=False)
+    def sine(start: int, n: int) -> np.ndarray:
+        return sine_targets(prepared.controllers, n, start=start)
 
-    closed = simulate(model, mujoco.MjData(model), unclipped, config, root_x0=root.x, gains=np.zeros((model.nu, 3)))
+    zero = np.zeros((len(prepared.controllers), 3))
+    closed = simulate(model, mujoco.MjData(model), sine, config, root_x0=root.x, gains=zero)
     assert closed.steps == open_loop.steps == 300
     assert np.array_equal(closed.root_x, open_loop.root_x)
 
@@ -132,7 +133,7 @@ def test_contact_feedback_reacts_to_ground_contact() -> None:
     still = SineController(amplitude=0.0, phase=0.0, frequency=0.0, offset=0.0, contact_gain=0.8)
     bp = Blueprint((Node(Rectangle(0.8, 0.6), template=0), Node(Disc(0.35), still, parent=0, site=Site.LEFT)))
     targets: list[float] = []
-    evaluate(bp, SHORT, on_step=lambda k, d, wall: targets.append(float(d.ctrl[0])))
+    evaluate(bp, SHORT, on_step=lambda k, d, wall: targets.append(float(d.userdata[0])))
     assert set(targets) == {0.0, 0.8}
     assert targets[0] == 0.0  # built in the air
     landed = targets.index(0.8)
@@ -145,13 +146,13 @@ def test_the_law_reads_the_state_before_each_control_step() -> None:
     model = prepared.model
     hinges = [model.joint(f"m{m.index}_hinge").qposadr[0] for m in prepared.morphology.modules[1:]]
     geoms = [model.geom(f"m{m.index}_geom").id for m in prepared.morphology.modules[1:]]
-    terrain = model.geom("terrain").id
+    ground = {i for i in range(model.ngeom) if model.geom(i).name.startswith("terrain_")}
     root_rot = model.joint("root_rot").qposadr[0]
 
     def sense(d: mujoco.MjData) -> tuple[np.ndarray, np.ndarray, float]:
         """The state's sensors; contact from the list the last physics substep found."""
-        pairs = {tuple(sorted(g)) for g in d.contact.geom.tolist()}
-        touching = np.array([float(tuple(sorted((g, terrain))) in pairs) for g in geoms])
+        pairs = [set(g) for g in d.contact.geom.tolist()]
+        touching = np.array([float(any(g in p and p & ground for p in pairs)) for g in geoms])
         return d.qpos[hinges].copy(), touching, math.remainder(float(d.qpos[root_rot]), 2 * math.pi)
 
     build_pose = mujoco.MjData(model)
@@ -160,15 +161,15 @@ def test_the_law_reads_the_state_before_each_control_step() -> None:
     ctrl: list[np.ndarray] = []
 
     def record(k: int, d: mujoco.MjData, wall: float) -> None:
-        ctrl.append(d.ctrl.copy())
+        ctrl.append(d.userdata[: len(hinges)].copy())
         sensed.append(sense(d))
 
     evaluate(closed, SHORT, on_step=record)
-    sine = sine_targets(prepared.controllers, len(ctrl), clip=False)
+    sine = sine_targets(prepared.controllers, len(ctrl))
     gains = np.array(GAINS)
     for k, applied in enumerate(ctrl):
         q, c, theta = sensed[k]
-        law = np.clip(sine[k] + gains[:, 0] * q + gains[:, 1] * c + gains[:, 2] * theta, -MAX_TARGET, MAX_TARGET)
+        law = sine[k] + gains[:, 0] * q + gains[:, 1] * c + gains[:, 2] * theta
         np.testing.assert_allclose(applied, law, rtol=0, atol=1e-12)
     contacts = np.array([s[1] for s in sensed])
     assert contacts.min() == 0.0 and contacts.max() == 1.0  # the contact sense was exercised

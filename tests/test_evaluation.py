@@ -13,7 +13,9 @@ from rem2d_mj.controller import SineController, sine_targets
 from rem2d_mj.evaluation import EvalConfig, Evaluator, evaluate
 from rem2d_mj.fitness import FAILURE_FITNESS, fitness
 from rem2d_mj.modules import Disc, Rectangle, Site
-from rem2d_mj.simulation import SimConfig, Trajectory
+from rem2d_mj.evaluation import prepare
+from rem2d_mj.servo import Servo
+from rem2d_mj.simulation import SimConfig, Trajectory, substeps_for
 from tests.strategies import random_blueprint
 
 WALKER = Blueprint(
@@ -47,29 +49,54 @@ def test_reused_data_gives_identical_results() -> None:
     assert [ev(b) for b in bps] == [evaluate(b) for b in bps]
 
 
-def test_sine_targets_are_the_originals_and_clipped() -> None:
+def test_sine_targets_are_the_originals_unclipped() -> None:
     c = SineController(amplitude=1.0, phase=0.3, frequency=2.5, offset=1.2)
     t = sine_targets([c], 200)
     k = np.arange(1, 201)
-    expected = np.clip(np.sin(k * 0.05 + 0.3) + 1.2, -math.pi / 2, math.pi / 2)  # 2.5 rad/s = 0.05 rad/step
+    expected = np.sin(k * 0.05 + 0.3) + 1.2  # 2.5 rad/s = 0.05 rad/step; past pi/2 the joint limit stops the joint
     assert np.allclose(t[:, 0], expected)
-    assert t.max() == pytest.approx(math.pi / 2)
+    assert t.max() > math.pi / 2
 
 
-def test_servo_tracks_like_the_original_velocity_motor() -> None:
-    # one light module on a fixed target: speed ~ 1.9 (target - angle), settling within a second
+def test_servo_is_the_originals_velocity_motor() -> None:
+    # a light module in zero gravity: each control step it turns at exactly 1.9 (target - angle)
+    # rad/s, the speed the step started with (as Box2D's motor), and it settles on the target
     bp = Blueprint((Node(Rectangle(1.0, 1.0)), Node(Rectangle(0.5, 0.5), parent=0, site=Site.TOP)))
-    from rem2d_mj.evaluation import prepare
-
     model = prepare(bp).model
     model.opt.gravity[:] = 0
     data = mujoco.MjData(model)
-    data.ctrl[:] = 1.0
-    mujoco.mj_step(model, data, nstep=10)
-    q, qd = data.qpos[3], data.qvel[3]
-    assert qd == pytest.approx(1.9 * (1.0 - q), rel=0.1)
-    mujoco.mj_step(model, data, nstep=300)
-    assert data.qpos[3] == pytest.approx(1.0, abs=0.02)
+    servo = Servo.of(model)
+    for _ in range(5):
+        q = float(servo.angles(data)[0])
+        servo.drive(data, np.array([1.0]))
+        mujoco.mj_step(model, data, nstep=substeps_for(model))
+        assert float(servo.angles(data)[0]) - q == pytest.approx(1.9 * (1.0 - q) * 0.02, rel=1e-3)
+    for _ in range(150):
+        servo.drive(data, np.array([1.0]))
+        mujoco.mj_step(model, data, nstep=substeps_for(model))
+    assert float(servo.angles(data)[0]) == pytest.approx(1.0, abs=5e-3)  # time constant 1 / 1.9 s
+
+
+def test_servo_torque_is_limited_to_50_newton_metres() -> None:
+    # an anchored root turning a long arm fast: the motor saturates at its 50 N m limit, so the arm
+    # gains 50 N m x 0.02 s of angular momentum per step instead of the commanded speed
+    arm = Blueprint(
+        (Node(Rectangle(1.0, 1.0)),) + tuple(Node(Rectangle(1.0, 1.0), parent=i, site=Site.TOP) for i in range(4))
+    )
+    model = prepare(arm).model
+    model.opt.gravity[:] = 0
+    root = model.body("m0").id
+    model.body_mass[root], model.body_inertia[root] = 1e9, 1e9  # an anchor
+    mujoco.mj_setConst(model, mujoco.MjData(model))
+    data = mujoco.MjData(model)
+    servo = Servo.of(model)
+    servo.drive(data, np.array([1.5, 0.0, 0.0, 0.0]))
+    mujoco.mj_step(model, data)
+    torque = data.qfrc_constraint[servo.clock_dof]
+    assert abs(torque[0]) == pytest.approx(50.0, rel=1e-3)
+    assert np.all(np.abs(torque) <= 50.0 * (1 + 1e-6))
+    hinge = model.jnt_dofadr[model.joint("m1_hinge").id]
+    assert 0 < data.qvel[hinge] < 0.1 * 1.9 * 1.5  # far below the commanded 2.85 rad/s
 
 
 def test_fitness_rules() -> None:
@@ -87,20 +114,18 @@ def test_step_cap() -> None:
 
 
 def test_numerical_trouble_is_flagged_not_raised() -> None:
-    # an absurdly stiff, unclipped servo on a light tower at the coarsest timestep blows up;
-    # the evaluation ends flagged with the failure fitness instead of raising
+    # absurd gravity blows the state up; the evaluation ends flagged with the failure fitness
+    # instead of raising
     from rem2d_mj.evaluation import prepare, run
 
-    cfg = EvalConfig(simulation=SimConfig(timestep=0.02))
+    cfg = EvalConfig()
     heavy = Blueprint(
         (Node(Rectangle(1.0, 1.0)),)
         + tuple(Node(Disc(0.25), SineController(1.0, 0.0, 5.0, 0.0), parent=i, site=Site.TOP) for i in range(7))
     )
     prepared = prepare(heavy, cfg)
     model = prepared.model
-    model.actuator_gainprm[:, 0] = 1e7
-    model.actuator_biasprm[:, 1] = -1e7
-    model.actuator_forcelimited[:] = 0
+    model.opt.gravity[2] = -1e12
     result = run(prepared, mujoco.MjData(model), cfg)
     assert result.flags and result.flags[0] in ("exploded", "bad_state")
     assert result.fitness == FAILURE_FITNESS

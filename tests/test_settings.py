@@ -10,18 +10,21 @@ from rem2d_mj.simulation import substeps_for
 from rem2d_mj.terrain import generate_terrain
 from tests.strategies import random_blueprint
 
-CHOSEN_TIMESTEP = 0.01  # s (docs/performance.md)
-CHOSEN_SUBSTEPS = 2
-CHOSEN_KV = 10.0  # N m s/rad
+CHOSEN_TIMESTEP = 0.02  # s: the original's Box2D step (docs/fidelity.md)
+CHOSEN_SUBSTEPS = 1
+MOTOR_TORQUE = 50.0  # N m
+CONTACT_MARGIN = {int(mujoco.mjtGeom.mjGEOM_BOX): 0.015, int(mujoco.mjtGeom.mjGEOM_CYLINDER): 0.005}  # m: Box2D's skin less its slop
 
 
 def test_the_scene_uses_the_chosen_settings() -> None:
     model = prepare(random_blueprint(np.random.default_rng(0), max_modules=3)).model
     assert model.opt.timestep == CHOSEN_TIMESTEP and substeps_for(model) == CHOSEN_SUBSTEPS
     assert model.opt.integrator == mujoco.mjtIntegrator.mjINT_IMPLICITFAST
-    if model.nu:
-        assert np.allclose(-model.actuator_biasprm[:, 2], CHOSEN_KV)
-        assert np.allclose(model.actuator_gainprm[:, 0], 1.9 * CHOSEN_KV)
+    assert np.all(model.tendon_frictionloss == MOTOR_TORQUE)
+    assert not model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_REFSAFE  # "1e-6" time constants mean 2 timesteps
+    for g in range(model.ngeom):
+        if model.geom(g).name.startswith("m"):
+            assert model.geom_margin[g] == CONTACT_MARGIN[int(model.geom_type[g])]
 
 
 def test_stability_criteria_on_a_sample() -> None:
