@@ -23,8 +23,6 @@ Command = Callable[[argparse.Namespace], int]
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     from rem2d_mj.evaluation import EvalConfig, evaluate
     from rem2d_mj.genome_file import load_creature
-    from rem2d_mj.mjcf import build_spec
-    from rem2d_mj.morphology import place
     from rem2d_mj.terrain import TerrainConfig
 
     blueprint, _ = load_creature(args.file)
@@ -36,9 +34,9 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     else:
         result = evaluate(blueprint, config)
     if args.mjcf:
-        from rem2d_mj.atomic import write_text_atomic
+        from rem2d_mj.creature_file import write_creature
 
-        write_text_atomic(args.mjcf, build_spec(place(blueprint), config.terrain).to_xml())
+        write_creature(args.mjcf, blueprint, config)
     if args.mesh:
         from rem2d_mj.export import export_mesh
 
@@ -77,7 +75,7 @@ def _parser() -> argparse.ArgumentParser:
     ev = sub.add_parser("evaluate", help="simulate a blueprint or genome file and print its fitness as JSON")
     ev.add_argument("file", type=Path, help="a blueprint (rem2d-mj/blueprint) or genome (rem2d-mj/genome) JSON file")
     ev.add_argument("--video", type=Path, help="also write an MP4 of the evaluation here")
-    ev.add_argument("--mjcf", type=Path, help="also write the creature's MJCF model here")
+    ev.add_argument("--mjcf", type=Path, help="also write the creature file here (OUT.xml, or OUT.mjb for MuJoCo's binary model)")
     ev.add_argument("--mesh", type=Path, help="also write the creature's mesh in the build pose here (.glb or .stl)")
     ev.add_argument("--width", type=int, default=480, help="video width in pixels (default 480)")
     ev.add_argument("--height", type=int, default=360, help="video height in pixels (default 360)")

@@ -25,6 +25,7 @@ from __future__ import annotations
 import math
 from functools import lru_cache
 from pathlib import Path
+from xml.etree import ElementTree
 
 import mujoco
 import numpy as np
@@ -219,5 +220,76 @@ def build_model(
 
 
 def to_xml(spec: mujoco.MjSpec) -> str:
-    """The MJCF text of ``spec`` (compiling it first if needed)."""
-    return spec.to_xml()
+    """The MJCF text of ``spec`` with every number at full precision.
+
+    ``MjSpec.to_xml`` writes numbers with 6 significant digits, so a creature reloaded from its
+    XML is not the one that was simulated (positions off by up to 1e-5 m, enough to change a
+    chaotic gait's fitness). Here each numeric attribute it wrote is replaced by the shortest
+    decimal that reads back as the spec's own double (as many values as MuJoCo wrote, so its
+    abbreviations keep their meaning); the XML then compiles to exactly the spec's model.
+    """
+    root = ElementTree.fromstring(spec.to_xml())
+    _exact_numbers(root, spec)
+    ElementTree.indent(root, space="  ")
+    return ElementTree.tostring(root, encoding="unicode") + "\n"
+
+
+# XML attribute -> MjSpec field, where the names differ (same name otherwise)
+_SPEC_FIELD = {
+    "solreflimit": "solref_limit",
+    "solimplimit": "solimp_limit",
+    "solreffriction": "solref_friction",
+    "solimpfriction": "solimp_friction",
+    "elevation": "userdata",
+}
+_DIRECTIONS = ("dir", "axis")  # attributes MuJoCo normalises (the raw spec value means the same)
+_INERTIAL_FIELD = {"pos": "ipos", "quat": "iquat", "mass": "mass", "diaginertia": "inertia"}
+
+
+def _exact_numbers(root: ElementTree.Element, spec: mujoco.MjSpec) -> None:
+    lookup = {
+        "body": spec.body, "geom": spec.geom, "joint": spec.joint, "fixed": spec.tendon,
+        "hfield": spec.hfield, "numeric": spec.numeric, "light": spec.light,
+    }
+
+    def patch(element: ElementTree.Element, obj: object, fields: dict[str, str] | None = None) -> None:
+        for attr, text in element.attrib.items():
+            name = (fields or _SPEC_FIELD).get(attr, attr) if fields is None else fields.get(attr)
+            if name is None or not hasattr(obj, name):
+                continue
+            value = getattr(obj, name)
+            parts = text.split()
+            try:
+                written = [float(p) for p in parts]
+            except ValueError:
+                continue
+            exact = np.atleast_1d(np.asarray(value, dtype=np.float64)) if not isinstance(value, str) else None
+            if exact is None or exact.size < len(written):
+                continue
+            compared = exact[: len(written)]
+            if attr in _DIRECTIONS and np.linalg.norm(compared) > 0:  # written normalised
+                compared = compared / np.linalg.norm(compared)
+            if not np.allclose(compared, written, rtol=1e-5, atol=1e-5):
+                continue  # not the field that was written (or not a number): leave it
+            if any(p.lstrip("-").isdigit() for p in parts) and np.array_equal(exact[: len(written)], written):
+                continue  # integers, written exactly
+            element.set(attr, " ".join(repr(float(v)) for v in exact[: len(written)]))
+
+    def walk(element: ElementTree.Element, default_class: str | None) -> None:
+        tag = element.tag
+        if tag == "default":
+            default_class = element.get("class", "main")
+        elif default_class is not None and tag in ("geom", "joint", "tendon", "site", "mesh", "material", "pair"):
+            patch(element, getattr(spec.find_default(default_class), tag))
+        elif tag == "option":
+            patch(element, spec.option)
+        elif tag in lookup and element.get("name"):
+            patch(element, lookup[tag](element.get("name")))
+            if tag == "body":
+                for child in element:
+                    if child.tag == "inertial":
+                        patch(child, lookup["body"](element.get("name")), _INERTIAL_FIELD)
+        for child in element:
+            walk(child, default_class)
+
+    walk(root, None)

@@ -45,7 +45,7 @@ from rem2d_mj.evolution.presets import TABLE1, preset
 from rem2d_mj.evolution.toolbox import Individual, make_toolbox
 from rem2d_mj.fitness import FAILURE_FITNESS
 from rem2d_mj.genome_file import genome_document
-from rem2d_mj.mjcf import build_spec
+from rem2d_mj.creature_file import creature_xml
 from rem2d_mj.morphology import place
 from rem2d_mj.parallel import Backend, make_backend
 from rem2d_mj.store import RunStore, read_run_info
@@ -253,7 +253,7 @@ class _Run:
             "blueprint": ind.blueprint.to_dict(),
             "result": ind.result.to_dict() if ind.result else None,
         }
-        mjcf = build_spec(place(ind.blueprint), self.config.terrain).to_xml()
+        mjcf = creature_xml(ind.blueprint, self.eval_config)
         self.store.write_best(self.best_record, mjcf)
 
     def commit(self, timing: dict[str, Any], wall: float) -> dict[str, Any]:
