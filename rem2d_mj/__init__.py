@@ -34,10 +34,12 @@ from rem2d_mj.errors import (  # noqa: E402
     StoreError,
 )
 from rem2d_mj.evaluation import EvalConfig, EvaluationResult, Evaluator, evaluate, prepare  # noqa: E402
+from rem2d_mj.creature_file import creature_xml, write_creature  # noqa: E402
 from rem2d_mj.fitness import FAILURE_FITNESS, fitness  # noqa: E402
 from rem2d_mj.mjcf import build_model, build_spec  # noqa: E402
 from rem2d_mj.modules import Disc, ModuleType, Rectangle, Site  # noqa: E402
 from rem2d_mj.morphology import Morphology, PlacedModule, place  # noqa: E402
+from rem2d_mj.servo import Servo  # noqa: E402
 from rem2d_mj.simulation import SimConfig, Trajectory, simulate  # noqa: E402
 from rem2d_mj.terrain import Terrain, TerrainConfig, generate_terrain  # noqa: E402
 
@@ -66,6 +68,7 @@ __all__ = [
     "Rem2dError",
     "RenderError",
     "RunConfig",
+    "Servo",
     "SimConfig",
     "SineController",
     "Site",
@@ -76,6 +79,7 @@ __all__ = [
     "__version__",
     "build_model",
     "build_spec",
+    "creature_xml",
     "evaluate",
     "fitness",
     "generate_terrain",
@@ -87,4 +91,5 @@ __all__ = [
     "save_blueprint",
     "simulate",
     "sine_targets",
+    "write_creature",
 ]

@@ -1,6 +1,11 @@
 """Benchmark the evaluation path (not a test): evaluations/s, physics steps/s, build+compile time,
-and the ratio of a whole evaluation (develop included) to bare ``mj_step`` on the same compiled
-models, stepped by ``mujoco.rollout`` with MuJoCo's profiling timers off.
+and the ratio of a whole evaluation (develop included) to bare MuJoCo on the same compiled models:
+a loop of ``mj_step`` with the motors' one ``qvel`` write per control step (the least any
+evaluation of this world does), MuJoCo's profiling timers off.
+
+With ``--original DIR --original-python PY`` (``shared/reference/running_the_original.md``) the
+original is timed on the same ``small`` blueprints in the same sitting, through
+``scripts/original_driver.py`` (its matplotlib colormap cached), and the ratio is reported.
 
 Blueprint sets (fixed seeds):
 * ``small``: 200 random creatures, 50 per encoding, each a random genome mutated 3 times at its
@@ -9,7 +14,7 @@ Blueprint sets (fixed seeds):
   stopped (speed 0) and the evaluation runs 2,500 control steps, the time the wall needs to reach
   x = 100, i.e. what a creature that outruns the wall to the end costs.
 
-Usage: python scripts/bench.py [--quick] [--json OUT.json]
+Usage: python scripts/bench.py [--quick] [--json OUT.json] [--original DIR --original-python PY]
 """
 
 from __future__ import annotations
@@ -17,19 +22,22 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
+from pathlib import Path
 from typing import Any
 
 import mujoco
 import numpy as np
-from mujoco import rollout
 
 from rem2d_mj import Blueprint, EvalConfig, SimConfig, get_encoding
 from rem2d_mj._libmujoco import timers_off
 from rem2d_mj.evaluation import Evaluator, prepare
 from rem2d_mj.evolution.presets import TABLE1
 from rem2d_mj.encodings import ENCODING_NAMES, Encoding, MutationRates
+from rem2d_mj.servo import Servo
 from rem2d_mj.simulation import substeps_for
 
 
@@ -92,25 +100,20 @@ def measure(creatures: list[Creature], config: EvalConfig, repeats: int) -> dict
         t0 = time.perf_counter()
         models.append(prepare(bp, config).model)
         t_build.append(time.perf_counter() - t0)
-    # bare MuJoCo: the same models under the same controls for the same number of physics steps,
-    # in one mujoco.rollout call each (no Python per step, no build, no checks, no profiling timers)
-    controls = []
-    for bp, model, n in zip(blueprints, models, steps, strict=True):
-        if config.simulation.timestep is not None:
-            model.opt.timestep = config.simulation.timestep
-        targets = prepare(bp, config).targets(1, n)
-        controls.append(np.repeat(targets, substeps_for(model), axis=0)[None])
-    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    # bare MuJoCo: the same models for the same control steps, the motors driven as in an evaluation
+    # (no build, no checks, no wall, no profiling timers)
     t_bare = []
     for _ in range(repeats):
         total = 0.0
-        for model, ctrl in zip(models, controls, strict=True):
-            data = ev.data_for(model)
-            state0 = np.empty((1, mujoco.mj_stateSize(model, spec)))
-            mujoco.mj_getState(model, data, state0[0], spec)
+        for bp, model, n in zip(blueprints, models, steps, strict=True):
+            data = mujoco.MjData(model)
+            servo, substeps = Servo.of(model), substeps_for(model)
+            targets = prepare(bp, config).targets(1, n)
             with timers_off():
                 t0 = time.perf_counter()
-                rollout.rollout(model, data, state0, ctrl)
+                for k in range(n):
+                    servo.drive(data, targets[k])
+                    mujoco.mj_step(model, data, substeps)
                 total += time.perf_counter() - t0
         t_bare.append(total)
     full, bare, develop = min(t_full), min(t_bare), min(t_develop)
@@ -133,10 +136,25 @@ def measure(creatures: list[Creature], config: EvalConfig, repeats: int) -> dict
     }
 
 
+def time_original(blueprints: list[Blueprint], folder: str, python: str) -> float:
+    """The original's mean time per evaluation (ms) on ``blueprints``, through the driver."""
+    driver = Path(__file__).with_name("original_driver.py")
+    with tempfile.TemporaryDirectory() as tmp:
+        src = Path(tmp, "in.jsonl")
+        src.write_text("".join(json.dumps(b.to_dict()) + "\n" for b in blueprints))
+        done = subprocess.run([python, "-W", "ignore", str(driver), "--original-dir", folder, "evaluate",
+                               "--in", str(src), "--out", str(Path(tmp, "out.jsonl"))],
+                              capture_output=True, text=True, check=True)
+    seconds = float(done.stderr.split(" blueprints in ")[1].split()[0])
+    return 1e3 * seconds / len(blueprints)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--quick", action="store_true", help="smaller sets, one repeat")
     parser.add_argument("--json", help="also write the figures to this JSON file")
+    parser.add_argument("--original", help="the original's ModularER_2D folder: time it on the same blueprints")
+    parser.add_argument("--original-python", default=sys.executable, help="the original's interpreter")
     args = parser.parse_args(argv)
     repeats = 1 if args.quick else 3
     small = small_set(10 if args.quick else 50)
@@ -146,8 +164,9 @@ def main(argv: list[str] | None = None) -> int:
         "small": measure(small, EvalConfig(), repeats),
         "large": measure(large, EvalConfig(simulation=SimConfig(wall_speed=0.0, max_steps=2500)), repeats),
     }
-    original_ms = 17.5  # measurements.md: the original, matplotlib colormap cached
-    out["speedup_vs_original_per_core"] = original_ms / out["small"]["ms_per_evaluation"]
+    if args.original:
+        out["original_ms_per_evaluation"] = time_original(developed(small), args.original, args.original_python)
+        out["speedup_vs_original_per_core"] = out["original_ms_per_evaluation"] / out["small"]["ms_per_evaluation"]
     print(json.dumps(out, indent=1))
     if args.json:
         with open(args.json, "w", encoding="utf-8") as fh:

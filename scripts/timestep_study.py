@@ -34,7 +34,7 @@ from rem2d_mj.evolution.loop import evolve
 from rem2d_mj.evolution.presets import TABLE1
 from rem2d_mj.store import read_population, saved_generations
 
-CANDIDATES = (0.02, 0.01, 0.005)  # s
+CANDIDATES = (0.02, 0.01, 0.005)  # s (0.02: the original's own Box2D step, rem2d-mj's default)
 TUNNEL_TOLERANCE = 0.05  # m below the surface
 MAX_BODY_SPEED = 50.0  # m/s
 NUDGE = 1e-6  # m: start offset that measures how chaotic the evolved creatures are
@@ -79,9 +79,8 @@ def evolved_creatures(per_encoding: int, generations: int, population: int, time
 def evaluate_checked(bp: Blueprint, timestep: float, nudge: float = 0.0) -> dict[str, float]:
     """Evaluate ``bp`` at ``timestep`` with stability checks; ``nudge`` shifts the root's start x (m)."""
     config = EvalConfig(simulation=SimConfig(timestep=timestep))
-    prepared = prepare(bp, config)
+    prepared = prepare(bp, config)  # the model carries the timestep
     model = prepared.model
-    model.opt.timestep = timestep
     data = mujoco.MjData(model)
     data.qpos[0] = nudge
     terrain = generate_terrain(config.terrain)
