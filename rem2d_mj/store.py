@@ -17,7 +17,7 @@ Layout (every file is JSON, JSON Lines or CSV, which pandas reads directly)::
                                 genome and blueprint
       best.json                 the best individual so far: genome file, blueprint, result
       best_blueprint.json       its blueprint (``rem2d-mj evaluate`` reads it)
-      best.xml                  its MJCF model
+      best.xml                  its creature file (rem2d_mj.creature_file)
       checkpoint.json           everything needed to continue: the population with fitness,
                                 both random states, counters; written last each generation
 
