@@ -1,0 +1,45 @@
+"""scripts/transfer_check.py: the table from stored elites, and a clear refusal without the original."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+ELITES = Path(__file__).with_name("data") / "original_elites.jsonl"
+
+
+def _script():
+    spec = importlib.util.spec_from_file_location("transfer_check", ROOT / "scripts" / "transfer_check.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["transfer_check"] = module  # dataclasses look their module up
+    spec.loader.exec_module(module)  # type: ignore[union-attr]
+    return module
+
+
+def test_stored_elites_need_no_original(tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch) -> None:
+    monkeypatch.delenv("REM2D_ORIGINAL", raising=False)
+    rows = ELITES.read_text().splitlines()[::15]
+    sample = tmp_path / "sample.jsonl"
+    sample.write_text("\n".join(rows) + "\n")
+    saved = tmp_path / "scored.jsonl"
+    assert _script().main(["--from", "original", "--elites", str(sample), "--out", str(tmp_path), "--save-elites", str(saved)]) == 0
+    table = capsys.readouterr().out
+    assert table.splitlines()[0].startswith("encoding") and table.splitlines()[-1].startswith("all")
+    summary = json.loads((tmp_path / "summary_from_original.json").read_text())["summary"]
+    assert summary["all"]["n"] == len(rows)
+    scored = [json.loads(line) for line in saved.read_text().splitlines()]
+    assert [s["rem2d_mj"] for s in scored] == [json.loads(r)["rem2d_mj"] for r in rows]  # as recorded
+    assert "step-robust" in table.splitlines()[0]  # the stored finer-step fitness is used
+
+
+def test_without_the_original_it_says_so(tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch) -> None:
+    monkeypatch.delenv("REM2D_ORIGINAL", raising=False)
+    monkeypatch.delenv("REM2D_ORIGINAL_PYTHON", raising=False)
+    assert _script().main(["--from", "rem2d", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("transfer_check: the original is not installed here") and "\n" not in err
