@@ -50,16 +50,16 @@ def sensing_evaluation(ev: Evaluator, blueprint: Blueprint, config: EvalConfig) 
     """An evaluation (build and compile included) on the closed-loop path with all gains 0; its steps."""
     prepared = prepare(blueprint, config)
 
-    def unclipped(start: int, n: int) -> np.ndarray:
+    def sine(start: int, n: int) -> np.ndarray:
         return sine_targets(prepared.controllers, n, start=start)
 
     trajectory = simulate(
         prepared.model,
         ev.data_for(prepared.model),
-        unclipped,
+        sine,
         config.simulation,
         root_x0=prepared.morphology.modules[0].x,
-        gains=np.zeros((prepared.model.nu, 3)),
+        gains=np.zeros((len(prepared.controllers), 3)),
     )
     return trajectory.steps
 
