@@ -242,6 +242,9 @@ _SPEC_FIELD = {
     "solimpfriction": "solimp_friction",
     "elevation": "userdata",
 }
+_POSE_DEFAULTS = {
+    tag: (("pos", np.zeros(3)), ("quat", np.array([1.0, 0.0, 0.0, 0.0]))) for tag in ("body", "geom")
+}
 _DIRECTIONS = ("dir", "axis")  # attributes MuJoCo normalises (the raw spec value means the same)
 _INERTIAL_FIELD = {"pos": "ipos", "quat": "iquat", "mass": "mass", "diaginertia": "inertia"}
 
@@ -284,7 +287,13 @@ def _exact_numbers(root: ElementTree.Element, spec: mujoco.MjSpec) -> None:
         elif tag == "option":
             patch(element, spec.option)
         elif tag in lookup and element.get("name"):
-            patch(element, lookup[tag](element.get("name")))
+            obj = lookup[tag](element.get("name"))
+            for attr, identity in _POSE_DEFAULTS.get(tag, ()):
+                # MuJoCo leaves out a pose that rounds to the identity (a 1e-200 tilt); put it back
+                value = np.asarray(getattr(obj, attr), dtype=np.float64)
+                if attr not in element.attrib and not np.array_equal(value, identity):
+                    element.set(attr, " ".join(repr(float(v)) for v in value))
+            patch(element, obj)
             if tag == "body":
                 for child in element:
                     if child.tag == "inertial":
