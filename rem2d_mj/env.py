@@ -101,9 +101,8 @@ class Rem2dEnv(gym.Env[np.ndarray, np.ndarray]):
         self._root0 = (root.x, root.z)
         self._servo = Servo.of(self.model)
         n = self._servo.n
-        hinges = self.model.wrap_objid[self.model.tendon_adr]
-        self._qadr = self.model.jnt_qposadr[hinges]
-        self._dadr = self.model.jnt_dofadr[hinges]
+        self._qadr = self._servo.hinge_qpos
+        self._dadr = self.model.jnt_dofadr[self._servo.hinge_joint]
         self.action_space = gym.spaces.Box(-MAX_TARGET, MAX_TARGET, shape=(n,), dtype=np.float64)
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(2 * n + 6,), dtype=np.float64)
         self._warnings = [

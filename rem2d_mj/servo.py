@@ -38,10 +38,12 @@ class Servo:
     """The motors of one compiled creature, in motor order (the expressed modules but the root).
 
     Attributes:
+        hinge_joint: joint id of each motor's hinge.
         hinge_qpos: ``qpos`` address of each motor's hinge.
         clock_dof: ``qvel`` address of each motor's clock joint.
     """
 
+    hinge_joint: np.ndarray
     hinge_qpos: np.ndarray
     clock_dof: np.ndarray
 
@@ -51,7 +53,7 @@ class Servo:
         adr = model.tendon_adr
         hinges = model.wrap_objid[adr]
         clocks = model.wrap_objid[adr + 1]
-        return cls(model.jnt_qposadr[hinges].copy(), model.jnt_dofadr[clocks].copy())
+        return cls(hinges.copy(), model.jnt_qposadr[hinges].copy(), model.jnt_dofadr[clocks].copy())
 
     @property
     def n(self) -> int:

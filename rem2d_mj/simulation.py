@@ -136,11 +136,10 @@ class _Feedback:
     """
 
     def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, servo: Servo, gains: np.ndarray) -> None:
-        joints = model.wrap_objid[model.tendon_adr]
         self._data = data
         self._gains = np.array(gains, dtype=np.float64)
         self._qpos = servo.hinge_qpos
-        self._geoms = model.body_geomadr[model.jnt_bodyid[joints]]
+        self._geoms = model.body_geomadr[model.jnt_bodyid[servo.hinge_joint]]
         self._touching = np.zeros(model.ngeom)
         mujoco.mj_kinematics(model, data)
         mujoco.mj_collision(model, data)
