@@ -257,7 +257,7 @@ def _exact_numbers(root: ElementTree.Element, spec: mujoco.MjSpec) -> None:
 
     def patch(element: ElementTree.Element, obj: object, fields: dict[str, str] | None = None) -> None:
         for attr, text in element.attrib.items():
-            name = (fields or _SPEC_FIELD).get(attr, attr) if fields is None else fields.get(attr)
+            name = fields.get(attr) if fields is not None else _SPEC_FIELD.get(attr, attr)
             if name is None or not hasattr(obj, name):
                 continue
             value = getattr(obj, name)
