@@ -9,7 +9,8 @@ Usage (from anywhere)::
 
     ORIG=/work/orig/gym_rem2D/ModularER_2D
     /work/orig/venv/bin/python scripts/original_driver.py --original-dir $ORIG \
-        evaluate --in blueprints.jsonl --out results.jsonl [--trajectory] [--workers N]
+        evaluate --in blueprints.jsonl --out results.jsonl [--trajectory] [--workers N] \
+                 [--substeps K] [--velocity-iterations N]
     /work/orig/venv/bin/python scripts/original_driver.py --original-dir $ORIG \
         evolve --encoding direct --generations 20 --population 100 --seed 1 --workers 1 --out DIR
 
@@ -117,25 +118,26 @@ def setup_original(original_dir: str):
     return R
 
 
-def finer_box2d_steps(substeps: int) -> None:
-    """Make every Box2D world step in ``substeps`` equal parts (the motor speeds set once per step).
-
-    A numerical study of the original itself: its fitness at a finer physics step, with the
-    50 Hz control unchanged. ``substeps`` 1 leaves Box2D as it is.
+def patch_box2d_step(substeps: int = 1, velocity_iterations: int | None = None) -> None:
+    """Numerical studies of the original itself: split every Box2D world step in ``substeps``
+    equal parts (the motor speeds are set once per control step, as always) and/or run its
+    velocity solver for ``velocity_iterations`` instead of the original's 180. The defaults leave
+    Box2D as it is.
     """
-    if substeps <= 1:
+    if substeps <= 1 and velocity_iterations is None:
         return
     import Box2D
 
     world = Box2D.b2World
     step = getattr(world, "_rem2d_plain_step", world.Step)
 
-    def finer(self, dt, velocity_iterations, position_iterations):
-        for _ in range(substeps):
-            step(self, dt / substeps, velocity_iterations, position_iterations)
+    def patched(self, dt, vel_iterations, pos_iterations):
+        iterations = velocity_iterations if velocity_iterations is not None else vel_iterations
+        for _ in range(max(1, substeps)):
+            step(self, dt / max(1, substeps), iterations, pos_iterations)
 
     world._rem2d_plain_step = step
-    world.Step = finer
+    world.Step = patched
 
 
 def counting_env():
@@ -393,7 +395,7 @@ def cmd_evaluate(args):
     with open(args.input) as fh:
         lines = [ln for ln in fh if ln.strip()]
     setup_original(args.original_dir)
-    finer_box2d_steps(args.substeps)
+    patch_box2d_step(args.substeps, args.velocity_iterations)
     jobs = [(ln, args.trajectory) for ln in lines]
     t0 = time.perf_counter()
     if args.workers > 1:
@@ -545,6 +547,9 @@ def main(argv=None):
     ev.add_argument("--workers", type=int, default=1)
     ev.add_argument(
         "--substeps", type=int, default=1, help="split each Box2D step into this many (a timestep study of the original)"
+    )
+    ev.add_argument(
+        "--velocity-iterations", type=int, default=None, help="Box2D velocity iterations instead of the original's 180"
     )
     eo = sub.add_parser("evolve", help="run the original's EA with Table 1 settings")
     eo.add_argument("--encoding", choices=sorted(TABLE1_RATES), required=True)
