@@ -12,9 +12,9 @@
   <size memory="512K"/>
 
   <!-- Gravity -10 m/s^2 and one 0.02 s physics step per 50 Hz control step, as the original's
-       Box2D world: MuJoCo's semi-implicit Euler step then integrates a creature in flight exactly
-       as Box2D's does (joint angles and root pose agree to about 1e-3 until the first contact; see
-       docs/fidelity.md). rem2d_mj.simulation.SimConfig.timestep replaces the value for a study
+       Box2D world: MuJoCo's semi-implicit Euler step then integrates a short creature in flight
+       as Box2D's does (joint angles and root pose agree to about 1e-3 until the first contact; long
+       chains of saturated motors part sooner; see docs/fidelity.md). rem2d_mj.simulation.SimConfig.timestep replaces the value for a study
        (any divisor of 0.02 s); the model a run writes carries the value it was simulated with.
        The solver runs to convergence (Box2D ran 180 velocity iterations), so the motors, joint
        limits and contacts below act as hard constraints. -->
