@@ -167,6 +167,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.original:
         out["original_ms_per_evaluation"] = time_original(developed(small), args.original, args.original_python)
         out["speedup_vs_original_per_core"] = out["original_ms_per_evaluation"] / out["small"]["ms_per_evaluation"]
+    else:
+        print("bench: the original was not timed (give --original DIR --original-python PY to compare side by side)",
+              file=sys.stderr)
     print(json.dumps(out, indent=1))
     if args.json:
         with open(args.json, "w", encoding="utf-8") as fh:

@@ -13,6 +13,7 @@ import json
 from functools import lru_cache
 from pathlib import Path
 
+import mujoco
 import numpy as np
 import pytest
 from scipy.stats import spearmanr
@@ -22,6 +23,7 @@ from rem2d_mj.encodings import ENCODING_NAMES
 from rem2d_mj.evaluation import Evaluator
 
 ELITES = Path(__file__).with_name("data") / "original_elites.jsonl"
+RECORDED_WITH = "4.1.0"  # the MuJoCo that scored the ``rem2d_mj`` column
 KEEP = 0.8  # a creature keeps its gait when it keeps 80 % of its fitness
 # what this world reaches on the shipped elites (docs/fidelity.md), less a small margin: a change to
 # the world that makes transfer worse fails here
@@ -44,6 +46,7 @@ def test_the_shipped_elites_cover_every_encoding() -> None:
     assert all(r["fitness"] > 0 and r["original_finer"] > 0 for r in rows)
 
 
+@pytest.mark.skipif(mujoco.__version__ != RECORDED_WITH, reason=f"scores recorded with MuJoCo {RECORDED_WITH}")
 def test_the_world_scores_them_as_recorded_bit_for_bit() -> None:
     # any change to the simulated world shows here first (and then needs the transfer re-measured)
     rows, fits = _scored()
