@@ -7,11 +7,11 @@ Python environment (see shared/reference/running_the_original.md) and must not i
 
 Usage (from anywhere)::
 
-    ORIG=/work/orig/gym_rem2D/ModularER_2D
-    /work/orig/venv/bin/python scripts/original_driver.py --original-dir $ORIG \
+    ORIG=path/to/gym_rem2D/ModularER_2D      # the original checkout (running_the_original.md)
+    path/to/its/venv/bin/python scripts/original_driver.py --original-dir $ORIG \
         evaluate --in blueprints.jsonl --out results.jsonl [--trajectory] [--workers N] \
                  [--substeps K] [--velocity-iterations N]
-    /work/orig/venv/bin/python scripts/original_driver.py --original-dir $ORIG \
+    path/to/its/venv/bin/python scripts/original_driver.py --original-dir $ORIG \
         evolve --encoding direct --generations 20 --population 100 --seed 1 --workers 1 --out DIR
 
 ``evaluate``: one rem2d-mj blueprint JSON object per input line; one result line per input:
