@@ -22,11 +22,8 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
-import subprocess
 import sys
-import tempfile
 import time
-from pathlib import Path
 from typing import Any
 
 import mujoco
@@ -138,14 +135,9 @@ def measure(creatures: list[Creature], config: EvalConfig, repeats: int) -> dict
 
 def time_original(blueprints: list[Blueprint], folder: str, python: str) -> float:
     """The original's mean time per evaluation (ms) on ``blueprints``, through the driver."""
-    driver = Path(__file__).with_name("original_driver.py")
-    with tempfile.TemporaryDirectory() as tmp:
-        src = Path(tmp, "in.jsonl")
-        src.write_text("".join(json.dumps(b.to_dict()) + "\n" for b in blueprints))
-        done = subprocess.run([python, "-W", "ignore", str(driver), "--original-dir", folder, "evaluate",
-                               "--in", str(src), "--out", str(Path(tmp, "out.jsonl"))],
-                              capture_output=True, text=True, check=True)
-    seconds = float(done.stderr.split(" blueprints in ")[1].split()[0])
+    from transfer_check import Original  # scripts/ is on sys.path when this runs as a script
+
+    _, seconds = Original(folder, python).evaluate([b.to_dict() for b in blueprints])
     return 1e3 * seconds / len(blueprints)
 
 

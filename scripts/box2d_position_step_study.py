@@ -21,12 +21,8 @@ Usage: python scripts/box2d_position_step_study.py [--original DIR --original-py
 from __future__ import annotations
 
 import argparse
-import json
 import math
-import subprocess
 import sys
-import tempfile
-from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -135,13 +131,11 @@ def rem2d_root_angle(blueprint: Blueprint, box2d_position_step: bool) -> float:
 
 
 def original_root_angles(blueprints: list[Blueprint], folder: str, python: str, substeps: int) -> list[float]:
-    driver = Path(__file__).with_name("original_driver.py")
-    with tempfile.TemporaryDirectory() as tmp:
-        src, dst = Path(tmp, "in.jsonl"), Path(tmp, "out.jsonl")
-        src.write_text("".join(json.dumps(b.to_dict()) + "\n" for b in blueprints))
-        subprocess.run([python, "-W", "ignore", str(driver), "--original-dir", folder, "evaluate", "--in", str(src),
-                        "--out", str(dst), "--trajectory", "--substeps", str(substeps)], check=True, capture_output=True)
-        return [json.loads(line)["root_angle"][STEPS - 1] for line in dst.read_text().splitlines()]
+    from transfer_check import Original  # scripts/ is on sys.path when this runs as a script
+
+    results, _ = Original(folder, python).evaluate([b.to_dict() for b in blueprints], "--trajectory",
+                                                   "--substeps", str(substeps))
+    return [r["root_angle"][STEPS - 1] for r in results]
 
 
 def main(argv: list[str] | None = None) -> int:

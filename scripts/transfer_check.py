@@ -80,9 +80,10 @@ class Original:
             raise SystemExit(f"transfer_check: no interpreter at {python!r} (the original's Python)")
         self.folder, self.python = folder, python
 
-    def _run(self, *args: str) -> None:
+    def _run(self, *args: str) -> str:
+        """Run the driver; its stderr (the driver's one-line summary) is returned."""
         cmd = [self.python, "-W", "ignore", str(DRIVER), "--original-dir", self.folder, *args]
-        subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
+        return subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True).stderr
 
     def evolve(self, encoding: str, seed: int, generations: int, population: int, out: Path) -> list[dict]:
         if not (out / "elites.jsonl").is_file():
@@ -90,12 +91,18 @@ class Original:
                       "--population", str(population), "--seed", str(seed), "--out", str(out))
         return [json.loads(line) for line in (out / "elites.jsonl").read_text().splitlines() if line]
 
-    def score(self, blueprints: list[dict], substeps: int = 1) -> list[float]:
+    def evaluate(self, blueprints: list[dict], *options: str) -> tuple[list[dict], float]:
+        """The driver's result per blueprint (``options`` as for ``original_driver.py evaluate``),
+        and the seconds its evaluations took."""
         with tempfile.TemporaryDirectory() as tmp:
             src, dst = Path(tmp, "in.jsonl"), Path(tmp, "out.jsonl")
             src.write_text("".join(json.dumps(b) + "\n" for b in blueprints))
-            self._run("evaluate", "--in", str(src), "--out", str(dst), "--substeps", str(substeps))
-            return [json.loads(line)["fitness"] for line in dst.read_text().splitlines() if line]
+            summary = self._run("evaluate", "--in", str(src), "--out", str(dst), *options)
+            results = [json.loads(line) for line in dst.read_text().splitlines() if line]
+        return results, float(summary.split(" blueprints in ")[1].split()[0])
+
+    def score(self, blueprints: list[dict], substeps: int = 1) -> list[float]:
+        return [r["fitness"] for r in self.evaluate(blueprints, "--substeps", str(substeps))[0]]
 
 
 def score_in_rem2d(blueprints: list[dict]) -> list[float]:
