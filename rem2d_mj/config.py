@@ -21,6 +21,8 @@ value is a one-line :class:`~rem2d_mj.ConfigError` naming it)::
                                 # encoding (seeded with the developed blueprints; Table 1 direct rates)
     lsystem_split_rate = 0.0    # L-System rule splitting per mutation (docs/beyond-the-paper.md)
     closed_loop = false         # evolve sensory feedback gains of the controllers (ditto)
+    compat = ""                 # restore the original code's search behaviours: "original" (all) or
+                                # switch names joined by commas (docs/replication.md); "" = none
 
     [limits]
     max_depth = 8               # levels (a lone root has depth 1)
@@ -65,7 +67,7 @@ from pathlib import Path
 from typing import Any
 
 from rem2d_mj.blueprint import DEFAULT_LIMITS, Limits
-from rem2d_mj.encodings import ENCODING_NAMES
+from rem2d_mj.encodings import ENCODING_NAMES, Compat, parse_compat
 from rem2d_mj.errors import BlueprintError, ConfigError, suggest
 from rem2d_mj.evaluation import EvalConfig
 from rem2d_mj.simulation import SimConfig
@@ -111,6 +113,8 @@ class EAConfig:
     ``controller_rate`` / ``morphology_rate`` left ``None`` take the encoding's Table 1 preset.
     ``lsystem_split_rate`` (the L-System's rule splitting; other encodings ignore it) and
     ``closed_loop`` (evolved feedback gains) go beyond the paper; their defaults are the paper's.
+    ``compat`` names the original code's search behaviours to restore
+    (:mod:`rem2d_mj.encodings.compat`; "" = none, "original" = all).
     """
 
     population: int = 100
@@ -126,9 +130,14 @@ class EAConfig:
     switch_to_direct: int | None = None
     lsystem_split_rate: float = 0.0
     closed_loop: bool = False
+    compat: str = ""
 
     def __post_init__(self) -> None:
         _int("[ea] population", self.population, 2)
+        try:  # canonical form: a profile name or the switches in their documented order
+            object.__setattr__(self, "compat", parse_compat(self.compat).name)
+        except ConfigError as exc:
+            raise ConfigError(f"config [ea] {exc}") from None
         _rate("[ea] lsystem_split_rate", self.lsystem_split_rate)
         if self.switch_to_direct is not None:
             _int("[ea] switch_to_direct", self.switch_to_direct, 1)
@@ -149,6 +158,11 @@ class EAConfig:
         for name in ("plus_selection", "cache", "closed_loop"):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(f"config [ea] {name}: expected true or false, got {getattr(self, name)!r}")
+
+    @property
+    def compat_switches(self) -> Compat:
+        """``compat`` as switches."""
+        return parse_compat(self.compat)
 
     @property
     def n_generations(self) -> int:

@@ -422,15 +422,29 @@ def _evaluate_ind(ind):
     return evaluate_individual(ind)
 
 
-def make_config(encoding, population):
+def make_config(encoding, population, rates=None):
     from Experiments import configuration_maker
 
-    ctrl, morph = TABLE1_RATES[encoding]
+    ctrl, morph = rates or TABLE1_RATES[encoding]
     config = configuration_maker.create(mr=ctrl, mmr=morph, ms=SIGMA, enc=encoding)
     config["morphology"]["max_depth"] = str(MAX_DEPTH)
     config["morphology"]["max_size"] = str(MAX_SIZE)
     config["ea"]["batch_size"] = str(population)
     return config
+
+
+def _write_population(out, gen, population, fits, steps):
+    """Every individual of generation ``gen`` as a rem2d-mj blueprint, with its fitness, one per line
+    (``population/gen_XXXX.jsonl``, written to a temporary name and renamed into place). The caller
+    saves and restores the random streams around this, as developing a tree may draw from them."""
+    folder = os.path.join(out, "population")
+    os.makedirs(folder, exist_ok=True)
+    path = os.path.join(folder, f"gen_{gen:04d}.jsonl")
+    with open(path + ".tmp", "w") as fh:
+        for ind, f, s in zip(population, fits, steps):
+            bp, clamped, _ = tree_to_blueprint(ind.genome.create(ind.tree_depth))
+            fh.write(json.dumps({"fitness": f, "steps": s, "clamped": clamped, "blueprint": bp}) + "\n")
+    os.replace(path + ".tmp", path)
 
 
 def cmd_evolve(args):
@@ -442,7 +456,9 @@ def cmd_evolve(args):
     out = os.path.abspath(args.out)
     os.makedirs(out, exist_ok=True)
     ctrl_rate, morph_rate = TABLE1_RATES[args.encoding]
-    config = make_config(args.encoding, args.population)
+    if args.rates:
+        ctrl_rate, morph_rate = args.rates
+    config = make_config(args.encoding, args.population, (ctrl_rate, morph_rate))
     random.seed(args.seed)
     np.random.seed(args.seed)
     module_list = R.get_module_list()  # one shared list, as run2D does
@@ -467,6 +483,7 @@ def cmd_evolve(args):
                 "tournsize": 4,
                 "workers": args.workers,
                 "get_cmap": "cached",
+                "population_every": args.population_every,
             },
             fh,
             indent=1,
@@ -509,6 +526,8 @@ def cmd_evolve(args):
             if clamped:
                 line["clamped_fields"] = field_counts
                 line["blueprint_unclamped"] = tree_to_blueprint(tree, clamp=False)[0]
+            if args.population_every and (gen % args.population_every == 0 or gen == args.generations):
+                _write_population(out, gen, population, fits, steps)
             random.setstate(state)
             np.random.set_state(np_state)
             with open(elites_path, "a") as fh:
@@ -558,6 +577,20 @@ def main(argv=None):
     eo.add_argument("--seed", type=int, required=True)
     eo.add_argument("--workers", type=int, default=1)
     eo.add_argument("--out", required=True)
+    eo.add_argument(
+        "--rates",
+        type=lambda t: tuple(float(x) for x in t.split(",")),
+        default=None,
+        metavar="CTRL,MORPH",
+        help="controller and morphological mutation rates instead of Table 1's (a sweep cell)",
+    )
+    eo.add_argument(
+        "--population-every",
+        type=int,
+        default=0,
+        metavar="K",
+        help="also write every individual of every K-th generation (and the last) as blueprints",
+    )
     args = ap.parse_args(argv)
     # paths given relative to where we were started
     for key in ("input", "out"):

@@ -4,8 +4,15 @@ Scales:
 
 * ``small`` (default; a few minutes on 2 cores): the 4 encodings x 2 seeds, population 20,
   15 generations, plus a 2 x 2-rate sweep (rates 0.04 and 0.32) x 1 seed of the direct encoding;
+* ``replication`` (about an hour of one core; docs/replication.md): the main experiment at the
+  original's equal-budget comparison size, 4 encodings x 10 seeds x 21 generations of 100 (2,100
+  evaluations), and a reduced sweep, per encoding the 4 x 4 rates 0.02, 0.08, 0.32, 1.0 x 2 seeds,
+  population 50 x 20 generations (1,000 evaluations);
 * ``paper``: the 4 encodings x 20 seeds x 100,000 evaluations (population 100, Table 1 rates) and,
   per encoding, the 8 x 8-rate sweep x 4 seeds at 50,000 evaluations each.
+
+``--compat original`` (or switch names) runs the same protocol with the original code's search
+behaviours restored (rem2d_mj.encodings.compat).
 
 Before it starts, the script prints what it will cost: evaluations, and core-hours from a stated
 (``--seconds-per-evaluation``) or measured speed. The measurement simulates a few random creatures;
@@ -68,6 +75,7 @@ class Scale:
     sweep_rates: tuple[float, ...]
     sweep_seeds: int
     sweep_generations: int
+    sweep_population: int = PAPER_POPULATION
 
 
 SCALES = {
@@ -79,6 +87,17 @@ SCALES = {
         sweep_rates=(0.04, 0.32),
         sweep_seeds=1,
         sweep_generations=15,
+        sweep_population=20,
+    ),
+    "replication": Scale(
+        seeds=10,
+        population=PAPER_POPULATION,
+        generations=21,
+        sweep_encodings=ENCODING_NAMES,
+        sweep_rates=(0.02, 0.08, 0.32, 1.0),
+        sweep_seeds=2,
+        sweep_generations=20,
+        sweep_population=50,
     ),
     "paper": Scale(
         seeds=PAPER_RUNS,
@@ -99,14 +118,15 @@ def _config(
     if args.scheduler:
         evaluation["scheduler"] = args.scheduler
     return RunConfig(encoding=encoding, seed=seed).replace(
-        ea={"population": population, "generations": generations}, evaluation=evaluation
+        ea={"population": population, "generations": generations, "compat": args.compat},
+        evaluation=evaluation,
     )
 
 
 def _evaluations(scale: Scale) -> tuple[int, int]:
     main = len(ENCODING_NAMES) * scale.seeds * scale.population * scale.generations
     cells = len(scale.sweep_encodings) * len(scale.sweep_rates) ** 2 * scale.sweep_seeds
-    return main, cells * scale.population * scale.sweep_generations
+    return main, cells * scale.sweep_population * scale.sweep_generations
 
 
 def _measure_seconds_per_evaluation() -> float:
@@ -175,6 +195,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--seconds-per-evaluation", type=float, help="state the speed instead of measuring it"
     )
+    parser.add_argument(
+        "--compat", default="", help="the original's search behaviours to restore: 'original' or switch names"
+    )
+    parser.add_argument("--skip-sweep", action="store_true", help="the main experiment only")
+    parser.add_argument("--skip-report", action="store_true", help="no report at the end")
     parser.add_argument("--estimate-only", action="store_true", help="print the cost estimate and stop")
     parser.add_argument(
         "--no-video", action="store_true", help="no videos of the best creatures in the report"
@@ -199,11 +224,14 @@ def main(argv: list[str] | None = None) -> int:
                     print(f"{run_dir}: {what} ({time.perf_counter() - started:.0f} s)", flush=True)
         # run_sweep writes the manifest first (so a report made meanwhile sees the cells as sweep
         # cells), then runs, resumes or skips each cell with a backend of its own
-        for encoding in scale.sweep_encodings:
+        for encoding in () if args.skip_sweep else scale.sweep_encodings:
             sweep_dir = args.out / "sweeps" / encoding
-            config = _config(encoding, 0, scale.population, scale.sweep_generations, args)
+            config = _config(encoding, 0, scale.sweep_population, scale.sweep_generations, args)
             cells = run_sweep(config, sweep_dir, rates=scale.sweep_rates, seeds=scale.sweep_seeds)
             print(f"{sweep_dir}: {len(cells)} cells done ({time.perf_counter() - started:.0f} s)", flush=True)
+        if args.skip_report:
+            print(json.dumps({"seconds": round(time.perf_counter() - started)}))
+            return 0
         report = make_report(
             [args.out / "runs", args.out / "sweeps"], args.out / "report", videos=not args.no_video
         )

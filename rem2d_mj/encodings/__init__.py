@@ -7,7 +7,8 @@ input untouched. All randomness comes from the ``numpy.random.Generator`` passed
 The four encodings of the paper are registered under short, stable keys: ``direct``,
 ``lsystem``, ``cppn`` and ``ce``. Two options go beyond the paper (docs/beyond-the-paper.md), both
 off by default: ``closed_loop`` (every encoding evolves feedback gains) and ``split_rate`` (the
-L-System's rule splitting).
+L-System's rule splitting). ``compat`` (:mod:`rem2d_mj.encodings.compat`) restores the original
+code's search behaviours that rem2d-mj fixes, one switch each or all as the ``original`` profile.
 """
 
 from __future__ import annotations
@@ -18,10 +19,20 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 
 from rem2d_mj.blueprint import DEFAULT_LIMITS, Blueprint, Limits
+from rem2d_mj.encodings.compat import PROFILES, Compat, parse_compat
 from rem2d_mj.encodings.templates import MutationRates, Template
 from rem2d_mj.errors import ConfigError, suggest
 
-__all__ = ["ENCODING_NAMES", "Encoding", "MutationRates", "Template", "get_encoding"]
+__all__ = [
+    "ENCODING_NAMES",
+    "PROFILES",
+    "Compat",
+    "Encoding",
+    "MutationRates",
+    "Template",
+    "get_encoding",
+    "parse_compat",
+]
 
 
 @runtime_checkable
@@ -68,7 +79,12 @@ ENCODING_NAMES: tuple[str, ...] = ("direct", "lsystem", "cppn", "ce")
 
 
 def get_encoding(
-    name: str, limits: Limits = DEFAULT_LIMITS, *, closed_loop: bool = False, split_rate: float = 0.0
+    name: str,
+    limits: Limits = DEFAULT_LIMITS,
+    *,
+    closed_loop: bool = False,
+    split_rate: float = 0.0,
+    compat: Compat = Compat(),
 ) -> Encoding:
     """The encoding registered as ``name`` (one of :data:`ENCODING_NAMES`).
 
@@ -78,6 +94,8 @@ def get_encoding(
         closed_loop: evolve the controllers' feedback gains (every encoding; default: open loop).
         split_rate: the L-System's rule-splitting probability per mutation, in [0, 1]; the other
             encodings have no rules to split and ignore it.
+        compat: the original's search behaviours to restore (:mod:`rem2d_mj.encodings.compat`);
+            default none (rem2d-mj's fixes).
 
     Raises:
         ConfigError: an unknown name, or (``lsystem``) a ``split_rate`` outside [0, 1].
@@ -86,5 +104,5 @@ def get_encoding(
     if name not in factories:
         raise ConfigError(f"unknown encoding {name!r}{suggest(name, factories)}; choose from {', '.join(ENCODING_NAMES)}")
     if name == "lsystem":
-        return factories[name](limits, closed_loop=closed_loop, split_rate=split_rate)
-    return factories[name](limits, closed_loop=closed_loop)
+        return factories[name](limits, closed_loop=closed_loop, split_rate=split_rate, compat=compat)
+    return factories[name](limits, closed_loop=closed_loop, compat=compat)

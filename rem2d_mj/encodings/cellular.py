@@ -64,7 +64,13 @@ from rem2d_mj.encodings._network import (
     templates_from_json,
     templates_to_json,
 )
-from rem2d_mj.encodings.templates import MutationRates, Template, mutate_templates, random_templates
+from rem2d_mj.encodings.compat import Compat
+from rem2d_mj.encodings.templates import (
+    MutationRates,
+    TemplateSource,
+    Template,
+    mutate_templates,
+)
 from rem2d_mj.errors import GenomeError
 
 __all__ = [
@@ -329,16 +335,22 @@ def _other(rng: np.random.Generator, current: int, n: int) -> int:
     return value + 1 if value >= current else value
 
 
-def _mutate_product(product: Product, rates: MutationRates, rng: np.random.Generator) -> Product:
+def _mutate_product(
+    product: Product, rates: MutationRates, rng: np.random.Generator, doubling: bool = False
+) -> Product:
     weight, activation = product.weight, product.activation
     if rng.random() < rates.controller:
-        weight = float(np.clip(weight + rng.normal(0.0, rates.sigma), *WEIGHT_RANGE))
+        # compat ``doubling_mutation``: the original's w + N(w, sigma)
+        noise = rng.normal(0.0, rates.sigma) + (weight if doubling else 0.0)
+        weight = float(np.clip(weight + noise, *WEIGHT_RANGE))
     if rng.random() < rates.controller:
         activation = ACTIVATIONS[_other(rng, ACTIVATIONS.index(activation), len(ACTIVATIONS))]
     return Product(product.symbol, weight, activation)
 
 
-def _mutate_scheme(scheme: Scheme, rates: MutationRates, rng: np.random.Generator) -> Scheme:
+def _mutate_scheme(
+    scheme: Scheme, rates: MutationRates, rng: np.random.Generator, doubling: bool = False
+) -> Scheme:
     if rng.random() < rates.morphology:
         products = _random_products(rng)
     else:
@@ -346,7 +358,7 @@ def _mutate_scheme(scheme: Scheme, rates: MutationRates, rng: np.random.Generato
         if rng.random() < rates.morphology:
             i = int(rng.integers(len(mutable)))
             mutable[i] = replace(mutable[i], symbol=_other(rng, mutable[i].symbol, N_SCHEMES))
-        products = tuple(_mutate_product(p, rates, rng) for p in mutable)
+        products = tuple(_mutate_product(p, rates, rng, doubling) for p in mutable)
     division = scheme.division
     if rng.random() < rates.morphology:
         division = Division.PARALLEL if division is Division.SEQUENTIAL else Division.SEQUENTIAL
@@ -360,15 +372,25 @@ class CellularEncoding:
 
     Args:
         limits: depth (levels, root = 1) and module limits; development stops at them.
+        compat: the original's behaviours to restore (:mod:`rem2d_mj.encodings.compat`; default none).
         closed_loop: give the templates feedback gains and evolve them (default off: open loop);
             a node takes its gains from the template it is made of.
     """
 
     name = "ce"
 
-    def __init__(self, limits: Limits = DEFAULT_LIMITS, *, closed_loop: bool = False) -> None:
+    def __init__(
+        self, limits: Limits = DEFAULT_LIMITS, *, closed_loop: bool = False, compat: Compat = Compat()
+    ) -> None:
         self.limits = limits
         self.closed_loop = closed_loop
+        self.compat = compat
+        self._templates = TemplateSource(
+            shared_defaults=compat.default_templates,
+            feedback=closed_loop,
+            doubling=compat.doubling_mutation,
+            initial_mutations=1,
+        )
 
     def random_genome(self, rng: np.random.Generator) -> CellularGenome:
         """10 random schemes and 8 random templates.
@@ -383,7 +405,7 @@ class CellularEncoding:
             Scheme(_random_products(rng), (Division.SEQUENTIAL, Division.PARALLEL)[int(rng.integers(2))])
             for _ in range(N_SCHEMES)
         )
-        return CellularGenome(schemes, random_templates(rng, feedback=self.closed_loop))
+        return CellularGenome(schemes, self._templates.new(rng))
 
     def mutate(
         self, genome: CellularGenome, rates: MutationRates, rng: np.random.Generator
@@ -396,8 +418,10 @@ class CellularEncoding:
                 weights, activations and template controllers; sigma the weight perturbation.
             rng: the only source of randomness.
         """
-        schemes = tuple(_mutate_scheme(s, rates, rng) for s in genome.schemes)
-        templates = mutate_templates(genome.templates, rates, rng, feedback=self.closed_loop)
+        schemes = tuple(_mutate_scheme(s, rates, rng, self.compat.doubling_mutation) for s in genome.schemes)
+        templates = mutate_templates(
+            genome.templates, rates, rng, feedback=self.closed_loop, doubling=self.compat.doubling_mutation
+        )
         return CellularGenome(schemes, templates)
 
     def develop(self, genome: CellularGenome) -> Blueprint:

@@ -66,7 +66,13 @@ from rem2d_mj.encodings._network import (
     templates_from_json,
     templates_to_json,
 )
-from rem2d_mj.encodings.templates import MutationRates, Template, mutate_templates, random_templates
+from rem2d_mj.encodings.compat import Compat
+from rem2d_mj.encodings.templates import (
+    MutationRates,
+    TemplateSource,
+    Template,
+    mutate_templates,
+)
 from rem2d_mj.errors import GenomeError
 
 __all__ = ["CPPN_VERSION", "CppnConnection", "CppnEncoding", "CppnGenome", "CppnNode", "network_outputs"]
@@ -293,15 +299,25 @@ class CppnEncoding:
 
     Args:
         limits: depth (levels, root = 1) and module limits; development stops at them.
+        compat: the original's behaviours to restore (:mod:`rem2d_mj.encodings.compat`; default none).
         closed_loop: give the templates feedback gains and evolve them (default off: open loop);
             a node takes its gains from the template it is made of.
     """
 
     name = "cppn"
 
-    def __init__(self, limits: Limits = DEFAULT_LIMITS, *, closed_loop: bool = False) -> None:
+    def __init__(
+        self, limits: Limits = DEFAULT_LIMITS, *, closed_loop: bool = False, compat: Compat = Compat()
+    ) -> None:
         self.limits = limits
         self.closed_loop = closed_loop
+        self.compat = compat
+        self._templates = TemplateSource(
+            shared_defaults=compat.default_templates,
+            feedback=closed_loop,
+            doubling=compat.doubling_mutation,
+            initial_mutations=1,
+        )
         self._configs: dict[tuple[float, float, float], DefaultGenomeConfig] = {}
         # development only reads a configuration, so it gets one that mutation never touches
         self._network_config = _network_config()
@@ -330,7 +346,7 @@ class CppnEncoding:
         neat_genome = DefaultGenome(GENOME_KEY)
         with _stdlib_random_from(rng):
             neat_genome.configure_new(config)
-        return _from_neat(neat_genome, random_templates(rng, feedback=self.closed_loop))
+        return _from_neat(neat_genome, self._templates.new(rng))
 
     def mutate(self, genome: CppnGenome, rates: MutationRates, rng: np.random.Generator) -> CppnGenome:
         """A mutated copy of ``genome``: neat's own mutation at the mapped rates, then the templates.
@@ -349,7 +365,9 @@ class CppnEncoding:
         neat_genome = _to_neat(genome)
         with _stdlib_random_from(rng):
             neat_genome.mutate(config)
-        templates = mutate_templates(genome.templates, rates, rng, feedback=self.closed_loop)
+        templates = mutate_templates(
+            genome.templates, rates, rng, feedback=self.closed_loop, doubling=self.compat.doubling_mutation
+        )
         return _from_neat(neat_genome, templates)
 
     def develop(self, genome: CppnGenome) -> Blueprint:

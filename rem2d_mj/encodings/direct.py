@@ -34,14 +34,15 @@ import numpy as np
 
 from rem2d_mj.blueprint import BLUEPRINT_FORMAT, BLUEPRINT_VERSION, DEFAULT_LIMITS, Blueprint, Limits, Node
 from rem2d_mj.controller import SineController
+from rem2d_mj.encodings.compat import Compat
 from rem2d_mj.encodings.templates import (
     N_TEMPLATES,
     MutationRates,
+    TemplateSource,
     Template,
     mutate_controller,
     mutate_module,
     random_controller,
-    random_templates,
     check_offset,
     template_from_json,
     template_kind,
@@ -126,12 +127,14 @@ class _Mutation:
         limits: Limits,
         rng: np.random.Generator,
         feedback: bool,
+        compat: Compat,
     ) -> None:
         self.templates = templates
         self.rates = rates
         self.limits = limits
         self.rng = rng
         self.feedback = feedback
+        self.compat = compat
         self.n = root.size()
 
     def visit(self, branch: _Branch, depth: int) -> None:
@@ -139,6 +142,9 @@ class _Mutation:
         kept = []
         for child in branch.children:
             if rng.random() < rate * REMOVE_FACTOR / self.n:
+                if depth == 1 and self.compat.direct_root_children:
+                    kept.append(child)  # the original keeps a root child, unvisited this pass
+                    continue
                 self.n -= child.size()
             else:
                 self.visit(child, depth + 1)
@@ -163,6 +169,7 @@ class _Mutation:
             rng,
             branch.module,
             feedback=self.feedback,
+            doubling=self.compat.doubling_mutation,
         )
 
 
@@ -181,13 +188,18 @@ class DirectEncoding:
     Args:
         limits: depth (levels, root = 1) and module limits that mutation never breaks.
         closed_loop: evolve the controllers' feedback gains too (default off: the paper's open loop).
+        compat: the original's behaviours to restore (:mod:`rem2d_mj.encodings.compat`; default none).
     """
 
     name = "direct"
 
-    def __init__(self, limits: Limits = DEFAULT_LIMITS, *, closed_loop: bool = False) -> None:
+    def __init__(
+        self, limits: Limits = DEFAULT_LIMITS, *, closed_loop: bool = False, compat: Compat = Compat()
+    ) -> None:
         self.limits = limits
         self.closed_loop = closed_loop
+        self.compat = compat
+        self._templates = TemplateSource(shared_defaults=compat.default_templates, feedback=closed_loop)
 
     def random_genome(self, rng: np.random.Generator) -> DirectGenome:
         """Template 0's module with a random controller, then 5 mutations at rates 0.5.
@@ -195,7 +207,7 @@ class DirectEncoding:
         Args:
             rng: the only source of randomness.
         """
-        templates = random_templates(rng, feedback=self.closed_loop)
+        templates = self._templates.new(rng)
         module = templates[0].module
         root = Node(module, random_controller(rng, module, feedback=self.closed_loop), template=0)
         genome = DirectGenome((root,), templates)
@@ -212,7 +224,7 @@ class DirectEncoding:
             rng: the only source of randomness.
         """
         root = _to_branches(genome.nodes)
-        _Mutation(root, genome.templates, rates, self.limits, rng, self.closed_loop).visit(root, 1)
+        _Mutation(root, genome.templates, rates, self.limits, rng, self.closed_loop, self.compat).visit(root, 1)
         return DirectGenome(_to_nodes(root), genome.templates)
 
     def develop(self, genome: DirectGenome) -> Blueprint:

@@ -25,6 +25,11 @@ two groups of modules can then be tuned apart. The genome then has more than 8 s
 which its nodes carry as their blueprint template index (0-7, for colouring). The split itself
 leaves the blueprint unchanged. With ``split_rate = 0`` (the default) no random number is drawn for
 it, so genomes and random streams are exactly the paper's.
+
+Compatibility (:mod:`rem2d_mj.encodings.compat`): ``lsystem_rules`` restores the original's rule
+mutation (each rule mutates its template a second time, then adds a product only below 2 products,
+then removes one; no retarget); ``default_templates`` starts every genome of a run from one shared
+set of the original's default templates; ``doubling_mutation`` the original's controller noise.
 """
 
 from __future__ import annotations
@@ -36,12 +41,14 @@ from typing import Any
 import numpy as np
 
 from rem2d_mj.blueprint import DEFAULT_LIMITS, Blueprint, Limits, Node, preorder
+from rem2d_mj.encodings.compat import Compat
 from rem2d_mj.encodings.templates import (
     N_TEMPLATES,
     MutationRates,
+    TemplateSource,
     Template,
+    mutate_template,
     mutate_templates,
-    random_templates,
     template_from_json,
     template_kind,
 )
@@ -66,6 +73,7 @@ LSYSTEM_VERSION = 1
 MAX_PRODUCTS = len(SITES)  # one product per site of the module
 AXIOM = 0  # the root's symbol
 MAX_SYMBOLS = 16  # the 8 base symbols plus at most 8 split symbols
+ORIGINAL_ADD_BELOW = 2  # compat ``lsystem_rules``: the original adds a product only to a rule with fewer
 JSON_KEYS = frozenset({"encoding", "version", "templates", "rules", "origins"})
 PRODUCT_KEYS = ("site", "symbol")
 
@@ -271,6 +279,7 @@ class LSystemEncoding:
         split_rate: probability in [0, 1] that a mutation (with ``M > 0``) ends with a rule split
             (:func:`split_symbol`); 0, the default, is the paper's encoding.
         closed_loop: give the templates feedback gains and evolve them (default off: open loop).
+        compat: the original's behaviours to restore (:mod:`rem2d_mj.encodings.compat`; default none).
 
     Raises:
         ConfigError: ``split_rate`` is not a number in [0, 1].
@@ -279,7 +288,12 @@ class LSystemEncoding:
     name = "lsystem"
 
     def __init__(
-        self, limits: Limits = DEFAULT_LIMITS, *, split_rate: float = 0.0, closed_loop: bool = False
+        self,
+        limits: Limits = DEFAULT_LIMITS,
+        *,
+        split_rate: float = 0.0,
+        closed_loop: bool = False,
+        compat: Compat = Compat(),
     ) -> None:
         if (
             isinstance(split_rate, bool)
@@ -290,6 +304,8 @@ class LSystemEncoding:
         self.limits = limits
         self.split_rate = float(split_rate)
         self.closed_loop = closed_loop
+        self.compat = compat
+        self._templates = TemplateSource(shared_defaults=compat.default_templates, feedback=closed_loop)
 
     def random_genome(self, rng: np.random.Generator) -> LSystemGenome:
         """8 random templates and 8 random rules.
@@ -297,7 +313,7 @@ class LSystemEncoding:
         Args:
             rng: the only source of randomness.
         """
-        templates = random_templates(rng, feedback=self.closed_loop)
+        templates = self._templates.new(rng)
         return LSystemGenome(templates, tuple(random_rule(rng) for _ in range(N_TEMPLATES)))
 
     def mutate(self, genome: LSystemGenome, rates: MutationRates, rng: np.random.Generator) -> LSystemGenome:
@@ -308,15 +324,29 @@ class LSystemEncoding:
             rates: ``morphology`` drives the shapes and the rules, ``controller`` the sine genes.
             rng: the only source of randomness.
         """
-        templates = mutate_templates(genome.templates, rates, rng, feedback=self.closed_loop)
+        doubling = self.compat.doubling_mutation
+        templates = mutate_templates(genome.templates, rates, rng, feedback=self.closed_loop, doubling=doubling)
         rate = rates.morphology
         rules = []
-        for old in genome.rules:
-            rule = old
-            for operator in (add_product, remove_product, retarget_product):
+        if self.compat.lsystem_rules:
+            # the original: each rule mutates its template again, then add (below 2 products), remove
+            templates = list(templates)
+            for k, old in enumerate(genome.rules):
+                templates[k] = mutate_template(templates[k], rates, rng, feedback=self.closed_loop, doubling=doubling)
+                rule = old
+                if rng.random() < rate and len(rule.products) < ORIGINAL_ADD_BELOW:
+                    rule = add_product(rule, rng)
                 if rng.random() < rate:
-                    rule = operator(rule, rng)
-            rules.append(rule)
+                    rule = remove_product(rule, rng)
+                rules.append(rule)
+            templates = tuple(templates)
+        else:
+            for old in genome.rules:
+                rule = old
+                for operator in (add_product, remove_product, retarget_product):
+                    if rng.random() < rate:
+                        rule = operator(rule, rng)
+                rules.append(rule)
         child = LSystemGenome(templates, tuple(rules), genome.origins)
         # no draw at all when splitting is off, so the paper's random stream is kept exactly
         if self.split_rate > 0.0 and rate > 0.0 and rng.random() < self.split_rate:

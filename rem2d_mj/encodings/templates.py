@@ -51,6 +51,8 @@ __all__ = [
     "mutate_module",
     "mutate_template",
     "mutate_templates",
+    "original_templates",
+    "TemplateSource",
     "random_controller",
     "random_module",
     "random_templates",
@@ -135,11 +137,14 @@ def random_controller(rng: np.random.Generator, module: Module, *, feedback: boo
     return replace(controller, angle_gain=angle, contact_gain=contact, orientation_gain=orientation)
 
 
-def _perturb(value: float, rate: float, scale: float, rng: np.random.Generator) -> float:
+def _perturb(value: float, rate: float, scale: float, rng: np.random.Generator, doubling: bool = False) -> float:
     # One draw decides the hit and, if hit, one more the Gaussian: the stream is the same whatever
-    # the value, so a given rng state always mutates the same genes.
+    # the value, so a given rng state always mutates the same genes. ``doubling`` is the original's
+    # x + N(x, scale) (compat switch ``doubling_mutation``): the same draws, centred on x.
     hit = rng.random() < rate
     noise = rng.normal(0.0, scale) if hit else 0.0
+    if hit and doubling:
+        noise += value
     return value + noise
 
 
@@ -165,6 +170,7 @@ def mutate_controller(
     module: Module,
     *,
     feedback: bool = False,
+    doubling: bool = False,
 ) -> SineController:
     """Each controller gene with probability ``rate``: ``x + N(0, sigma * scale)``, then clipped.
 
@@ -175,15 +181,17 @@ def mutate_controller(
         rng: the only source of randomness.
         module: the module the joint moves (bounds the offset).
         feedback: also perturb the three closed-loop gains (after the sine genes); else they are kept.
+        doubling: the original's ``x + N(x, sigma * scale)`` for the sine genes (compat switch
+            ``doubling_mutation``; the feedback gains, which the original lacks, keep ``N(0, .)``).
     """
     if rate <= 0.0:
         return controller.clipped(max_offset(module))
     mutated = replace(
         controller,
-        amplitude=_perturb(controller.amplitude, rate, sigma, rng),
-        phase=_perturb(controller.phase, rate, sigma, rng),
-        frequency=_perturb(controller.frequency, rate, sigma * FREQUENCY_SCALE, rng),
-        offset=_perturb(controller.offset, rate, sigma, rng),
+        amplitude=_perturb(controller.amplitude, rate, sigma, rng, doubling),
+        phase=_perturb(controller.phase, rate, sigma, rng, doubling),
+        frequency=_perturb(controller.frequency, rate, sigma * FREQUENCY_SCALE, rng, doubling),
+        offset=_perturb(controller.offset, rate, sigma, rng, doubling),
     )
     if feedback:
         mutated = replace(
@@ -196,12 +204,17 @@ def mutate_controller(
 
 
 def mutate_template(
-    template: Template, rates: MutationRates, rng: np.random.Generator, *, feedback: bool = False
+    template: Template,
+    rates: MutationRates,
+    rng: np.random.Generator,
+    *,
+    feedback: bool = False,
+    doubling: bool = False,
 ) -> Template:
     """Mutate a template's shape (morphological rate) and controller (controller rate)."""
     module = mutate_module(template.module, rates.morphology, rates.sigma, rng)
     controller = mutate_controller(
-        template.controller, rates.controller, rates.sigma, rng, module, feedback=feedback
+        template.controller, rates.controller, rates.sigma, rng, module, feedback=feedback, doubling=doubling
     )
     return Template(module, controller)
 
@@ -215,11 +228,33 @@ def random_templates(rng: np.random.Generator, *, feedback: bool = False) -> tup
     return tuple(out)
 
 
+def original_templates(rng: np.random.Generator, *, feedback: bool = False) -> tuple[Template, ...]:
+    """The original's 8 default templates (compat switch ``default_templates``), random controllers.
+
+    Rectangles 0.5 x 0.8 (the original's 0.2 x 0.8 default clamped to the width range, as its
+    first mutation clamps it), discs of radius 0.25, every side-site angle pi/2; each template's
+    controller is drawn as :func:`random_controller` draws it.
+    """
+    out = []
+    for i in range(N_TEMPLATES):
+        if template_kind(i) is Rectangle:
+            module: Module = Rectangle(RECT_SIZE_RANGE[0], 0.8, math.pi / 2)
+        else:
+            module = Disc(DISC_RADIUS_RANGE[0], math.pi / 2)
+        out.append(Template(module, random_controller(rng, module, feedback=feedback)))
+    return tuple(out)
+
+
 def mutate_templates(
-    templates: tuple[Template, ...], rates: MutationRates, rng: np.random.Generator, *, feedback: bool = False
+    templates: tuple[Template, ...],
+    rates: MutationRates,
+    rng: np.random.Generator,
+    *,
+    feedback: bool = False,
+    doubling: bool = False,
 ) -> tuple[Template, ...]:
     """Mutate every template once (their feedback gains too if ``feedback``)."""
-    return tuple(mutate_template(t, rates, rng, feedback=feedback) for t in templates)
+    return tuple(mutate_template(t, rates, rng, feedback=feedback, doubling=doubling) for t in templates)
 
 
 def template_from_dict(data: dict[str, object]) -> Template:
@@ -261,3 +296,46 @@ def template_from_json(where: str, item: object) -> Template:
         raise GenomeError(where + str(exc).removeprefix("blueprint.nodes[0]")) from None
     check_offset(where, template.module, template.controller)
     return template
+
+
+NETWORK_TEMPLATE_RATES = MutationRates(controller=0.5, morphology=0.5, sigma=0.5)  # the original's CPPN/CE start
+
+
+class TemplateSource:
+    """Where a new genome's 8 templates come from.
+
+    By default each genome draws its own :func:`random_templates`. With the compat switch
+    ``default_templates`` the original's behaviour: one list of :func:`original_templates` per run,
+    drawn from the first new genome's generator (so it is a function of the run's seed), handed to
+    every genome, and mutated ``initial_mutations`` times at rates 0.5 on the way (the original
+    mutates each CPPN and CE genome's copy once; direct and L-System genomes take it as it is).
+    An encoding holds one source per instance.
+
+    Args:
+        shared_defaults: the compat switch ``default_templates``.
+        feedback: closed-loop controllers (random feedback gains).
+        doubling: the compat switch ``doubling_mutation`` for the initial mutations.
+        initial_mutations: mutations of the shared list for each new genome.
+    """
+
+    def __init__(
+        self, *, shared_defaults: bool, feedback: bool, doubling: bool = False, initial_mutations: int = 0
+    ) -> None:
+        self.shared_defaults = shared_defaults
+        self.feedback = feedback
+        self.doubling = doubling
+        self.initial_mutations = initial_mutations
+        self._shared: tuple[Template, ...] | None = None
+
+    def new(self, rng: np.random.Generator) -> tuple[Template, ...]:
+        """The templates of a new genome."""
+        if not self.shared_defaults:
+            return random_templates(rng, feedback=self.feedback)
+        if self._shared is None:
+            self._shared = original_templates(rng, feedback=self.feedback)
+        templates = self._shared
+        for _ in range(self.initial_mutations):
+            templates = mutate_templates(
+                templates, NETWORK_TEMPLATE_RATES, rng, feedback=self.feedback, doubling=self.doubling
+            )
+        return templates

@@ -10,6 +10,7 @@ from typing import Any
 
 from rem2d_mj.config import ALGORITHMS, BACKENDS, DESCRIPTORS, RunConfig, load_config
 from rem2d_mj.encodings import ENCODING_NAMES
+from rem2d_mj.encodings.compat import COMPAT_SWITCHES
 from rem2d_mj.errors import ConfigError
 
 __all__ = ["add_evolution_commands"]
@@ -46,7 +47,7 @@ def _overrides(args: argparse.Namespace) -> dict[str, Any]:
         ea.update(generations=args.generations, evaluations=None)
     if args.evaluations is not None:
         ea.update(evaluations=args.evaluations, generations=None)
-    for key in ("population", "elitism", "controller_rate", "morphology_rate", "sigma"):
+    for key in ("population", "elitism", "controller_rate", "morphology_rate", "sigma", "compat"):
         value = getattr(args, key, None)
         if value is not None:
             ea[key] = value
@@ -174,6 +175,9 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
                    help="L-System rule splitting probability per mutation (default 0: the paper's L-System)")
     p.add_argument("--closed-loop", dest="closed_loop", action="store_true",
                    help="evolve sensory feedback gains of the controllers (default: open loop)")
+    p.add_argument("--compat", metavar="PROFILE|SWITCH,...",
+                   help="restore the original code's search behaviours: 'original' (all) or switch names "
+                   f"({', '.join(COMPAT_SWITCHES)}); default none (docs/replication.md)")
     p.add_argument("--backend", choices=BACKENDS, help="evaluation backend (default process)")
     p.add_argument("--workers", type=int, help="worker processes (default: one per core)")
     p.add_argument("--scheduler", help="Dask scheduler address (implies --backend dask)")

@@ -133,6 +133,7 @@ class _Run:
             self.config.limits,
             closed_loop=self.config.ea.closed_loop,
             split_rate=self.config.ea.lsystem_split_rate,
+            compat=self.config.ea.compat_switches,
         )
         self.rates = rates
         self.toolbox = make_toolbox(self.encoding, rates, self.config.ea.tournament_size)
