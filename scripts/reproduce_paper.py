@@ -123,9 +123,10 @@ def _config(
     )
 
 
-def _evaluations(scale: Scale) -> tuple[int, int]:
-    main = len(ENCODING_NAMES) * scale.seeds * scale.population * scale.generations
-    cells = len(scale.sweep_encodings) * len(scale.sweep_rates) ** 2 * scale.sweep_seeds
+def _evaluations(scale: Scale, encodings: list[str], sweep: bool) -> tuple[int, int]:
+    main = len(encodings) * scale.seeds * scale.population * scale.generations
+    swept = [e for e in scale.sweep_encodings if e in encodings] if sweep else []
+    cells = len(swept) * len(scale.sweep_rates) ** 2 * scale.sweep_seeds
     return main, cells * scale.sweep_population * scale.sweep_generations
 
 
@@ -142,7 +143,7 @@ def _measure_seconds_per_evaluation() -> float:
 
 
 def _estimate(scale: Scale, args: argparse.Namespace) -> dict[str, object]:
-    main, sweep = _evaluations(scale)
+    main, sweep = _evaluations(scale, args.encodings, not args.skip_sweep)
     if args.seconds_per_evaluation:
         per_eval, source = args.seconds_per_evaluation, "stated"
         low, high = per_eval, per_eval
@@ -154,8 +155,8 @@ def _estimate(scale: Scale, args: argparse.Namespace) -> dict[str, object]:
     hours = (total * low / 3600, total * high / 3600)
     return {
         "scale": args.scale,
-        "runs": len(ENCODING_NAMES) * scale.seeds,
-        "sweep_runs": len(scale.sweep_encodings) * len(scale.sweep_rates) ** 2 * scale.sweep_seeds,
+        "runs": len(args.encodings) * scale.seeds,
+        "sweep_runs": sweep // (scale.sweep_population * scale.sweep_generations),
         "evaluations": {"runs": main, "sweeps": sweep, "total": total},
         "seconds_per_evaluation": round(per_eval, 5),
         "speed_source": source,
@@ -199,6 +200,10 @@ def main(argv: list[str] | None = None) -> int:
         "--compat", default="", help="the original's search behaviours to restore: 'original' or switch names"
     )
     parser.add_argument("--skip-sweep", action="store_true", help="the main experiment only")
+    parser.add_argument(
+        "--encodings", nargs="+", choices=ENCODING_NAMES, default=list(ENCODING_NAMES),
+        help="run only these encodings (default all four)",
+    )
     parser.add_argument("--skip-report", action="store_true", help="no report at the end")
     parser.add_argument("--estimate-only", action="store_true", help="print the cost estimate and stop")
     parser.add_argument(
@@ -216,7 +221,7 @@ def main(argv: list[str] | None = None) -> int:
         with make_backend(
             args.backend, workers=args.workers or None, scheduler=args.scheduler or None
         ) as backend:
-            for encoding in ENCODING_NAMES:
+            for encoding in args.encodings:
                 for seed in range(scale.seeds):
                     run_dir = args.out / "runs" / encoding / f"seed{seed}"
                     config = _config(encoding, seed, scale.population, scale.generations, args)
@@ -224,7 +229,7 @@ def main(argv: list[str] | None = None) -> int:
                     print(f"{run_dir}: {what} ({time.perf_counter() - started:.0f} s)", flush=True)
         # run_sweep writes the manifest first (so a report made meanwhile sees the cells as sweep
         # cells), then runs, resumes or skips each cell with a backend of its own
-        for encoding in () if args.skip_sweep else scale.sweep_encodings:
+        for encoding in () if args.skip_sweep else [e for e in scale.sweep_encodings if e in args.encodings]:
             sweep_dir = args.out / "sweeps" / encoding
             config = _config(encoding, 0, scale.sweep_population, scale.sweep_generations, args)
             cells = run_sweep(config, sweep_dir, rates=scale.sweep_rates, seeds=scale.sweep_seeds)

@@ -1,0 +1,592 @@
+"""The paper's claims, three columns each: the paper, the original at equal budget, rem2d-mj (docs/replication.md).
+
+Two subcommands:
+
+``original`` runs the protocol's main experiment in the original gym_rem2D (through
+``scripts/original_driver.py``, under the original's own Python; see
+shared/reference/running_the_original.md): every encoding x ``--seeds`` seeds, population 100,
+Table 1 rates, ``--generations`` generations after the initial one, each population of every tenth
+generation written as blueprints. One run directory per encoding and seed, ``done`` when finished,
+so the command can be stopped and started again; finished runs are skipped.
+
+``summarize`` reads the original's runs and one or more rem2d-mj protocol folders (made by
+``scripts/reproduce_paper.py --scale replication``; the first is rem2d-mj's default, any further
+ones are named profiles, e.g. ``--rem2d original=DIR``) and writes ``summary.json``, ``claims.csv``
+and the figures into ``--out``. Every measure is computed the same way for both engines, from the
+runs' blueprints with rem2d-mj's simplified TED.
+
+Usage::
+
+    python scripts/replication.py original --original-dir ORIG --original-python ORIG_VENV/bin/python \
+        --out results/original --seeds 10 --generations 20
+    python scripts/replication.py summarize --original results/original \
+        --rem2d rem2d-mj=results/default --rem2d original=results/original-profile --out docs/replication
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import gzip
+import itertools
+import json
+import math
+import subprocess
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy import stats as scipy_stats
+
+from rem2d_mj.blueprint import Blueprint
+from rem2d_mj.diversity import morphological_coordinates, population_ted, sign_paths, tree_edit_distance
+from rem2d_mj.encodings import ENCODING_NAMES
+
+HERE = Path(__file__).resolve().parent
+TED_EVERY = 10  # generations between stored populations (the original's dumps)
+TED_TOLERANCE = 0.20  # a faithful profile's population TED is within 20 % of the original's
+ALPHA = 0.05
+LABELS = {"direct": "Direct", "lsystem": "L-System", "cppn": "CPPN", "ce": "CE"}
+
+
+@dataclass
+class RunData:
+    """What the claims need from one run, whichever engine ran it."""
+
+    best: list[float]  # the generation's best fitness, per generation
+    ted: dict[int, float]  # mean population TED at the stored generations
+    elites: list[Blueprint]  # each generation's best individual
+    unique_population: int = 0  # distinct tree shapes over the stored populations
+
+    @property
+    def accumulated_best(self) -> float:
+        return max(self.best)
+
+    @property
+    def best_so_far(self) -> np.ndarray:
+        return np.maximum.accumulate(np.asarray(self.best))
+
+
+@dataclass
+class Column:
+    """One engine's (or profile's) runs, per encoding."""
+
+    name: str
+    runs: dict[str, list[RunData]] = field(default_factory=dict)
+
+
+# ---------------------------------------------------------------- reading runs
+
+
+def _mean_ted(blueprints: list[Blueprint]) -> float:
+    return float(np.mean(population_ted(blueprints))) if blueprints else math.nan
+
+
+def _shapes(blueprints: list[Blueprint]) -> set[frozenset[int]]:
+    return {sign_paths(b) for b in blueprints}
+
+
+def read_original_run(path: Path) -> RunData:
+    """A run of ``original_driver.py evolve`` (log.csv, elites.jsonl, population/gen_*.jsonl)."""
+    with open(path / "log.csv", newline="") as fh:
+        best = [float(row["best"]) for row in csv.DictReader(fh)]
+    elites = [Blueprint.from_dict(json.loads(line)["blueprint"]) for line in open(path / "elites.jsonl")]
+    ted: dict[int, float] = {}
+    shapes: set[frozenset[int]] = set()
+    for file in sorted((path / "population").glob("gen_*.jsonl")):
+        blueprints = [Blueprint.from_dict(json.loads(line)["blueprint"]) for line in open(file)]
+        ted[int(file.stem.split("_")[1])] = _mean_ted(blueprints)
+        shapes |= _shapes(blueprints)
+    return RunData(best, ted, elites, len(shapes))
+
+
+def read_rem2d_run(path: Path, every: int = TED_EVERY) -> RunData:
+    """A rem2d-mj run directory; TED at every ``every``-th generation (and the last) from its populations."""
+    with open(path / "log.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    best = [float(row["fitness_max"]) for row in rows]
+    last = len(rows) - 1
+    elites = [Blueprint.from_dict(json.loads(line)["blueprint"]) for line in open(path / "elites.jsonl")]
+    ted: dict[int, float] = {}
+    shapes: set[frozenset[int]] = set()
+    for generation in sorted({*range(0, last + 1, every), last}):
+        with gzip.open(path / "population" / f"gen_{generation:06d}.jsonl.gz", "rt") as fh:
+            blueprints = [Blueprint.from_dict(json.loads(line)["blueprint"]) for line in fh]
+        ted[generation] = _mean_ted(blueprints)
+        shapes |= _shapes(blueprints)
+    return RunData(best, ted, elites, len(shapes))
+
+
+def read_original(root: Path) -> Column:
+    column = Column("original")
+    for encoding in ENCODING_NAMES:
+        dirs = sorted(root.glob(f"{encoding}_s*/done"), key=lambda p: int(p.parent.name.split("_s")[1]))
+        column.runs[encoding] = [read_original_run(d.parent) for d in dirs]
+    return column
+
+
+def read_rem2d(name: str, root: Path) -> Column:
+    column = Column(name)
+    for encoding in ENCODING_NAMES:
+        dirs = sorted((root / "runs" / encoding).glob("seed*"), key=lambda p: int(p.name[4:]))
+        finished = [d for d in dirs if json.loads((d / "checkpoint.json").read_text()).get("finished")]
+        column.runs[encoding] = [read_rem2d_run(d) for d in finished]
+    return column
+
+
+# ---------------------------------------------------------------- measures
+
+
+def elite_turnover(run: RunData) -> float:
+    """Mean simplified TED between consecutive generations' elites (Fig. 8: how much elites change)."""
+    pairs = zip(run.elites[:-1], run.elites[1:], strict=True)
+    return float(np.mean([tree_edit_distance(a, b) for a, b in pairs]))
+
+
+def map_jump(run: RunData) -> float:
+    """Mean distance in the morphological map (Fig. 9) between consecutive generations' elites."""
+    points = np.array([morphological_coordinates(b) for b in run.elites])
+    return float(np.mean(np.linalg.norm(np.diff(points, axis=0), axis=1)))
+
+
+def _median(values: list[float]) -> float:
+    return float(np.median(values)) if values else math.nan
+
+
+def _mwu(a: list[float], b: list[float]) -> float:
+    if len(a) < 2 or len(b) < 2:
+        return math.nan
+    return float(scipy_stats.mannwhitneyu(a, b, alternative="two-sided").pvalue)
+
+
+def _outliers(values: list[float]) -> int:
+    q1, q3 = np.percentile(values, [25, 75])
+    spread = q3 - q1
+    return int(sum(v < q1 - 1.5 * spread or v > q3 + 1.5 * spread for v in values))
+
+
+def column_summary(column: Column) -> dict[str, Any]:
+    """Per encoding: accumulated best (per seed, median, IQR, outliers), TED, turnover, map jumps."""
+    out: dict[str, Any] = {}
+    for encoding, runs in column.runs.items():
+        if not runs:
+            continue
+        best = [r.accumulated_best for r in runs]
+        generations = sorted(set.intersection(*(set(r.ted) for r in runs)))
+        out[encoding] = {
+            "runs": len(runs),
+            "generations": len(runs[0].best),
+            "best": best,
+            "best_median": _median(best),
+            "best_iqr": float(np.subtract(*np.percentile(best, [75, 25]))),
+            "best_outliers": _outliers(best),
+            "ted": {g: float(np.mean([r.ted[g] for r in runs])) for g in generations},
+            "elite_turnover": float(np.mean([elite_turnover(r) for r in runs])),
+            "map_jump": float(np.mean([map_jump(r) for r in runs])),
+            "unique_shapes": float(np.mean([r.unique_population for r in runs])),
+            "unique_elite_shapes": float(np.mean([len(_shapes(r.elites)) for r in runs])),
+        }
+    return out
+
+
+def pairwise(summary: dict[str, Any]) -> dict[str, float]:
+    """The six two-sided Mann-Whitney U p-values of the paper (raw, as the paper reports them)."""
+    return {
+        f"{a}-{b}": _mwu(summary[a]["best"], summary[b]["best"])
+        for a, b in itertools.combinations(ENCODING_NAMES, 2)
+        if a in summary and b in summary
+    }
+
+
+def faithfulness(profile: dict[str, Any], original: dict[str, Any]) -> dict[str, Any]:
+    """Per encoding: is the profile indistinguishable from the original (best: MWU p > 0.05; TED within 20 %)?"""
+    out = {}
+    for encoding in ENCODING_NAMES:
+        if encoding not in profile or encoding not in original:
+            continue
+        p = _mwu(profile[encoding]["best"], original[encoding]["best"])
+        ted = {
+            g: profile[encoding]["ted"][g] / original[encoding]["ted"][g] - 1.0
+            for g in original[encoding]["ted"]
+            if g in profile[encoding]["ted"]
+        }
+        out[encoding] = {
+            "best_p": p,
+            "ted_relative_difference": ted,
+            "indistinguishable": bool(p > ALPHA and all(abs(d) <= TED_TOLERANCE for d in ted.values())),
+        }
+    return out
+
+
+# ---------------------------------------------------------------- the claims
+
+PAPER = {
+    "C1": "the morphological rate affects L-System fitness more than direct (Fig. 4a-b)",
+    "C2": "controller rate changes only the CPPN's TED; morphological rate only direct, L-System, CE's (Fig. 4c-d)",
+    "C3": "direct vs L-System: no significant difference (p > 0.2)",
+    "C4": "direct vs CPPN: p < 0.001",
+    "C5": "direct vs CE: p < 0.001",
+    "C6": "L-System vs CPPN: p < 0.001",
+    "C7": "L-System vs CE: p < 0.001",
+    "C8": "CPPN vs CE: p < 0.002",
+    "C9": "direct and L-System reach higher fitness than CPPN and CE",
+    "C10": "direct and CPPN spread less across runs; L-System and CE have more outliers",
+    "C11": "population TED: L-System > CE > CPPN > direct",
+    "C12": "elites change most over time in direct and L-System; the networks' converge sooner (Fig. 8)",
+    "C13": "direct moves locally in the morphological map, L-System and the networks jump; the networks find few unique morphologies (Fig. 9)",
+}
+PAIRS = {"C3": ("direct", "lsystem", None), "C4": ("direct", "cppn", 0.001), "C5": ("direct", "ce", 0.001),
+         "C6": ("lsystem", "cppn", 0.001), "C7": ("lsystem", "ce", 0.001), "C8": ("cppn", "ce", 0.002)}
+
+
+def _fmt(x: float) -> str:
+    return "nan" if not math.isfinite(x) else (f"{x:.2g}" if abs(x) < 0.01 else f"{x:.3g}")
+
+
+def _share(parts: Any) -> float:
+    """The share of a claim's parts that hold (1: all, 0: none)."""
+    values = [bool(p) for p in parts]
+    return sum(values) / len(values)
+
+
+Agreement = float | None  # share of the claim's parts that hold; None: not testable
+
+
+def claims_for(summary: dict[str, Any], sweep: dict[str, Any] | None) -> dict[str, tuple[str, Agreement]]:
+    """Per claim: the measured numbers as text, and the share of its parts that hold (None: not testable)."""
+    out: dict[str, tuple[str, Agreement]] = {}
+    if len(summary) < len(ENCODING_NAMES):
+        return {c: ("not run", None) for c in PAPER}
+    p = pairwise(summary)
+    for claim, (a, b, threshold) in PAIRS.items():
+        value = p[f"{a}-{b}"]
+        medians = f"medians {summary[a]['best_median']:.1f} / {summary[b]['best_median']:.1f}"
+        if threshold is None:
+            out[claim] = (f"p = {_fmt(value)}, {medians}", float(value > 0.2))
+        else:
+            out[claim] = (f"p = {_fmt(value)}, {medians}", float(value < threshold))
+    med = {e: summary[e]["best_median"] for e in ENCODING_NAMES}
+    out["C9"] = (
+        ", ".join(f"{LABELS[e]} {med[e]:.1f}" for e in ENCODING_NAMES) + " (median accumulated best)",
+        _share(med[a] > med[b] for a in ("direct", "lsystem") for b in ("cppn", "ce")),
+    )
+    iqr = {e: summary[e]["best_iqr"] for e in ENCODING_NAMES}
+    outl = {e: summary[e]["best_outliers"] for e in ENCODING_NAMES}
+    out["C10"] = (
+        "IQR " + ", ".join(f"{LABELS[e]} {iqr[e]:.2f}" for e in ENCODING_NAMES)
+        + "; outliers " + ", ".join(f"{LABELS[e]} {outl[e]}" for e in ENCODING_NAMES),
+        _share(
+            [max(iqr["direct"], iqr["cppn"]) < min(iqr["lsystem"], iqr["ce"]),
+             max(outl["direct"], outl["cppn"]) < min(outl["lsystem"], outl["ce"])]
+        ),
+    )
+    last = {e: summary[e]["ted"][max(summary[e]["ted"])] for e in ENCODING_NAMES}
+    order = sorted(ENCODING_NAMES, key=lambda e: -last[e])
+    paper_order = ["lsystem", "ce", "cppn", "direct"]
+    out["C11"] = (
+        " > ".join(f"{LABELS[e]} {last[e]:.0f}" for e in order) + " (final mean population TED)",
+        _share(last[a] > last[b] for a, b in itertools.combinations(paper_order, 2)),
+    )
+    turn = {e: summary[e]["elite_turnover"] for e in ENCODING_NAMES}
+    out["C12"] = (
+        "mean TED between consecutive elites " + ", ".join(f"{LABELS[e]} {turn[e]:.1f}" for e in ENCODING_NAMES),
+        _share(turn[a] > turn[b] for a in ("direct", "lsystem") for b in ("cppn", "ce")),
+    )
+    jump = {e: summary[e]["map_jump"] for e in ENCODING_NAMES}
+    uniq = {e: summary[e]["unique_shapes"] for e in ENCODING_NAMES}
+    out["C13"] = (
+        "elite map step " + ", ".join(f"{LABELS[e]} {jump[e]:.1f}" for e in ENCODING_NAMES)
+        + "; distinct shapes per run " + ", ".join(f"{LABELS[e]} {uniq[e]:.0f}" for e in ENCODING_NAMES),
+        _share(
+            [jump["direct"] < min(jump["lsystem"], jump["cppn"], jump["ce"]),
+             max(uniq["cppn"], uniq["ce"]) < min(uniq["direct"], uniq["lsystem"])]
+        ),
+    )
+    out.update(sweep_claims(sweep) if sweep else {c: ("not run", None) for c in ("C1", "C2")})
+    return out
+
+
+# ---------------------------------------------------------------- the sweep
+
+
+def read_sweep(root: Path) -> dict[str, Any]:
+    """Per encoding and cell (controller, morphology): accumulated best and final mean TED of each seed."""
+    out: dict[str, Any] = {}
+    for encoding in ENCODING_NAMES:
+        manifest = root / "sweeps" / encoding / "sweep.json"
+        if not manifest.exists():
+            continue
+        cells: dict[str, list[tuple[float, float]]] = {}
+        for cell in json.loads(manifest.read_text())["cells"]:
+            run = root / "sweeps" / encoding / cell["run_dir"]
+            state = run / "checkpoint.json"
+            if not state.exists() or not json.loads(state.read_text()).get("finished"):
+                continue
+            with open(run / "log.csv", newline="") as fh:
+                rows = list(csv.DictReader(fh))
+            key = f"{cell['controller_rate']:g},{cell['morphology_rate']:g}"
+            cells.setdefault(key, []).append((float(rows[-1]["best_so_far"]), float(rows[-1]["ted_mean"])))
+        out[encoding] = cells
+    return out
+
+
+def _by_rate(cells: dict[str, list[tuple[float, float]]], axis: int, what: int) -> list[list[float]]:
+    groups: dict[str, list[float]] = {}
+    for key, values in cells.items():
+        groups.setdefault(key.split(",")[axis], []).extend(v[what] for v in values)
+    return [groups[k] for k in sorted(groups, key=float)]
+
+
+def _kruskal(groups: list[list[float]]) -> float:
+    if len(groups) < 2 or any(len(g) < 2 for g in groups):
+        return math.nan
+    if len({v for g in groups for v in g}) == 1:
+        return 1.0
+    return float(scipy_stats.kruskal(*groups).pvalue)
+
+
+def sweep_effects(sweep: dict[str, Any]) -> dict[str, Any]:
+    """Per encoding: the fitness range over morphological rates, and Kruskal-Wallis p of TED by each rate."""
+    out = {}
+    for encoding, cells in sweep.items():
+        if not cells:
+            continue
+        fitness_by_m = [float(np.mean(g)) for g in _by_rate(cells, 1, 0)]
+        out[encoding] = {
+            "cells": len(cells),
+            "fitness_range_over_morphology_rate": max(fitness_by_m) - min(fitness_by_m),
+            "fitness_p_morphology_rate": _kruskal(_by_rate(cells, 1, 0)),
+            "ted_p_controller_rate": _kruskal(_by_rate(cells, 0, 1)),
+            "ted_p_morphology_rate": _kruskal(_by_rate(cells, 1, 1)),
+        }
+    return out
+
+
+def sweep_claims(sweep: dict[str, Any]) -> dict[str, tuple[str, Agreement]]:
+    effects = sweep_effects(sweep)
+    if not {"direct", "lsystem"} <= set(effects):
+        return {"C1": ("not run", None), "C2": ("not run", None)}
+    d, ls = effects["direct"], effects["lsystem"]
+    c1 = (
+        f"fitness range over morphological rates: L-System {ls['fitness_range_over_morphology_rate']:.2f} "
+        f"(Kruskal-Wallis p {_fmt(ls['fitness_p_morphology_rate'])}), direct "
+        f"{d['fitness_range_over_morphology_rate']:.2f} (p {_fmt(d['fitness_p_morphology_rate'])})",
+        float(ls["fitness_range_over_morphology_rate"] > d["fitness_range_over_morphology_rate"]),
+    )
+    if set(effects) != set(ENCODING_NAMES):
+        return {"C1": c1, "C2": ("not run", None)}
+    text = "; ".join(
+        f"{LABELS[e]} TED p(controller) {_fmt(effects[e]['ted_p_controller_rate'])}, "
+        f"p(morphology) {_fmt(effects[e]['ted_p_morphology_rate'])}"
+        for e in ENCODING_NAMES
+    )
+    holds = _share(
+        [(effects[e]["ted_p_controller_rate"] < ALPHA) == (e == "cppn") for e in ENCODING_NAMES]
+        + [(effects[e]["ted_p_morphology_rate"] < ALPHA) == (e != "cppn") for e in ENCODING_NAMES]
+    )
+    return {"C1": c1, "C2": (text, holds)}
+
+
+# ---------------------------------------------------------------- figures
+
+
+def plot(columns: list[Column], out: Path) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    colours = {"original": "black", "rem2d-mj": "tab:blue"}
+    extra = iter(["tab:orange", "tab:green", "tab:red", "tab:purple"])
+    for c in columns:
+        colours.setdefault(c.name, next(extra))
+    written = []
+    fig, axes = plt.subplots(1, 4, figsize=(13, 3.2), sharey=True)
+    for ax, encoding in zip(axes, ENCODING_NAMES, strict=True):
+        for c in columns:
+            runs = c.runs.get(encoding) or []
+            if not runs:
+                continue
+            curves = np.array([r.best_so_far[: min(len(x.best) for x in runs)] for r in runs])
+            q25, q50, q75 = np.percentile(curves, [25, 50, 75], axis=0)
+            gens = np.arange(len(q50))
+            ax.plot(gens, q50, color=colours[c.name], label=f"{c.name} (n={len(runs)})")
+            ax.fill_between(gens, q25, q75, color=colours[c.name], alpha=0.15)
+        ax.set_title(LABELS[encoding])
+        ax.set_xlabel("generation")
+    axes[0].set_ylabel("best so far (m), median and IQR")
+    axes[0].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out / "fitness.png", dpi=80)
+    plt.close(fig)
+    written.append("fitness.png")
+
+    fig, axes = plt.subplots(1, 4, figsize=(13, 3.2))
+    for ax, encoding in zip(axes, ENCODING_NAMES, strict=True):
+        data, names = [], []
+        for c in columns:
+            runs = c.runs.get(encoding) or []
+            if runs:
+                data.append([r.accumulated_best for r in runs])
+                names.append(c.name)
+        ax.boxplot(data)
+        ax.set_xticks(range(1, len(names) + 1), names, fontsize=7)
+        ax.set_title(LABELS[encoding])
+    axes[0].set_ylabel("accumulated best (m)")
+    fig.tight_layout()
+    fig.savefig(out / "best_boxplot.png", dpi=80)
+    plt.close(fig)
+    written.append("best_boxplot.png")
+
+    fig, axes = plt.subplots(1, 4, figsize=(13, 3.2))
+    for ax, encoding in zip(axes, ENCODING_NAMES, strict=True):
+        for c in columns:
+            runs = c.runs.get(encoding) or []
+            if not runs:
+                continue
+            gens = sorted(set.intersection(*(set(r.ted) for r in runs)))
+            mean = [np.mean([r.ted[g] for r in runs]) for g in gens]
+            ax.plot(gens, mean, "o-", color=colours[c.name], label=c.name)
+        ax.set_title(LABELS[encoding])
+        ax.set_xlabel("generation")
+    axes[0].set_ylabel("mean population TED")
+    axes[0].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out / "ted.png", dpi=80)
+    plt.close(fig)
+    written.append("ted.png")
+    return written
+
+
+def plot_sweep(sweep: dict[str, Any], out: Path, name: str) -> str | None:
+    if not sweep:
+        return None
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    encodings = [e for e in ENCODING_NAMES if sweep.get(e)]
+    fig, axes = plt.subplots(2, len(encodings), figsize=(3.2 * len(encodings), 5.6), squeeze=False)
+    for j, encoding in enumerate(encodings):
+        cells = sweep[encoding]
+        rates = sorted({float(k.split(",")[0]) for k in cells})
+        for i, (what, label) in enumerate(((0, "best (m)"), (1, "final TED"))):
+            grid = np.full((len(rates), len(rates)), np.nan)
+            for key, values in cells.items():
+                c, m = (float(x) for x in key.split(","))
+                grid[rates.index(m), rates.index(c)] = np.mean([v[what] for v in values])
+            image = axes[i][j].imshow(grid, origin="lower", cmap="viridis")
+            axes[i][j].set_xticks(range(len(rates)), [f"{r:g}" for r in rates], fontsize=7)
+            axes[i][j].set_yticks(range(len(rates)), [f"{r:g}" for r in rates], fontsize=7)
+            axes[i][j].set_title(f"{LABELS[encoding]}: {label}", fontsize=9)
+            axes[i][j].set_xlabel("controller rate", fontsize=8)
+            axes[i][j].set_ylabel("morphological rate", fontsize=8)
+            fig.colorbar(image, ax=axes[i][j], shrink=0.8)
+    fig.tight_layout()
+    file = f"sweep_{name}.png"
+    fig.savefig(out / file, dpi=80)
+    plt.close(fig)
+    return file
+
+
+# ---------------------------------------------------------------- commands
+
+
+def cmd_original(args: argparse.Namespace) -> int:
+    driver = HERE / "original_driver.py"
+    args.out.mkdir(parents=True, exist_ok=True)
+    for seed in range(1, args.seeds + 1):
+        for encoding in ENCODING_NAMES:
+            run = args.out / f"{encoding}_s{seed}"
+            if (run / "done").exists():
+                continue
+            command = [
+                str(args.original_python), "-W", "ignore", str(driver), "--original-dir", str(args.original_dir),
+                "evolve", "--encoding", encoding, "--generations", str(args.generations), "--population", "100",
+                "--seed", str(seed), "--population-every", str(TED_EVERY), "--out", str(run),
+            ]
+            with open(args.out / f"{encoding}_s{seed}.log", "w") as log:
+                status = subprocess.run(command, stdout=log, stderr=subprocess.STDOUT, check=False).returncode
+            if status != 0:
+                print(f"replication: the original's run {run.name} failed (exit {status}); see its .log", file=sys.stderr)
+                return 1
+            (run / "done").touch()
+            print(f"{run.name}: done", flush=True)
+    return 0
+
+
+def cmd_summarize(args: argparse.Namespace) -> int:
+    args.out.mkdir(parents=True, exist_ok=True)
+    original = read_original(args.original)
+    columns = [original]
+    sweeps: dict[str, Any] = {}
+    for item in args.rem2d:
+        name, _, folder = item.partition("=")
+        columns.append(read_rem2d(name, Path(folder)))
+        sweeps[name] = read_sweep(Path(folder))
+    summaries = {c.name: column_summary(c) for c in columns}
+    claims = {c.name: claims_for(summaries[c.name], sweeps.get(c.name)) for c in columns}
+    result = {
+        "protocol": {"population": 100, "rates": "Table 1", "ted_every": TED_EVERY},
+        "columns": summaries,
+        "pairwise_p": {name: pairwise(s) for name, s in summaries.items() if len(s) == len(ENCODING_NAMES)},
+        "faithfulness": {c.name: faithfulness(summaries[c.name], summaries["original"]) for c in columns[1:]},
+        "sweep": {name: sweep_effects(s) for name, s in sweeps.items() if s},
+        "claims": {name: {k: {"value": v, "agrees": a} for k, (v, a) in c.items()} for name, c in claims.items()},
+        "figures": plot(columns, args.out),
+    }
+    for name, sweep in sweeps.items():
+        file = plot_sweep(sweep, args.out, name)
+        if file:
+            result["figures"].append(file)
+    (args.out / "summary.json").write_text(json.dumps(result, indent=1) + "\n")
+    default = columns[1].name if len(columns) > 1 else None
+    with open(args.out / "claims.csv", "w", newline="") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(["claim", "paper", "original", "rem2d_mj", "verdict"])
+        for claim in sorted(PAPER, key=lambda c: int(c[1:])):
+            orig_text, orig_ok = claims["original"][claim]
+            mj_text, mj_ok = claims[default][claim] if default else ("not run", None)
+            writer.writerow([claim, PAPER[claim], _column_text(orig_text, orig_ok), _column_text(mj_text, mj_ok),
+                             verdict(mj_ok)])
+    print(json.dumps({"out": str(args.out), "faithfulness": result["faithfulness"]}, indent=1, default=str))
+    return 0
+
+
+def _column_text(text: str, agrees: Agreement) -> str:
+    if agrees is None:
+        return text
+    word = "as the paper" if agrees == 1 else "unlike the paper" if agrees == 0 else f"{agrees:.0%} of it as the paper"
+    return f"{text} ({word})"
+
+
+def verdict(agrees: Agreement) -> str:
+    """The verdict on a claim from the share of its parts that hold."""
+    if agrees is None:
+        return "not testable"
+    return "reproduced" if agrees == 1 else "not reproduced" if agrees == 0 else "partly"
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    o = sub.add_parser("original", help="run the protocol's main experiment in the original")
+    o.add_argument("--original-dir", type=Path, required=True, help="the original's ModularER_2D folder")
+    o.add_argument("--original-python", type=Path, required=True, help="the Python of the original's venv")
+    o.add_argument("--out", type=Path, required=True)
+    o.add_argument("--seeds", type=int, default=10)
+    o.add_argument("--generations", type=int, default=20, help="generations after the initial one (default 20)")
+    s = sub.add_parser("summarize", help="three columns per claim, figures, claims.csv")
+    s.add_argument("--original", type=Path, required=True, help="the folder of `replication.py original`")
+    s.add_argument("--rem2d", action="append", default=[], metavar="NAME=DIR",
+                   help="a reproduce_paper.py --scale replication folder (first: the default profile)")
+    s.add_argument("--out", type=Path, required=True)
+    args = parser.parse_args(argv)
+    return cmd_original(args) if args.command == "original" else cmd_summarize(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

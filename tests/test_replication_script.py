@@ -1,0 +1,93 @@
+"""scripts/replication.py: three columns per claim from the original's runs and rem2d-mj's, on tiny runs."""
+
+from __future__ import annotations
+
+import csv
+import gzip
+import importlib.util
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+from rem2d_mj.config import RunConfig
+from rem2d_mj.encodings import ENCODING_NAMES
+from rem2d_mj.evolution.loop import evolve
+
+ROOT = Path(__file__).resolve().parent.parent
+VERDICTS = {"reproduced", "not reproduced", "partly", "not testable"}
+
+
+def _script():
+    spec = importlib.util.spec_from_file_location("replication", ROOT / "scripts" / "replication.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["replication"] = module  # dataclasses look their module up
+    spec.loader.exec_module(module)  # type: ignore[union-attr]
+    return module
+
+
+def _as_original(run: Path, out: Path) -> None:
+    """A rem2d-mj run rewritten in the layout of ``original_driver.py evolve`` (what the reader needs)."""
+    out.mkdir(parents=True)
+    with open(run / "log.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    with open(out / "log.csv", "w", newline="") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(["generation", "best", "mean", "median", "mean_steps", "seconds"])
+        writer.writerows([r["generation"], r["fitness_max"], r["fitness_mean"], r["fitness_median"], 0, 0] for r in rows)
+    (out / "elites.jsonl").write_text((run / "elites.jsonl").read_text())
+    (out / "population").mkdir()
+    for generation in (0, len(rows) - 1):
+        with gzip.open(run / "population" / f"gen_{generation:06d}.jsonl.gz", "rt") as fh:
+            records = [json.loads(line) for line in fh]
+        lines = [json.dumps({"fitness": r["fitness"], "blueprint": r["blueprint"]}) for r in records]
+        (out / "population" / f"gen_{generation:04d}.jsonl").write_text("\n".join(lines) + "\n")
+    (out / "done").touch()
+
+
+@pytest.fixture(scope="module")
+def protocol(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    root = tmp_path_factory.mktemp("replication")
+    for encoding in ENCODING_NAMES:
+        for seed in range(3):
+            config = RunConfig(encoding=encoding, seed=seed).replace(
+                ea={"population": 6, "generations": 3}, evaluation={"backend": "serial"}
+            )
+            run = root / "rem2d" / "runs" / encoding / f"seed{seed}"
+            evolve(config, run)
+            _as_original(run, root / "original" / f"{encoding}_s{seed + 1}")
+    return root
+
+
+def test_summary_has_every_claim_and_the_same_numbers_for_the_same_runs(protocol: Path, tmp_path: Path) -> None:
+    script = _script()
+    out = tmp_path / "out"
+    status = script.main(
+        ["summarize", "--original", str(protocol / "original"), "--rem2d", f"rem2d-mj={protocol / 'rem2d'}", "--out", str(out)]
+    )
+    assert status == 0
+    with open(out / "claims.csv", newline="") as fh:
+        claims = list(csv.DictReader(fh))
+    assert [c["claim"] for c in claims] == [f"C{i}" for i in range(1, 14)]
+    assert {c["verdict"] for c in claims} <= VERDICTS
+    assert claims[0]["verdict"] == "not testable"  # no sweep was run
+    summary = json.loads((out / "summary.json").read_text())
+    original, mine = summary["columns"]["original"], summary["columns"]["rem2d-mj"]
+    for encoding in ENCODING_NAMES:
+        # the same runs read through both readers give the same measures
+        assert original[encoding]["best"] == pytest.approx(mine[encoding]["best"])
+        assert original[encoding]["ted"] == pytest.approx(mine[encoding]["ted"])
+        assert original[encoding]["elite_turnover"] == pytest.approx(mine[encoding]["elite_turnover"])
+        faithful = summary["faithfulness"]["rem2d-mj"][encoding]
+        assert faithful["indistinguishable"] and faithful["best_p"] == pytest.approx(1.0)
+    for figure in summary["figures"]:
+        assert (out / figure).stat().st_size > 0
+
+
+def test_verdicts() -> None:
+    verdict = _script().verdict
+    assert verdict(1.0) == "reproduced"
+    assert verdict(0.5) == "partly"
+    assert verdict(0.0) == "not reproduced"
+    assert verdict(None) == "not testable"
