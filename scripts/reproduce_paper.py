@@ -33,6 +33,7 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import sys
@@ -200,6 +201,8 @@ def main(argv: list[str] | None = None) -> int:
         "--compat", default="", help="the original's search behaviours to restore: 'original' or switch names"
     )
     parser.add_argument("--skip-sweep", action="store_true", help="the main experiment only")
+    parser.add_argument("--seeds", type=int, help="seeds per encoding instead of the scale's")
+    parser.add_argument("--sweep-seeds", type=int, help="seeds per sweep cell instead of the scale's")
     parser.add_argument(
         "--encodings", nargs="+", choices=ENCODING_NAMES, default=list(ENCODING_NAMES),
         help="run only these encodings (default all four)",
@@ -213,6 +216,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.scheduler:
         args.backend = "dask"
     scale = SCALES[args.scale]
+    if args.seeds is not None or args.sweep_seeds is not None:
+        scale = dataclasses.replace(
+            scale, seeds=args.seeds or scale.seeds, sweep_seeds=args.sweep_seeds or scale.sweep_seeds
+        )
     try:
         print(json.dumps({"estimate": _estimate(scale, args)}, indent=1), flush=True)
         if args.estimate_only:
