@@ -42,7 +42,7 @@ from rem2d_mj.blueprint import Blueprint, Limits, Node, preorder
 from rem2d_mj.controller import SineController
 from rem2d_mj.encodings.templates import N_TEMPLATES, Template, max_offset, template_from_dict, template_kind
 from rem2d_mj.errors import BlueprintError, GenomeError, Rem2dError, suggest
-from rem2d_mj.modules import SITES, Module, Site
+from rem2d_mj.modules import SITES, Disc, Module, Site
 
 __all__ = [
     "EXPRESS_THRESHOLD",
@@ -129,13 +129,16 @@ class _Choices:
         )
 
 
-def develop_tree(network: NetworkFunction, templates: tuple[Template, ...], limits: Limits) -> Blueprint:
+def develop_tree(
+    network: NetworkFunction, templates: tuple[Template, ...], limits: Limits, *, disc_leaves: bool = False
+) -> Blueprint:
     """Grow the blueprint a generator network encodes (see the module docstring).
 
     Args:
         network: the generator network, inputs (n, 3) to outputs (n, 6).
         templates: the genome's 8 template modules; template 0 is the root.
         limits: depth and size limits; growth stops at them.
+        disc_leaves: discs grow no children (compat switch ``disc_leaves``, the original's growth).
     """
     root = _Grown(templates[0].module, templates[0].controller, None, None, 0)
     levels = limits.max_depth - 1
@@ -151,6 +154,8 @@ def develop_tree(network: NetworkFunction, templates: tuple[Template, ...], limi
         next_frontier = []
         for parent in frontier:
             t = grown[parent].template
+            if disc_leaves and isinstance(grown[parent].module, Disc):
+                continue
             for s, site in enumerate(SITES):
                 if len(grown) >= limits.max_modules:
                     return _preorder(grown, children, limits)

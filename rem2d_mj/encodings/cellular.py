@@ -426,7 +426,9 @@ class CellularEncoding:
 
     def develop(self, genome: CellularGenome) -> Blueprint:
         """The blueprint the genome's network grows (deterministic; within ``limits``)."""
-        return develop_tree(_CellNetwork(genome), genome.templates, self.limits)
+        return develop_tree(
+            _CellNetwork(genome), genome.templates, self.limits, disc_leaves=self.compat.disc_leaves
+        )
 
     def to_json(self, genome: CellularGenome) -> dict[str, Any]:
         """JSON form: ``encoding``, ``version``, the ``schemes`` and the ``templates``."""
@@ -461,7 +463,7 @@ class CellularEncoding:
         """
         kinds = [s.division.value if len(s.products) == 2 else "one-product" for s in genome.schemes]
         network = _CellNetwork(genome)
-        blueprint = develop_tree(network, genome.templates, self.limits)
+        blueprint = develop_tree(network, genome.templates, self.limits, disc_leaves=self.compat.disc_leaves)
         counts = ", ".join(f"{kinds.count(k)} {k}" for k in ("parallel", "sequential", "one-product"))
         size = f"{len(blueprint)} modules, depth {blueprint.depth}"
         return f"ce: {counts} schemes; {network.n_cells} cells; {size}"

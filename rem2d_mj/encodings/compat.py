@@ -14,11 +14,13 @@ group of the original's behaviours; :data:`PROFILES` names two sets of them:
 | ``default_templates`` | D1, L1, L2, G13 | templates start at the original's defaults (0.5 x 0.8 rectangles, the original's 0.2 x 0.8 clamped to the range; r 0.25 discs; side-site angle pi/2; random controllers); the L-System's initial population shares one set of them; CPPN and CE genomes mutate their copy once at rates 0.5 |
 | ``lsystem_rules`` | L3, L4, L5 | L-System templates are mutated twice per genome mutation, a product is added only to a rule with fewer than 2, and there is no retarget operator |
 | ``direct_root_children`` | D2 | a direct genome's root keeps its children: a removal drawn for one of them only skips its subtree in that pass |
+| ``direct_iteration`` | D3 | the direct mutation skips the child after a removed one (neither removed nor visited in that pass) and the free site after a used one (free sites in the order left, right, top; the original's list order after earlier removals is not kept) |
+| ``disc_leaves`` | M1 | discs never carry children, in every encoding (the original's disc class lacks the connection list its encodings iterate, so a disc has no free site: none of 1,114 disc nodes in 329 of its elites has a child) |
 
 Deviations that no switch restores, and why: the 0.2-m-wide rectangles themselves (outside the
 module's range, so not a valid blueprint; they are clamped, as the original clamps them on their
 first mutation), the CPPN and CE ``setMorph`` shape outputs (G2: a different network output layout),
-the iteration quirks of the direct mutation (D3), the L-System's truncation order (L7) and up to 21
+the L-System's truncation order (L7) and up to 21
 modules (L6; set ``[limits] max_modules = 21`` for that), the CE network fixes (CE1-CE10, CE12-CE15).
 """
 
@@ -40,6 +42,8 @@ class Compat:
     default_templates: bool = False
     lsystem_rules: bool = False
     direct_root_children: bool = False
+    direct_iteration: bool = False
+    disc_leaves: bool = False
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):

@@ -372,7 +372,12 @@ class CppnEncoding:
 
     def develop(self, genome: CppnGenome) -> Blueprint:
         """The blueprint the genome's network grows (deterministic; within ``limits``)."""
-        return develop_tree(_Network(genome, self._network_config), genome.templates, self.limits)
+        return develop_tree(
+            _Network(genome, self._network_config),
+            genome.templates,
+            self.limits,
+            disc_leaves=self.compat.disc_leaves,
+        )
 
     def to_json(self, genome: CppnGenome) -> dict[str, Any]:
         """JSON form: ``encoding``, ``version``, the ``network`` genes and the ``templates``."""

@@ -48,7 +48,7 @@ from rem2d_mj.encodings.templates import (
     template_kind,
 )
 from rem2d_mj.errors import BlueprintError, GenomeError, suggest
-from rem2d_mj.modules import SITES, Module, Site
+from rem2d_mj.modules import SITES, Disc, Module, Site
 
 __all__ = ["DIRECT_VERSION", "DirectEncoding", "DirectGenome"]
 
@@ -140,20 +140,30 @@ class _Mutation:
     def visit(self, branch: _Branch, depth: int) -> None:
         rate, rng = self.rates.morphology, self.rng
         kept = []
+        skip = False  # compat ``direct_iteration``: the original skips the item after a change
         for child in branch.children:
+            if skip:
+                kept.append(child)
+                skip = False
+                continue
             if rng.random() < rate * REMOVE_FACTOR / self.n:
                 if depth == 1 and self.compat.direct_root_children:
                     kept.append(child)  # the original keeps a root child, unvisited this pass
                     continue
                 self.n -= child.size()
+                skip = self.compat.direct_iteration
             else:
                 self.visit(child, depth + 1)
                 kept.append(child)
         branch.children = kept
-        if depth < self.limits.max_depth:
+        if depth < self.limits.max_depth and not (self.compat.disc_leaves and isinstance(branch.module, Disc)):
             taken = {child.site for child in kept}
+            skip = False
             for site in SITES:
                 if site in taken or self.n >= self.limits.max_modules:
+                    continue
+                if skip:
+                    skip = False
                     continue
                 if rng.random() < rate / self.n:
                     index = int(rng.integers(N_TEMPLATES))
@@ -161,6 +171,7 @@ class _Mutation:
                     controller = random_controller(rng, module, feedback=self.feedback)
                     branch.children.append(_Branch(module, controller, index, site, []))
                     self.n += 1
+                    skip = self.compat.direct_iteration
         branch.module = mutate_module(branch.module, rate, self.rates.sigma, rng)
         branch.controller = mutate_controller(
             branch.controller,

@@ -53,7 +53,7 @@ from rem2d_mj.encodings.templates import (
     template_kind,
 )
 from rem2d_mj.errors import ConfigError, GenomeError, suggest
-from rem2d_mj.modules import SITES, Site
+from rem2d_mj.modules import SITES, Disc, Site
 
 __all__ = [
     "LSYSTEM_VERSION",
@@ -355,7 +355,10 @@ class LSystemEncoding:
 
     def develop(self, genome: LSystemGenome) -> Blueprint:
         """Rewrite the axiom level by level, stopping at the depth and module limits."""
-        symbols, parents, sites, children = _grow(genome.rules, self.limits)
+        leaves = frozenset()
+        if self.compat.disc_leaves:  # the original: a disc symbol's rule never grows anything
+            leaves = frozenset(k for k in range(genome.n_symbols) if template_kind(genome.origin(k)) is Disc)
+        symbols, parents, sites, children = _grow(genome.rules, self.limits, leaves)
         order = preorder(children)
         position = {old: new for new, old in enumerate(order)}
         nodes = []
@@ -431,9 +434,9 @@ class LSystemEncoding:
 
 
 def _grow(
-    rules: tuple[Rule, ...], limits: Limits
+    rules: tuple[Rule, ...], limits: Limits, leaves: frozenset[int] = frozenset()
 ) -> tuple[list[int], list[int | None], list[Site | None], list[list[int]]]:
-    """Nodes in creation order: their symbols, parents, sites and children."""
+    """Nodes in creation order: their symbols, parents, sites and children (``leaves`` never expand)."""
     symbols: list[int] = [AXIOM]
     parents: list[int | None] = [None]
     sites: list[Site | None] = [None]
@@ -442,6 +445,8 @@ def _grow(
     for _ in range(limits.max_depth - 1):
         created = []
         for i in frontier:
+            if symbols[i] in leaves:
+                continue
             for product in rules[symbols[i]].products:
                 if len(symbols) == limits.max_modules:
                     return symbols, parents, sites, children

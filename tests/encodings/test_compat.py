@@ -14,7 +14,7 @@ from rem2d_mj.encodings.cellular import Division, Product, Scheme, _mutate_schem
 from rem2d_mj.encodings.lsystem import LSystemGenome, Rule
 from rem2d_mj.encodings.templates import mutate_controller
 from rem2d_mj.errors import ConfigError
-from rem2d_mj.modules import Rectangle
+from rem2d_mj.modules import Disc, Rectangle
 
 ORIGINAL = PROFILES["original"]
 
@@ -159,3 +159,54 @@ def test_the_original_profile_runs_and_is_deterministic(tmp_path) -> None:
     b = evolve(config, tmp_path / "b")
     assert a.best_fitness == b.best_fitness
     assert (tmp_path / "a" / "log.csv").read_text() == (tmp_path / "b" / "log.csv").read_text()
+
+
+@pytest.mark.parametrize("name", ["direct", "lsystem", "cppn", "ce"])
+def test_disc_leaves_keep_every_disc_childless_in_every_encoding(name: str) -> None:
+    leaves = get_encoding(name, compat=Compat(disc_leaves=True))
+    fixed = get_encoding(name)
+    rng = np.random.default_rng(11)
+    rates = MutationRates(0.3, 0.3, 0.2)
+
+    def disc_parents(blueprint) -> int:
+        parents = {n.parent for n in blueprint.nodes}
+        return sum(1 for i, n in enumerate(blueprint.nodes) if isinstance(n.module, Disc) and i in parents)
+
+    seen_fixed = 0
+    for _ in range(40):
+        genome = leaves.random_genome(rng)
+        for _ in range(3):
+            genome = leaves.mutate(genome, rates, rng)
+        assert disc_parents(leaves.develop(genome)) == 0
+        other = fixed.random_genome(rng)
+        for _ in range(3):
+            other = fixed.mutate(other, rates, rng)
+        seen_fixed += disc_parents(fixed.develop(other))
+    assert seen_fixed > 0  # the fix lets discs carry children
+
+
+class _Certain:
+    """A stand-in generator whose every draw succeeds: random() is 0, other draws the lowest value."""
+
+    def random(self) -> float:
+        return 0.0
+
+    def integers(self, low: int, high: int | None = None) -> int:
+        return 0 if high is None else low
+
+    def uniform(self, low: float, high: float) -> float:
+        return low
+
+    def normal(self, loc: float, scale: float) -> float:
+        return loc
+
+
+def test_direct_iteration_skips_the_site_after_an_added_child() -> None:
+    genome = get_encoding("direct").random_genome(np.random.default_rng(4))
+    root_only = type(genome)(genome.nodes[:1], genome.templates)
+    rates = MutationRates(0.0, 1.0, 0.0)
+    # every draw succeeds: the original adds left, skips right, adds top; the fix adds all three
+    quirky = get_encoding("direct", compat=Compat(direct_iteration=True)).mutate(root_only, rates, _Certain())
+    assert sorted(n.site.value for n in quirky.nodes[1:]) == ["left", "top"]
+    fixed = get_encoding("direct").mutate(root_only, rates, _Certain())
+    assert sorted(n.site.value for n in fixed.nodes[1:]) == ["left", "right", "top"]
