@@ -45,6 +45,12 @@ from rem2d_mj.terrain import Terrain, TerrainConfig, generate_terrain  # noqa: E
 
 __version__ = "0.1.0"
 
+# gymnasium.make("rem2d_mj:Rem2d-v0") imports this package: the ids are registered here, by
+# string entry points (rem2d_mj.env is imported only when an environment is made).
+from rem2d_mj._registration import register_envs  # noqa: E402
+
+register_envs()
+
 __all__ = [
     "Blueprint",
     "BlueprintError",

@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import mujoco
@@ -46,7 +46,11 @@ __all__ = [
     "SimConfig",
     "Trajectory",
     "WALL_SPEED",
+    "has_reset_warning",
+    "is_caught",
+    "reset_warnings",
     "simulate",
+    "state_flag",
 ]
 
 WALL_SPEED = 0.04  # m per control step (2 m/s), the original's wall of death
@@ -161,6 +165,41 @@ class _Feedback:
         return feedback_targets(open_loop, self._gains, self._angles, self._contacts, self._orientation)
 
 
+def reset_warnings(data: mujoco.MjData) -> list[mujoco.MjWarningStat]:
+    """The counters of the MuJoCo warnings after which it resets the state (NaN or huge positions,
+    speeds or accelerations, a full constraint buffer); views, so they stay current."""
+    return [data.warning[int(w)] for w in _RESET_WARNINGS]
+
+
+def has_reset_warning(warnings: Sequence[mujoco.MjWarningStat]) -> bool:
+    """Whether any of the counters of :func:`reset_warnings` is set."""
+    return any(w.number for w in warnings)
+
+
+def state_flag(
+    step: int, x: float, previous_x: float, qvel: np.ndarray, warnings: Sequence[mujoco.MjWarningStat]
+) -> str | None:
+    """The numerical trouble after control step ``step``, if any: ``bad_state`` or ``exploded``.
+
+    MuJoCo's reset warnings and the speeds are checked every ``CHECK_EVERY`` control steps (their
+    cost), the root's jump from ``previous_x`` to ``x`` (m) every step. The evaluation and the
+    gymnasium environment both end an episode on it.
+    """
+    if step % CHECK_EVERY == 0:
+        if has_reset_warning(warnings):
+            return "bad_state"
+        if np.abs(qvel).max(initial=0.0) > MAX_SPEED:
+            return "exploded"
+    if abs(x - previous_x) > MAX_ROOT_JUMP:
+        return "exploded"
+    return None
+
+
+def is_caught(x: float, wall_x: float) -> bool:
+    """Whether the wall of death at ``wall_x`` has passed the root at ``x`` (or the root fell off the start)."""
+    return wall_x > x or x < 0.0
+
+
 def route_mujoco_warnings() -> None:
     """Send MuJoCo's warning messages to the ``rem2d_mj.simulation`` logger (debug level).
 
@@ -216,8 +255,7 @@ def _step_loop(
     nu = servo.n
     xs = np.empty(config.max_steps, dtype=np.float64)
     qpos, qvel = data.qpos, data.qvel
-    # MuJoCo resets the state (and counts a warning) on NaN/huge positions, speeds or accelerations.
-    warnings = [data.warning[int(w)] for w in _RESET_WARNINGS]
+    warnings = reset_warnings(data)
     flags: list[str] = []
     caught = False
     chunk = np.empty((0, nu))
@@ -246,27 +284,21 @@ def _step_loop(
         if feedback is not None:
             feedback.sense()
         x = root_x0 + qpos.item(0)
-        if step % CHECK_EVERY == 0:
-            if any(w.number for w in warnings):
-                flags.append("bad_state")
-                break
-            if np.abs(qvel).max(initial=0.0) > MAX_SPEED:
-                flags.append("exploded")
-                break
-        if abs(x - previous_x) > MAX_ROOT_JUMP:
-            flags.append("exploded")
+        flag = state_flag(step, x, previous_x, qvel, warnings)
+        if flag is not None:
+            flags.append(flag)
             break
         previous_x = x
         xs[step - 1] = x
         wall += wall_speed  # a running sum, as the original's (125 steps: 5.0000000000000036)
         if on_step is not None:
             on_step(step, data, wall)
-        if wall > x or x < 0.0:
+        if is_caught(x, wall):
             caught = True
             break
         if x > bonus_x:
             break
-    if not flags and any(w.number for w in warnings):
+    if not flags and has_reset_warning(warnings):
         flags.append("bad_state")
     n = step if not flags else step - 1
     return Trajectory(xs[:n].copy(), n, caught, tuple(flags))
