@@ -8,8 +8,13 @@ mesh lines up with the creature's MJCF model. Culled modules are left out, as in
 
 The format follows the file's suffix. GLB keeps one node per module, named like its MJCF body
 (``m{i}``, ``i`` the blueprint index, with geometry ``m{i}_geom``) and coloured like its MJCF
-material (viridis by template index, read from the scene template). STL has no names or colours:
-all modules are one mesh. glTF viewers take y as up, so they show the creature lying on its back.
+material (viridis by template index, read from the scene template); as glTF specifies, y is up
+in the file (the simulation's z; its y becomes -z), so viewers show the creature standing. STL
+has no names or colours and keeps the simulation's frame (z up, as slicers expect). Modules
+overlap at their joints (each child's bottom point lies on its parent's site), so their solids
+summed are not a closed surface: the STL is their union by default (manifold3d's boolean
+engine through trimesh), a watertight mesh whose volume is that of the creature; with
+``union=False`` it is the modules' solids side by side, as GLB keeps them.
 """
 
 from __future__ import annotations
@@ -30,13 +35,17 @@ from rem2d_mj.mjcf import MODULE_THICKNESS, names, scene_xml_path
 from rem2d_mj.modules import Disc, Rectangle
 from rem2d_mj.morphology import PlacedModule, place
 
-__all__ = ["DISC_SECTIONS", "MESH_FORMATS", "creature_scene", "export_mesh", "module_mesh"]
+__all__ = ["DISC_SECTIONS", "MESH_FORMATS", "Z_UP_TO_Y_UP", "creature_scene", "creature_solid", "export_mesh", "module_mesh"]
 
 DISC_SECTIONS = 64  # facets around a disc's rim: its volume is 0.16 % below the true cylinder's
 MESH_FORMATS = {".glb": "glb", ".stl": "stl"}  # file suffix -> trimesh file type
 _DISC_AXIS_TO_Y = np.array(  # trimesh's cylinders lie along z; a disc's axis is y
     [[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, -1.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]]
 )
+Z_UP_TO_Y_UP = np.array(  # the simulation's frame (z up) to glTF's (y up): (x, y, z) -> (x, z, -y)
+    [[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, -1.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]]
+)
+BOOLEAN_ENGINE = "manifold"  # trimesh's engine for the STL union (the manifold3d package)
 
 
 @lru_cache(maxsize=1)
@@ -75,23 +84,41 @@ def module_mesh(placed: PlacedModule) -> trimesh.Trimesh:
     return mesh
 
 
-def creature_scene(blueprint: Blueprint) -> trimesh.Scene:
-    """The expressed modules of ``blueprint`` in the build pose, one named, coloured node each."""
+def creature_scene(blueprint: Blueprint, *, y_up: bool = False) -> trimesh.Scene:
+    """The expressed modules of ``blueprint`` in the build pose, one named, coloured node each.
+
+    In the simulation's frame (z up), or glTF's (y up) with ``y_up``.
+    """
     scene = trimesh.Scene()
+    frame = Z_UP_TO_Y_UP if y_up else np.eye(4)
     for placed in place(blueprint).modules:
         n = names(placed.index)
         scene.add_geometry(
-            module_mesh(placed), node_name=n["body"], geom_name=n["geom"], transform=_pose(placed)
+            module_mesh(placed), node_name=n["body"], geom_name=n["geom"], transform=frame @ _pose(placed)
         )
     return scene
 
 
-def export_mesh(blueprint: Blueprint, path: str | os.PathLike[str]) -> None:
+def creature_solid(blueprint: Blueprint, *, union: bool = True) -> trimesh.Trimesh:
+    """``blueprint``'s expressed modules in the build pose as one mesh (the simulation's frame, z up).
+
+    With ``union`` (the default) it is their boolean union, watertight; modules that meet only at
+    a joint's point stay separate shells of it. Without, the modules' solids side by side.
+    """
+    solids = [module_mesh(p).apply_transform(_pose(p)) for p in place(blueprint).modules]
+    if union and len(solids) > 1:
+        return trimesh.boolean.union(solids, engine=BOOLEAN_ENGINE)
+    return trimesh.util.concatenate(solids)
+
+
+def export_mesh(blueprint: Blueprint, path: str | os.PathLike[str], *, union: bool = True) -> None:
     """Write ``blueprint``'s expressed modules in the build pose to ``path`` (atomically).
 
     Args:
         blueprint: the creature.
-        path: a ``.glb`` (named, coloured nodes) or ``.stl`` (one uncoloured mesh) file.
+        path: a ``.glb`` (named, coloured nodes, y up) or ``.stl`` (one uncoloured mesh, z up) file.
+        union: for STL, write the modules' union (watertight); ``False`` writes their solids as
+            they are, overlapping at the joints. GLB always keeps one solid per module.
 
     Raises:
         RenderError: the suffix is neither ``.glb`` nor ``.stl``.
@@ -101,9 +128,8 @@ def export_mesh(blueprint: Blueprint, path: str | os.PathLike[str]) -> None:
     if file_type is None:
         raise RenderError(f"{path}: unknown mesh format {path.suffix!r}; use .glb or .stl")
     if file_type == "stl":
-        meshes = [module_mesh(p).apply_transform(_pose(p)) for p in place(blueprint).modules]
-        data = trimesh.util.concatenate(meshes).export(file_obj=None, file_type="stl")
+        data = creature_solid(blueprint, union=union).export(file_obj=None, file_type="stl")
     else:
-        data = creature_scene(blueprint).export(file_type="glb")
+        data = creature_scene(blueprint, y_up=True).export(file_type="glb")
     with atomic_path(path) as tmp:
         tmp.write_bytes(data)

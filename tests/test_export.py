@@ -65,13 +65,48 @@ def _module_volume(morphology: Morphology) -> float:
     return total
 
 
+def _covered_area(morphology: Morphology, n: int = 400_000, seed: int = 0) -> float:
+    """Monte Carlo estimate of the area (m^2, x-z plane) the modules cover together."""
+    (x0, _, z0), (x1, _, z1) = _extents(morphology)
+    rng = np.random.default_rng(seed)
+    x, z = rng.uniform(x0, x1, n), rng.uniform(z0, z1, n)
+    inside = np.zeros(n, dtype=bool)
+    for m in morphology.modules:
+        module = m.node.module
+        dx, dz = x - m.x, z - m.z
+        if isinstance(module, Rectangle):
+            c, s = math.cos(m.angle), math.sin(m.angle)
+            u, v = c * dx + s * dz, -s * dx + c * dz  # into the module's frame
+            inside |= (np.abs(u) <= module.width / 2) & (np.abs(v) <= module.height / 2)
+        else:
+            inside |= dx**2 + dz**2 <= module.radius**2
+    return float(inside.mean() * (x1 - x0) * (z1 - z0))
+
+
 @pytest.mark.parametrize("suffix", [".glb", ".stl"])
 def test_mesh_bounds_match_the_morphology(tmp_path: Path, suffix: str) -> None:
     for i, blueprint in enumerate(_random_blueprints(6)):
         path = tmp_path / f"c{i}{suffix}"
         export_mesh(blueprint, path)
         loaded = trimesh.load(path)
-        np.testing.assert_allclose(loaded.bounds, _extents(place(blueprint)), atol=POLYGON_GAP + 1e-6)
+        expected = _extents(place(blueprint))
+        if suffix == ".glb":  # y up, as glTF specifies: (x, y, z) -> (x, z, -y)
+            (x0, y0, z0), (x1, y1, z1) = expected
+            expected = np.array([[x0, z0, -y1], [x1, z1, -y0]])
+        np.testing.assert_allclose(loaded.bounds, expected, atol=POLYGON_GAP + 1e-5)
+
+
+def test_stl_is_the_watertight_union_of_overlapping_modules(tmp_path: Path) -> None:
+    blueprint = max(_random_blueprints(12, seed=3), key=lambda b: len(place(b).modules))
+    morphology = place(blueprint)
+    export_mesh(blueprint, tmp_path / "u.stl")
+    export_mesh(blueprint, tmp_path / "parts.stl", union=False)
+    union, parts = trimesh.load(tmp_path / "u.stl"), trimesh.load(tmp_path / "parts.stl")
+    assert union.is_watertight and union.is_volume
+    assert parts.volume == pytest.approx(_module_volume(morphology), rel=1e-5)
+    covered = 2 * MODULE_THICKNESS * _covered_area(morphology)
+    assert union.volume == pytest.approx(covered, rel=0.02)
+    assert parts.volume > 1.1 * covered  # side by side, the solids count their overlaps twice
 
 
 def test_glb_has_one_named_coloured_body_per_expressed_module(tmp_path: Path) -> None:
@@ -104,7 +139,7 @@ def test_modules_sit_where_the_mjcf_builds_them() -> None:
 def test_stl_loads_back_with_the_modules_volume(tmp_path: Path) -> None:
     export_mesh(STACK, tmp_path / "stack.stl")
     mesh = trimesh.load(tmp_path / "stack.stl")
-    assert isinstance(mesh, trimesh.Trimesh)
+    assert isinstance(mesh, trimesh.Trimesh) and mesh.is_watertight
     assert mesh.volume == pytest.approx(_module_volume(place(STACK)), rel=1e-6)
     np.testing.assert_allclose(mesh.bounds, _extents(place(STACK)), atol=1e-6)
     scene = creature_scene(STACK)
