@@ -5,6 +5,11 @@ Rendering uses ``mujoco.Renderer`` with the ``MUJOCO_GL`` backend, ``egl`` by de
 touches). On a machine without a GPU
 Mesa's EGL renders on the CPU. The camera looks along +y at the creature, follows its root
 (smoothed, like the original's scrolling viewport) and shows the wall of death as a blue bar.
+
+Frames have exactly the size asked for. The off-screen buffer (the scene template's
+``offwidth`` x ``offheight``) is enlarged to it before the renderer is made, so any size up to
+the GL driver's limit renders. H.264 needs even sizes: a video with an odd width or height is a
+:class:`RenderError` (stills and the environment's frames take any size).
 """
 
 from __future__ import annotations
@@ -31,16 +36,40 @@ CAMERA_SMOOTHING = 0.1  # fraction of the gap to the target the view closes per 
 
 @dataclass(frozen=True, slots=True)
 class VideoConfig:
-    """Video settings: frame size in pixels and which control steps become frames."""
+    """Video settings: frame size in pixels (even numbers) and which control steps become frames.
+
+    Raises:
+        RenderError: a size that is not an even int >= 2, or ``every`` / ``max_frames`` below 1.
+    """
 
     width: int = 480
     height: int = 360
     every: int = 1  # render every n-th control step; fps = VIDEO_FPS / every
     max_frames: int | None = None
 
+    def __post_init__(self) -> None:
+        for name in ("width", "height"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 2 or value % 2:
+                hint = f"; use {value - 1} or {value + 1}" if isinstance(value, int) and value > 2 else ""
+                raise RenderError(f"video {name}: expected an even number of pixels >= 2 (H.264), got {value!r}{hint}")
+        for name in ("every", "max_frames"):
+            value = getattr(self, name)
+            if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
+                raise RenderError(f"video {name}: expected an int >= 1, got {value!r}")
+
 
 def make_renderer(model: mujoco.MjModel, width: int, height: int) -> mujoco.Renderer:
-    """A ``mujoco.Renderer`` or a :class:`RenderError` that says why none can be made."""
+    """A ``mujoco.Renderer`` of ``width`` x ``height`` pixels, or a :class:`RenderError` that says why none can be made.
+
+    The model's off-screen buffer is enlarged to the frame first (a visual setting only: the
+    simulation does not read it).
+    """
+    for name, value in (("width", width), ("height", height)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise RenderError(f"rendering {name}: expected a number of pixels >= 1, got {value!r}")
+    visual = model.vis.global_
+    visual.offwidth, visual.offheight = max(visual.offwidth, width), max(visual.offheight, height)
     try:
         return mujoco.Renderer(model, height=height, width=width)
     except Exception as exc:  # GL failures surface as several exception types
@@ -99,7 +128,7 @@ def render_video(
         with atomic_path(path) as tmp:
             writer = imageio.get_writer(
                 tmp, format="FFMPEG", fps=VIDEO_FPS / video.every, codec="libx264", quality=7,
-                macro_block_size=8, ffmpeg_log_level="error",
+                macro_block_size=2, ffmpeg_log_level="error",
             )
             with writer:
                 mujoco.mj_forward(model, data)
