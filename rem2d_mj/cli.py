@@ -1,12 +1,16 @@
 """The ``rem2d-mj`` command line: the only module that parses argv.
 
 Every subcommand has ``--help``. Bad input prints one line to stderr and exits with status 2.
+The log (the ``rem2d_mj`` loggers) goes to stderr: warnings by default, ``-v`` adds information,
+``-vv`` debugging (MuJoCo's own warnings among them), ``-q`` leaves errors only (and hides the
+progress of a run).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import logging
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -18,6 +22,8 @@ from rem2d_mj.errors import Rem2dError
 __all__ = ["main"]
 
 Command = Callable[[argparse.Namespace], int]
+LOG_LEVELS = (logging.WARNING, logging.INFO, logging.DEBUG)  # by the number of -v flags
+LOG_FORMAT = "rem2d-mj: %(levelname)s: %(message)s"
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
@@ -96,12 +102,28 @@ def _parser() -> argparse.ArgumentParser:
 
     add_evolution_commands(sub)
     add_report_command(sub)
+    for command in sub.choices.values():
+        command.add_argument("-v", "--verbose", action="count", default=0, help="more log: -v information, -vv debugging")
+        command.add_argument("-q", "--quiet", action="count", default=0, help="errors only, no progress")
     return parser
+
+
+def _log_handler(args: argparse.Namespace) -> logging.Handler:
+    """Send the ``rem2d_mj`` log to stderr at the level ``-v`` / ``-q`` ask for (removed after the command)."""
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter(LOG_FORMAT))
+    level = logging.ERROR if args.quiet else LOG_LEVELS[min(args.verbose, len(LOG_LEVELS) - 1)]
+    logger = logging.getLogger("rem2d_mj")
+    logger.addHandler(handler)
+    logger.setLevel(level)
+    logger.propagate = False
+    return handler
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status."""
     args = _parser().parse_args(argv)
+    handler = _log_handler(args)
     try:
         return int(args.func(args))
     except Rem2dError as exc:
@@ -110,6 +132,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"rem2d-mj {args.command}: interrupted", file=sys.stderr)
         return 130
+    finally:
+        logger = logging.getLogger("rem2d_mj")
+        logger.removeHandler(handler)
+        logger.setLevel(logging.NOTSET)
+        logger.propagate = True
 
 
 if __name__ == "__main__":

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -12,28 +11,13 @@ from rem2d_mj.config import ALGORITHMS, BACKENDS, DESCRIPTORS, RunConfig, load_c
 from rem2d_mj.encodings import ENCODING_NAMES
 from rem2d_mj.encodings.compat import COMPAT_SWITCHES
 from rem2d_mj.errors import ConfigError
+from rem2d_mj.evolution._progress import Progress
 
 __all__ = ["add_evolution_commands"]
 
 
-def _progress_bar(total: int, initial: int, quiet: bool) -> Any:
-    if quiet:
-        return None
-    from tqdm import tqdm
-
-    bar = tqdm(total=total, initial=initial, unit="gen", file=sys.stderr, dynamic_ncols=True)
-
-    def update(row: dict[str, Any]) -> None:
-        seconds = max(row["wall_seconds"], 1e-9)
-        evals = row["simulated"] + row["cache_hits"]
-        shown = {"best": f"{row['best_so_far']:.2f}", "mean": f"{row['fitness_mean']:.2f}"}
-        if "coverage" in row:  # a MAP-Elites run
-            shown = {"best": shown["best"], "coverage": f"{row['coverage']:.3f}", "qd": f"{row['qd_score']:.1f}"}
-        bar.set_postfix(**shown, evals_s=f"{evals / seconds:.0f}", refresh=False)
-        bar.update(1)
-
-    update.close = bar.close  # type: ignore[attr-defined]
-    return update
+def _progress(total: int, initial: int, quiet: int) -> Progress | None:
+    return None if quiet else Progress(total, initial)
 
 
 def _overrides(args: argparse.Namespace) -> dict[str, Any]:
@@ -118,7 +102,7 @@ def _cmd_evolve(args: argparse.Namespace) -> int:
     from rem2d_mj.evolution.loop import evolve
 
     config = _config(args)
-    bar = _progress_bar(config.ea.n_generations, 0, args.quiet)
+    bar = _progress(config.ea.n_generations, 0, args.quiet)
     try:
         summary = evolve(config, args.output, overwrite=args.overwrite, progress=bar)
     finally:
@@ -137,7 +121,7 @@ def _cmd_resume(args: argparse.Namespace) -> int:
     state = RunStore.open(args.run_dir).read_checkpoint()
     done = 0 if state is None else int(state["generation"]) + 1
     total = args.generations or config.ea.n_generations
-    bar = _progress_bar(total, min(done, total), args.quiet)
+    bar = _progress(total, min(done, total), args.quiet)
     try:
         summary = resume(args.run_dir, generations=args.generations, progress=bar, workers=args.workers)
     finally:
@@ -152,7 +136,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
     config = _config(args)
     rates = tuple(args.rates) if args.rates else None
-    cells = run_sweep(config, args.output, rates=rates, seeds=args.seeds, quiet=args.quiet)
+    cells = run_sweep(config, args.output, rates=rates, seeds=args.seeds, quiet=bool(args.quiet))
     print(json.dumps({"sweep_dir": str(args.output), "runs": len(cells)}))
     return 0
 
@@ -190,7 +174,6 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
                    help="MAP-Elites cells per axis: one value for both axes or two (default: the descriptors')")
     p.add_argument("--bounds", type=float, nargs=4, metavar=("LOW0", "HIGH0", "LOW1", "HIGH1"),
                    help="MAP-Elites archive bounds per axis (default: the descriptors')")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("-o", "--output", type=Path, required=True, help="the run directory to create")
 
 
@@ -207,7 +190,6 @@ def add_evolution_commands(sub: Any) -> None:
     rs.add_argument("--generations", type=int, help="new total number of generations")
     rs.add_argument("--workers", type=int, help="worker processes (results do not depend on it)")
     rs.add_argument("--video", type=Path, help="render the best creature to this MP4 at the end")
-    rs.add_argument("--quiet", action="store_true", help="no progress bar")
     rs.set_defaults(func=_cmd_resume)
 
     sw = sub.add_parser("sweep", help="the paper's mutation-rate sweep: a grid of runs, each a run directory")
