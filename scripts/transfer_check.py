@@ -52,6 +52,7 @@ from scipy.stats import spearmanr
 from rem2d_mj import Blueprint
 from rem2d_mj.encodings import ENCODING_NAMES
 from rem2d_mj.evaluation import Evaluator
+from rem2d_mj.store import read_jsonl
 
 DRIVER = Path(__file__).with_name("original_driver.py")
 KEEP = 0.8  # a creature "keeps its gait" when it keeps at least this share of its fitness
@@ -89,7 +90,7 @@ class Original:
         if not (out / "elites.jsonl").is_file():
             self._run("evolve", "--encoding", encoding, "--generations", str(generations),
                       "--population", str(population), "--seed", str(seed), "--out", str(out))
-        return [json.loads(line) for line in (out / "elites.jsonl").read_text().splitlines() if line]
+        return read_jsonl(out / "elites.jsonl")  # a torn last line (a killed run) is skipped
 
     def evaluate(self, blueprints: list[dict], *options: str) -> tuple[list[dict], float]:
         """The driver's result per blueprint (``options`` as for ``original_driver.py evaluate``),
@@ -98,7 +99,7 @@ class Original:
             src, dst = Path(tmp, "in.jsonl"), Path(tmp, "out.jsonl")
             src.write_text("".join(json.dumps(b) + "\n" for b in blueprints))
             summary = self._run("evaluate", "--in", str(src), "--out", str(dst), *options)
-            results = [json.loads(line) for line in dst.read_text().splitlines() if line]
+            results = read_jsonl(dst)
         return results, float(summary.split(" blueprints in ")[1].split()[0])
 
     def score(self, blueprints: list[dict], substeps: int = 1) -> list[float]:
@@ -119,7 +120,7 @@ def evolve_in_rem2d(encoding: str, seed: int, generations: int, population: int,
             ea={"population": population, "generations": generations + 1}, evaluation={"backend": "serial"}
         )
         evolve(cfg, out, overwrite=True)
-    return [json.loads(line) for line in (out / "elites.jsonl").read_text().splitlines() if line]
+    return read_jsonl(out / "elites.jsonl")  # a torn last line (a killed run) is skipped
 
 
 def table(creatures: list[Creature], source: str, target: str) -> tuple[str, dict]:
@@ -191,11 +192,9 @@ def main(argv: list[str] | None = None) -> int:
     stored_finer: list[float] = []
     if args.elites:
         for path in args.elites:
-            for line in Path(path).read_text().splitlines():
-                if line.strip():
-                    r = json.loads(line)
-                    creatures.append(Creature(r["encoding"], r.get("seed"), r.get("generation"), r["blueprint"], r["fitness"]))
-                    stored_finer.append(float(r.get("original_finer") or "nan"))
+            for r in read_jsonl(path):
+                creatures.append(Creature(r["encoding"], r.get("seed"), r.get("generation"), r["blueprint"], r["fitness"]))
+                stored_finer.append(float(r.get("original_finer") or "nan"))
     else:
         for encoding in args.encodings:
             for seed in args.seeds:
