@@ -6,13 +6,16 @@ output folder:
 
 * ``fig3_patterns`` ... ``fig9_exploration`` (PNG and SVG): the paper's Figures 3-9, each only if
   the runs hold what it needs (Figure 4 needs sweep runs, Figure 6 two encodings, ...);
-* ``best_<encoding>.png`` / ``.mp4``: each encoding's best creature on the course;
+* ``best_<encoding>.png`` / ``.mp4``: each encoding's best creature on the course (the still,
+  its build pose, is the video's poster frame);
 * ``summary.csv``: one row per run (encoding, seed, rates, generations, evaluations, final best
   fitness and TED); ``mann_whitney.csv``: the pairwise tests of Figure 6;
 * ``index.html``: all of it with short captions, plus what was skipped and why.
 
 It works on runs still in progress (it shows what they have) and on damaged run directories
-(what cannot be read is listed, never raised). Every file is written atomically.
+(what cannot be read is listed, never raised). Two runs with the same configuration and seed
+count once in every figure and test (:mod:`rem2d_mj.analysis.runs`); the page lists the copy
+left out. Every file is written atomically.
 """
 
 from __future__ import annotations
@@ -390,11 +393,13 @@ def _link(report: Report, path: Path) -> str:
 
 def _figure_html(report: Report, artifact: Artifact) -> str:
     parts = [f'<figure id="{html.escape(artifact.key)}"><h3>{html.escape(artifact.title)}</h3>']
+    still = next((p for p in artifact.files if p.suffix == ".png"), None)
+    poster = f' poster="{_link(report, still)}"' if still is not None else ""  # the build pose: the video's start
     for path in artifact.files:
         if path.suffix == ".png":
             parts.append(f'<img src="{_link(report, path)}" alt="{html.escape(artifact.title)}">')
         elif path.suffix == ".mp4":
-            parts.append(f'<video controls preload="metadata" src="{_link(report, path)}"></video>')
+            parts.append(f'<video controls preload="metadata"{poster} src="{_link(report, path)}"></video>')
     others = [p for p in artifact.files if p.suffix not in (".png", ".mp4")]
     links = " ".join(f'<a href="{_link(report, p)}">{p.suffix[1:].upper()}</a>' for p in others)
     parts.append(f"<figcaption>{html.escape(artifact.caption)} {links}</figcaption></figure>")

@@ -11,6 +11,11 @@ Nothing here raises on a damaged or half-written run: a run that cannot be used 
 :class:`Skip` with the reason (no ``run.json``, no completed generation in ``log.csv`` ...), and a
 torn last line of a file that is still being written is ignored, as the store's readers do.
 
+Two runs with the same configuration and seed (a copy, or a run repeated) are one sample, not
+two: runs are deterministic, so counting both would inflate every statistic. Only the longer one
+is used; the other is a :class:`Skip` that names it. Where evaluations ran (the ``[evaluation]``
+table) and what was stored (``[store]``) do not change results, so they do not count.
+
 This module reads ``run.json``, ``log.csv``, ``elites.jsonl``, ``best.json``, ``sweep.json`` and
 the population files, nothing else. The store's readers parse every line whole; the population
 and elite readers here can parse only a record's head (its scalar fields) or a sample of the
@@ -59,6 +64,7 @@ __all__ = [
 
 SWEEP_FORMAT = "rem2d-mj/sweep"
 DEFAULT_GENERATIONS = 1000  # what a run without a generation or evaluation budget runs (config.py)
+NEUTRAL_TABLES = ("evaluation", "store")  # config tables that do not change a run's results
 T = TypeVar("T")
 GENOME_KEY = ', "genome": '  # where a stored record's scalar head ends (json.dumps separators)
 
@@ -109,6 +115,7 @@ class Run:
     sweep: SweepCell | None = None
     algorithm: str = "ea"  # or "map-elites"
     switch_to_direct: int | None = None  # hybrid runs: the generation the run switched encodings
+    fingerprint: str = field(default="", repr=False)  # the settings that determine its results
 
     @property
     def is_variant(self) -> bool:
@@ -250,6 +257,9 @@ def load_run(path: str | os.PathLike[str], sweep: SweepCell | None = None) -> Ru
         sweep=sweep,
         algorithm=str((config.get("qd") or {}).get("algorithm", "ea")),
         switch_to_direct=None if ea.get("switch_to_direct") is None else int(ea["switch_to_direct"]),
+        fingerprint=json.dumps(
+            {k: v for k, v in config.items() if k not in NEUTRAL_TABLES} | {"seed": info.get("seed")}, sort_keys=True
+        ) if config else "",
     )
 
 
@@ -327,7 +337,27 @@ def collect_runs(paths: Iterable[str | os.PathLike[str]]) -> RunSet:
                 skipped.append(Skip(what=str(run_dir), reason=_reason(exc, run_dir)))
         if found == before:
             skipped.append(Skip(what=str(given), reason="no run.json or sweep.json at or below it"))
-    return RunSet(runs=tuple(runs), skipped=tuple(skipped), found=found)
+    unique, duplicates = _drop_duplicates(runs)
+    return RunSet(runs=unique, skipped=(*skipped, *duplicates), found=found)
+
+
+def _drop_duplicates(runs: Sequence[Run]) -> tuple[tuple[Run, ...], list[Skip]]:
+    """The runs with duplicates (same configuration and seed) left out, and a skip for each."""
+    kept: dict[str, Run] = {}
+    for run in runs:
+        if not run.fingerprint:  # settings unknown: nothing to compare
+            kept[f"#{id(run)}"] = run
+            continue
+        other = kept.get(run.fingerprint)
+        if other is None or run.generations > other.generations:
+            kept[run.fingerprint] = run
+    chosen = set(map(id, kept.values()))
+    skips = [
+        Skip(what=str(r.path), reason=f"same configuration and seed as {kept[r.fingerprint].path}; counted once")
+        for r in runs
+        if id(r) not in chosen
+    ]
+    return tuple(r for r in runs if id(r) in chosen), skips
 
 
 def _reason(exc: Exception, path: Path) -> str:

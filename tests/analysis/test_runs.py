@@ -134,3 +134,22 @@ def test_elites_population_and_best(results_copy: Path) -> None:
     (run_dir / "elites.jsonl").unlink()
     assert read_run_elites(run) == ([], "elites.jsonl missing")
     assert read_best(run) is None
+
+
+def test_a_run_with_the_same_configuration_and_seed_counts_once(results_copy: Path) -> None:
+    import shutil
+
+    from rem2d_mj.analysis.comparison import compare_encodings
+
+    runs = results_copy / "runs"
+    shutil.copytree(runs / "direct" / "seed0", runs / "direct" / "seed0_copy")
+    log = runs / "direct" / "seed0_copy" / "log.csv"
+    log.write_text("".join(log.read_text().splitlines(keepends=True)[:-1]))  # the copy is shorter
+    runset = collect_runs([runs])
+    direct = runset.by_encoding()["direct"]
+    assert [r.path.name for r in direct] == ["seed0", "seed1"]
+    (dup,) = [s for s in runset.skipped if "counted once" in s.reason]
+    assert dup.what == str(runs / "direct" / "seed0_copy")
+    assert dup.reason == f"same configuration and seed as {runs / 'direct' / 'seed0'}; counted once"
+    tests = compare_encodings(runset.by_encoding())
+    assert {t.n_a for t in tests} | {t.n_b for t in tests} == {len(SEEDS)}
