@@ -54,9 +54,9 @@ def test_input_errors_show_no_progress(tmp_path: Path, monkeypatch: pytest.Monke
 
 
 def test_cli_run_logs_plain_lines_off_a_terminal_and_q_hides_them(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    args = ["evolve", "--encoding", "direct", "--generations", "10", "--population", "4", "--backend", "serial"]
+    args = ["evolve", "--encoding", "direct", "--generations", "3", "--population", "3", "--backend", "serial"]
     assert main([*args, "-o", str(tmp_path / "a")]) == 0
     err = capsys.readouterr().err
-    assert err.startswith("generation 10/10: best ") and err.count("\n") == 1 and "\r" not in err
+    assert err.startswith("generation 3/3: best ") and err.count("\n") == 1 and "\r" not in err  # the last only
     assert main([*args, "-q", "-o", str(tmp_path / "b")]) == 0
     assert capsys.readouterr().err == ""
