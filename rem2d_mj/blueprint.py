@@ -6,7 +6,11 @@ from, the sine controller of the joint that attaches it, and the template index 
 colouring; optional). The root has no parent, no site, and its controller is unused.
 
 Depth is counted in levels: a lone root has depth 1, so the paper's "depth of the directed tree
-limited to 8 nodes" is ``max_depth = 8`` (deepest node index 7 below the root).
+limited to 8 nodes" is ``max_depth = 8`` (deepest node index 7 below the root). No limits, whether
+set in a file, a run configuration or code, may exceed the project's hard caps
+``MAX_DEPTH_CAP = 32`` levels and ``MAX_MODULES_CAP = 64`` modules: the paper uses 8 and 20, the
+original's trees reach 21-41 nodes, and a 5,000-module chain took minutes and gigabytes to
+simulate (MuJoCo itself gives up past 1,023 bodies in a chain).
 
 JSON form (``format`` and ``version`` are required)::
 
@@ -27,12 +31,12 @@ import math
 import os
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 from rem2d_mj.atomic import write_json_atomic
 from rem2d_mj.controller import FEEDBACK_GAINS, SineController
 from rem2d_mj.errors import BlueprintError, suggest
+from rem2d_mj.inputs import check_header, parse_json, read_text
 from rem2d_mj.modules import SITES, Disc, Module, ModuleType, Rectangle, Site
 
 __all__ = [
@@ -41,6 +45,8 @@ __all__ = [
     "Blueprint",
     "DEFAULT_LIMITS",
     "Limits",
+    "MAX_DEPTH_CAP",
+    "MAX_MODULES_CAP",
     "Node",
     "load_blueprint",
     "preorder",
@@ -50,20 +56,30 @@ __all__ = [
 BLUEPRINT_FORMAT = "rem2d-mj/blueprint"
 BLUEPRINT_VERSION = 1
 N_TEMPLATES = 8
+MAX_DEPTH_CAP = 32  # levels: the hard cap on any limits (the paper uses 8)
+MAX_MODULES_CAP = 64  # modules: the hard cap on any limits (the paper uses 20)
+_CAPS = {"max_depth": MAX_DEPTH_CAP, "max_modules": MAX_MODULES_CAP}
 
 
 @dataclass(frozen=True, slots=True)
 class Limits:
-    """Size limits of a creature: tree depth in levels (root = 1) and number of modules."""
+    """Size limits of a creature: tree depth in levels (root = 1) and number of modules.
+
+    Raises:
+        BlueprintError: a limit is not an int in [1, its hard cap] (``MAX_DEPTH_CAP``,
+            ``MAX_MODULES_CAP``).
+    """
 
     max_depth: int = 8
     max_modules: int = 20
 
     def __post_init__(self) -> None:
-        for name in ("max_depth", "max_modules"):
+        for name, cap in _CAPS.items():
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
                 raise BlueprintError(f"limits.{name}: expected an int >= 1, got {value!r}")
+            if value > cap:
+                raise BlueprintError(f"limits.{name}: {value} is above the hard cap of {cap}; use at most {cap}")
 
 
 DEFAULT_LIMITS = Limits()
@@ -125,7 +141,7 @@ class Blueprint:
             if problems:
                 raise BlueprintError(problems[0])
             if node.template is not None and not (
-                isinstance(node.template, int) and 0 <= node.template < N_TEMPLATES
+                type(node.template) is int and 0 <= node.template < N_TEMPLATES
             ):
                 raise BlueprintError(
                     f"{where}.template: expected null or an int in [0, {N_TEMPLATES - 1}], got {node.template!r}"
@@ -225,12 +241,7 @@ class Blueprint:
         """Parse the JSON form; ``limits`` overrides the file's own limits."""
         if not isinstance(data, Mapping):
             raise BlueprintError("blueprint: expected a JSON object")
-        fmt = data.get("format")
-        if fmt != BLUEPRINT_FORMAT:
-            raise BlueprintError(f"blueprint.format: expected {BLUEPRINT_FORMAT!r}, got {fmt!r}")
-        version = data.get("version")
-        if version != BLUEPRINT_VERSION:
-            raise BlueprintError(f"blueprint.version: unsupported version {version!r}; this reads {BLUEPRINT_VERSION}")
+        check_header("blueprint", data, fmt=BLUEPRINT_FORMAT, version=BLUEPRINT_VERSION, error=BlueprintError)
         _reject_unknown("blueprint", data, {"format", "version", "limits", "nodes", "metadata"})
         if limits is None:
             raw = data.get("limits", {})
@@ -241,17 +252,17 @@ class Blueprint:
         raw_nodes = data.get("nodes")
         if not isinstance(raw_nodes, Sequence) or isinstance(raw_nodes, (str, bytes)):
             raise BlueprintError("blueprint.nodes: expected a list of nodes")
+        if len(raw_nodes) > limits.max_modules:  # before parsing them: a file may list thousands
+            raise BlueprintError(
+                f"blueprint.nodes: {len(raw_nodes)} modules exceed the limit of {limits.max_modules}"
+            )
         nodes = [_node_from_dict(f"blueprint.nodes[{i}]", n) for i, n in enumerate(raw_nodes)]
         return cls(tuple(nodes), limits)
 
     @classmethod
     def from_json(cls, text: str, *, limits: Limits | None = None) -> Blueprint:
         """Parse JSON text."""
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise BlueprintError(f"blueprint: not valid JSON ({exc.msg} at line {exc.lineno})") from None
-        return cls.from_dict(data, limits=limits)
+        return cls.from_dict(parse_json(text, "blueprint", error=BlueprintError), limits=limits)
 
 
 def preorder(children: Sequence[Sequence[int]]) -> list[int]:
@@ -282,9 +293,18 @@ def _number(where: str, data: Mapping[str, Any], key: str) -> float:
     if key not in data:
         raise BlueprintError(f"{where}.{key}: missing")
     value = data[key]
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise BlueprintError(f"{where}.{key}: expected a finite number, got {value!r}")
-    return float(value)
+    try:
+        number = float(value) if not isinstance(value, bool) and isinstance(value, (int, float)) else math.nan
+    except OverflowError:  # an integer too large for a float
+        number = math.inf
+    if not math.isfinite(number):
+        raise BlueprintError(f"{where}.{key}: expected a finite number, got {_short(value)}")
+    return number
+
+
+def _short(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
 
 
 def _node_from_dict(where: str, data: Any) -> Node:
@@ -337,9 +357,8 @@ def save_blueprint(blueprint: Blueprint, path: str | os.PathLike[str]) -> None:
 
 
 def load_blueprint(path: str | os.PathLike[str], *, limits: Limits | None = None) -> Blueprint:
-    """Read a blueprint JSON file; every problem is a :class:`BlueprintError` naming the field."""
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except OSError as exc:
-        raise BlueprintError(f"{path}: cannot read ({exc.strerror})") from None
-    return Blueprint.from_json(text, limits=limits)
+    """Read a blueprint JSON file; every problem is a :class:`BlueprintError` naming the field.
+
+    The file must be a regular UTF-8 file of at most ``MAX_INPUT_BYTES`` (:mod:`rem2d_mj.inputs`).
+    """
+    return Blueprint.from_json(read_text(path, error=BlueprintError), limits=limits)

@@ -68,8 +68,9 @@ from rem2d_mj.blueprint import DEFAULT_LIMITS, Limits
 from rem2d_mj.encodings import ENCODING_NAMES
 from rem2d_mj.errors import BlueprintError, ConfigError, suggest
 from rem2d_mj.evaluation import EvalConfig
+from rem2d_mj.inputs import read_text
 from rem2d_mj.simulation import SimConfig
-from rem2d_mj.terrain import TerrainConfig
+from rem2d_mj.terrain import MAX_SEED, TerrainConfig
 
 __all__ = [
     "ALGORITHMS",
@@ -271,7 +272,8 @@ class RunConfig:
                 f"config encoding: unknown encoding {self.encoding!r}{suggest(str(self.encoding), ENCODING_NAMES)}; "
                 f"choose from {', '.join(ENCODING_NAMES)}"
             )
-        _int("seed", self.seed, 0)
+        if _int("seed", self.seed, 0) > MAX_SEED:
+            raise ConfigError(f"config seed: expected an int <= 2**64 - 1, got {self.seed}")
         if self.qd.algorithm == "map-elites":
             defaults = EAConfig()
             for name in _EA_ONLY:
@@ -379,12 +381,14 @@ def from_dict(data: dict[str, Any], where: str = "config") -> RunConfig:
 
 
 def load_config(path: str | Path) -> RunConfig:
-    """Read and validate a TOML run file."""
+    """Read and validate a TOML run file (a regular UTF-8 file of at most ``MAX_INPUT_BYTES``)."""
+    text = read_text(path, error=ConfigError)
     try:
-        with open(path, "rb") as fh:
-            data = tomllib.load(fh)
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read ({exc.strerror})") from None
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML ({exc})") from None
+    except RecursionError:
+        raise ConfigError(f"{path}: not valid TOML (nested too deeply)") from None
+    except ValueError as exc:  # an integer of more digits than Python converts
         raise ConfigError(f"{path}: not valid TOML ({exc})") from None
     return from_dict(data, str(path))

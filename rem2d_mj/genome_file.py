@@ -10,15 +10,14 @@
 
 from __future__ import annotations
 
-import json
 import os
-from pathlib import Path
 from typing import Any
 
 from rem2d_mj.atomic import write_json_atomic
 from rem2d_mj.blueprint import BLUEPRINT_FORMAT, Blueprint, Limits
 from rem2d_mj.encodings import ENCODING_NAMES, Encoding, get_encoding
 from rem2d_mj.errors import BlueprintError, GenomeError, suggest
+from rem2d_mj.inputs import check_header, load_json
 
 __all__ = ["GENOME_FORMAT", "genome_document", "load_creature", "save_genome"]
 
@@ -46,8 +45,7 @@ def parse_genome_document(data: Any, where: str = "genome file") -> tuple[Encodi
     """The encoding and genome of a genome file's contents."""
     if not isinstance(data, dict):
         raise GenomeError(f"{where}: expected a JSON object")
-    if data.get("version") != GENOME_VERSION:
-        raise GenomeError(f"{where}.version: unsupported version {data.get('version')!r}; this reads {GENOME_VERSION}")
+    check_header(where, data, fmt=None, version=GENOME_VERSION, error=GenomeError)
     name = data.get("encoding")
     if name not in ENCODING_NAMES:
         raise GenomeError(f"{where}.encoding: unknown encoding {name!r}{suggest(str(name), ENCODING_NAMES)}")
@@ -61,22 +59,20 @@ def parse_genome_document(data: Any, where: str = "genome file") -> tuple[Encodi
     encoding = get_encoding(name, limits)
     if "genome" not in data:
         raise GenomeError(f"{where}.genome: missing")
-    return encoding, encoding.from_json(data["genome"])
+    genome = data["genome"]
+    if isinstance(genome, dict) and "version" in genome and type(genome["version"]) is not int:
+        # the encodings compare versions with ==, which takes true and 1.0 for 1
+        raise GenomeError(f"{where}.genome.version: expected an integer, got {genome['version']!r}")
+    return encoding, encoding.from_json(genome)
 
 
 def load_creature(path: str | os.PathLike[str]) -> tuple[Blueprint, tuple[Encoding, Any] | None]:
     """Read a blueprint file or a genome file; a genome is developed into its blueprint.
 
-    Returns the blueprint and, for a genome file, the encoding and genome.
+    Returns the blueprint and, for a genome file, the encoding and genome. The file must be a
+    regular UTF-8 file of at most ``MAX_INPUT_BYTES`` (:mod:`rem2d_mj.inputs`).
     """
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except OSError as exc:
-        raise GenomeError(f"{path}: cannot read ({exc.strerror})") from None
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise GenomeError(f"{path}: not valid JSON ({exc.msg} at line {exc.lineno})") from None
+    data = load_json(path, error=GenomeError)
     fmt = data.get("format") if isinstance(data, dict) else None
     if fmt == BLUEPRINT_FORMAT:
         return Blueprint.from_dict(data), None

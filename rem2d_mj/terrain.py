@@ -24,7 +24,7 @@ import numpy as np
 
 from rem2d_mj.errors import ConfigError
 
-__all__ = ["HEIGHT", "N_POINTS", "STEP", "Terrain", "TerrainConfig", "generate_terrain"]
+__all__ = ["HEIGHT", "MAX_SEED", "N_POINTS", "STEP", "Terrain", "TerrainConfig", "generate_terrain"]
 
 N_POINTS = 200  # terrain points
 STEP = 14 / 30  # m between points (14 px at SCALE 30)
@@ -37,6 +37,7 @@ SLOPE_PULL = 0.01  # m: slope added towards HEIGHT per point
 FLAT_SPACING = (5, 10)  # held point every randint(5, 10) points (upper bound exclusive)
 MODES = ("legacy", "modern")
 COLLINEAR_TOLERANCE = 1e-12  # m^2: |cross product| of two segments below which they are one line
+MAX_SEED = 2**64 - 1  # every seed is a 64-bit unsigned int (run files store it as JSON and TOML)
 
 
 @dataclass(frozen=True, slots=True)
@@ -54,8 +55,8 @@ class TerrainConfig:
     roughness: float = 1.0
 
     def __post_init__(self) -> None:
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise ConfigError(f"config [terrain] seed: expected an int >= 0, got {self.seed!r}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not 0 <= self.seed <= MAX_SEED:
+            raise ConfigError(f"config [terrain] seed: expected an int in [0, 2**64 - 1], got {self.seed!r}")
         if self.mode not in MODES:
             raise ConfigError(f"config [terrain] mode: expected one of {', '.join(MODES)}, got {self.mode!r}")
         if isinstance(self.roughness, bool) or not isinstance(self.roughness, (int, float)) or not (

@@ -17,7 +17,7 @@ from tests.strategies import blueprints
 
 def chain(n: int) -> Blueprint:
     nodes = [Node(Rectangle())] + [Node(Disc(), parent=i, site=Site.TOP) for i in range(n - 1)]
-    return Blueprint(tuple(nodes), Limits(max_depth=100, max_modules=100))
+    return Blueprint(tuple(nodes), Limits(max_depth=32, max_modules=64))
 
 
 @settings(max_examples=100, deadline=None)

@@ -405,7 +405,7 @@ def test_growth_is_breadth_first_and_stops_at_max_modules() -> None:
 
 
 def test_growth_stops_at_max_depth() -> None:
-    blueprint = develop_tree(_constant(1.0, 1.0, 0.0, 0.0, 0.0, 0.0), TEMPLATES, Limits(3, 100))
+    blueprint = develop_tree(_constant(1.0, 1.0, 0.0, 0.0, 0.0, 0.0), TEMPLATES, Limits(3, 64))
     assert len(blueprint) == 13 and blueprint.depth == 3
     assert develop_tree(_constant(1.0, 1.0, 0, 0, 0, 0), TEMPLATES, Limits(1, 20)).nodes == (blueprint[0],)
 

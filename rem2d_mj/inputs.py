@@ -1,0 +1,130 @@
+"""Input files: bounded reads of regular files, strict UTF-8, and JSON parsed with one-line errors.
+
+Every file rem2d-mj reads (blueprint and genome files, run files, a run directory's own files)
+goes through :func:`read_text`. It refuses anything that is not a regular file (a directory,
+``/dev/zero``, a FIFO) before reading a byte, reads at most ``limit`` bytes and refuses text that
+is not UTF-8 (UTF-16 included; a UTF-8 byte order mark is dropped). :func:`parse_json` turns every
+way JSON can fail (bad syntax, nesting too deep for the parser, an integer of thousands of digits)
+into one line, and :func:`check_header` accepts only a file's exact format string and integer
+version (``true`` and ``1.0`` are not version 1). Errors are the caller's
+:class:`~rem2d_mj.errors.Rem2dError` subclass, so each file format reports as its own kind.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import stat
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from rem2d_mj.errors import Rem2dError
+
+__all__ = [
+    "MAX_INPUT_BYTES",
+    "MAX_INT_DIGITS",
+    "MAX_RUN_FILE_BYTES",
+    "check_header",
+    "decode",
+    "load_json",
+    "parse_json",
+    "read_bytes",
+    "read_text",
+]
+
+MAX_INPUT_BYTES = 1 << 20  # 1 MiB: a blueprint, genome or run file (a 64-module blueprint is ~30 KB)
+MAX_RUN_FILE_BYTES = 1 << 28  # 256 MiB: a run directory's checkpoint or population file
+MAX_INT_DIGITS = 40  # digits of a JSON integer: 128-bit random states fit (39), longer ones are refused
+_UTF16_BOMS = (b"\xff\xfe", b"\xfe\xff")
+_UTF8_BOM = b"\xef\xbb\xbf"
+
+
+def _kind(mode: int) -> str:
+    if stat.S_ISDIR(mode):
+        return "a directory"
+    if stat.S_ISCHR(mode) or stat.S_ISBLK(mode):
+        return "a device"
+    if stat.S_ISFIFO(mode):
+        return "a pipe"
+    if stat.S_ISSOCK(mode):
+        return "a socket"
+    return "not a regular file"
+
+
+def read_bytes(path: str | os.PathLike[str], *, error: type[Rem2dError], limit: int = MAX_INPUT_BYTES) -> bytes:
+    """The contents of the regular file ``path``, at most ``limit`` bytes.
+
+    Raises:
+        error: ``path`` cannot be opened, is not a regular file, or holds more than ``limit`` bytes.
+    """
+    try:
+        # O_NONBLOCK: opening a FIFO must not wait for a writer before it can be refused
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC)
+    except OSError as exc:
+        raise error(f"{path}: cannot read ({exc.strerror})") from None
+    with open(fd, "rb", closefd=True) as fh:
+        mode = os.fstat(fd).st_mode
+        if not stat.S_ISREG(mode):
+            raise error(f"{path}: is {_kind(mode)}; give a regular file")
+        try:
+            data = fh.read(limit + 1)
+        except OSError as exc:
+            raise error(f"{path}: cannot read ({exc.strerror})") from None
+    if len(data) > limit:
+        raise error(f"{path}: larger than the {limit:,} bytes this file may have")
+    return data
+
+
+def read_text(path: str | os.PathLike[str], *, error: type[Rem2dError], limit: int = MAX_INPUT_BYTES) -> str:
+    """The UTF-8 text of the regular file ``path`` (at most ``limit`` bytes); see :func:`read_bytes`."""
+    return decode(read_bytes(path, error=error, limit=limit), str(path), error=error)
+
+
+def decode(data: bytes, where: str, *, error: type[Rem2dError]) -> str:
+    """``data`` as UTF-8 text (a leading byte order mark dropped); UTF-16 and other bytes are refused."""
+    if data.startswith(_UTF16_BOMS):
+        raise error(f"{where}: is UTF-16 text; save it as UTF-8")
+    try:
+        return data.removeprefix(_UTF8_BOM).decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise error(f"{where}: not UTF-8 text (byte {data[exc.start]:#04x} at offset {exc.start})") from None
+
+
+class _LongInteger(ValueError):
+    """A JSON integer with more than ``MAX_INT_DIGITS`` digits."""
+
+
+def _bounded_int(text: str) -> int:
+    if len(text.lstrip("-")) > MAX_INT_DIGITS:
+        raise _LongInteger(f"an integer of {len(text.lstrip('-'))} digits; at most {MAX_INT_DIGITS} are allowed")
+    return int(text)
+
+
+def parse_json(text: str, where: str, *, error: type[Rem2dError]) -> Any:
+    """Parse JSON text; every failure is one line naming ``where``."""
+    try:
+        return json.loads(text, parse_int=_bounded_int)
+    except json.JSONDecodeError as exc:
+        raise error(f"{where}: not valid JSON ({exc.msg} at line {exc.lineno})") from None
+    except RecursionError:
+        raise error(f"{where}: not valid JSON (nested too deeply)") from None
+    except ValueError as exc:  # _LongInteger, or Python's own limit on integer digits
+        raise error(f"{where}: not valid JSON ({exc})") from None
+
+
+def load_json(path: str | os.PathLike[str], *, error: type[Rem2dError], limit: int = MAX_INPUT_BYTES) -> Any:
+    """Read and parse the JSON file ``path`` (see :func:`read_text` and :func:`parse_json`)."""
+    return parse_json(read_text(path, error=error, limit=limit), str(Path(path)), error=error)
+
+
+def check_header(
+    where: str, data: Mapping[str, Any], *, fmt: str | None, version: int, error: type[Rem2dError]
+) -> None:
+    """Check a file's ``format`` (unless ``fmt`` is None) and its integer ``version``."""
+    got = data.get("format")
+    if fmt is not None and got != fmt:
+        raise error(f"{where}.format: expected {fmt!r}, got {got!r}")
+    number = data.get("version")
+    if type(number) is not int or number != version:
+        raise error(f"{where}.version: unsupported version {number!r}; this reads {version}")
