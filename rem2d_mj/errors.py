@@ -14,6 +14,7 @@ __all__ = [
     "BlueprintError",
     "ConfigError",
     "GenomeError",
+    "OutputError",
     "Rem2dError",
     "RenderError",
     "StoreError",
@@ -39,6 +40,10 @@ class ConfigError(Rem2dError):
 
 class StoreError(Rem2dError):
     """A run directory is missing, incomplete or would be overwritten."""
+
+
+class OutputError(Rem2dError):
+    """An output file or folder cannot be written: a full disk, a read-only or missing location."""
 
 
 class RenderError(Rem2dError):

@@ -30,7 +30,7 @@ from rem2d_mj.mjcf import MODULE_THICKNESS, names, scene_xml_path
 from rem2d_mj.modules import Disc, Rectangle
 from rem2d_mj.morphology import PlacedModule, place
 
-__all__ = ["DISC_SECTIONS", "MESH_FORMATS", "creature_scene", "export_mesh", "module_mesh"]
+__all__ = ["DISC_SECTIONS", "MESH_FORMATS", "creature_scene", "export_mesh", "mesh_format", "module_mesh"]
 
 DISC_SECTIONS = 64  # facets around a disc's rim: its volume is 0.16 % below the true cylinder's
 MESH_FORMATS = {".glb": "glb", ".stl": "stl"}  # file suffix -> trimesh file type
@@ -86,6 +86,15 @@ def creature_scene(blueprint: Blueprint) -> trimesh.Scene:
     return scene
 
 
+def mesh_format(path: str | os.PathLike[str]) -> str:
+    """The trimesh file type for ``path``'s suffix; :class:`RenderError` if it is neither .glb nor .stl."""
+    path = Path(path)
+    file_type = MESH_FORMATS.get(path.suffix.lower())
+    if file_type is None:
+        raise RenderError(f"{path}: unknown mesh format {path.suffix!r}; use .glb or .stl")
+    return file_type
+
+
 def export_mesh(blueprint: Blueprint, path: str | os.PathLike[str]) -> None:
     """Write ``blueprint``'s expressed modules in the build pose to ``path`` (atomically).
 
@@ -97,10 +106,7 @@ def export_mesh(blueprint: Blueprint, path: str | os.PathLike[str]) -> None:
         RenderError: the suffix is neither ``.glb`` nor ``.stl``.
     """
     path = Path(path)
-    file_type = MESH_FORMATS.get(path.suffix.lower())
-    if file_type is None:
-        raise RenderError(f"{path}: unknown mesh format {path.suffix!r}; use .glb or .stl")
-    if file_type == "stl":
+    if mesh_format(path) == "stl":
         meshes = [module_mesh(p).apply_transform(_pose(p)) for p in place(blueprint).modules]
         data = trimesh.util.concatenate(meshes).export(file_obj=None, file_type="stl")
     else:

@@ -31,16 +31,35 @@ CAMERA_SMOOTHING = 0.1  # fraction of the gap to the target the view closes per 
 
 @dataclass(frozen=True, slots=True)
 class VideoConfig:
-    """Video settings: frame size in pixels and which control steps become frames."""
+    """Video settings: frame size in pixels and which control steps become frames.
+
+    Raises:
+        RenderError: a size or ``every`` is not an int >= 1, or ``max_frames`` is neither None nor
+            one. (The scene's framebuffer bounds the size too; :func:`make_renderer` checks that.)
+    """
 
     width: int = 480
     height: int = 360
     every: int = 1  # render every n-th control step; fps = VIDEO_FPS / every
     max_frames: int | None = None
 
+    def __post_init__(self) -> None:
+        for name in ("width", "height", "every", "max_frames"):
+            value = getattr(self, name)
+            if name == "max_frames" and value is None:
+                continue
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise RenderError(f"video {name}: expected an int >= 1, got {value!r}")
+
 
 def make_renderer(model: mujoco.MjModel, width: int, height: int) -> mujoco.Renderer:
     """A ``mujoco.Renderer`` or a :class:`RenderError` that says why none can be made."""
+    limit = (model.vis.global_.offwidth, model.vis.global_.offheight)
+    if width > limit[0] or height > limit[1]:
+        raise RenderError(
+            f"video size {width}x{height}: larger than the scene's off-screen framebuffer "
+            f"{limit[0]}x{limit[1]} (<global offwidth offheight> in the scene template)"
+        )
     try:
         return mujoco.Renderer(model, height=height, width=width)
     except Exception as exc:  # GL failures surface as several exception types
@@ -96,7 +115,7 @@ def render_video(
     wall_id = model.body("wall").mocapid[0]
     frames = 0
     try:
-        with atomic_path(path) as tmp:
+        with atomic_path(path, keep_suffix=True) as tmp:  # ffmpeg picks the container by the suffix
             writer = imageio.get_writer(
                 tmp, format="FFMPEG", fps=VIDEO_FPS / video.every, codec="libx264", quality=7,
                 macro_block_size=8, ffmpeg_log_level="error",
