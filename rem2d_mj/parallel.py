@@ -13,13 +13,25 @@ the values are the same whatever the backend and the worker count. Three backend
 ``process`` and ``dask`` send the items in chunks, so that the cost of a task is paid per chunk
 rather than per evaluation. An evaluation that raises, kills its worker process or runs longer
 than ``timeout`` seconds is retried ``retries`` times; after that its outcome carries a one-line
-``error`` and the map goes on with the other items. The backend stays usable for the next call.
+``error`` (and, when ``fn`` raised, the formatted ``traceback``) and the map goes on with the
+other items. The backend stays usable for the next call.
+
+``process`` workers never outlive the process that made the pool: each watches a pipe whose
+other end only the parent holds and exits when it closes (on Linux also through
+``PR_SET_PDEATHSIG``, if their forkserver dies), so a parent killed by ``SIGKILL`` leaves no
+forkserver, worker or resource tracker behind. Every blocking pool operation (starting a worker
+through the forkserver, shutting a pool down) has a deadline, ``pool_wait``; past it the pool and
+its forkserver are killed and rebuilt and the items sent again, so a stopped (``SIGSTOP``)
+forkserver or worker cannot hang a run. ``workers`` is capped at ``MAX_WORKERS_PER_CORE`` times
+the usable cores, with a warning.
 ``fn`` and the items are pickled for ``process`` (use module-level functions, not lambdas) and
 ``dask``. See ``docs/parallel.md``.
 """
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
 import logging
 import math
 import multiprocessing
@@ -27,15 +39,18 @@ import os
 import pickle
 import queue
 import signal
+import sys
 import threading
 import time
 import uuid
 from collections import deque
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ALL_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
+from multiprocessing.connection import Connection
 from multiprocessing.queues import SimpleQueue
+from traceback import format_exception
 from types import FrameType, ModuleType, TracebackType
 from typing import TYPE_CHECKING, Generic, Protocol, Self, TypeVar
 
@@ -62,6 +77,10 @@ CHUNK_SHARE = 2  # each chunk takes 1 / (CHUNK_SHARE * workers) of the items sti
 DASK_SMALLEST_CHUNK = 8  # items: a Dask task costs ~10 ms of round trips on a loaded machine
 WORKER_EXIT_WAIT_S = 10.0  # how long the Dask backend waits for the scheduler to drop an ended worker
 MAX_UNATTRIBUTED_BREAKS = 3  # pool deaths in a row with no evaluation running before giving up
+MAX_WORKERS_PER_CORE = 2  # evaluations are CPU bound: more workers than this only cost memory
+POOL_WAIT_S = 60.0  # s a pool operation (starting a worker, a shutdown) may block before the pool is killed
+PR_SET_PDEATHSIG = 1  # Linux prctl option: a signal for this process when its parent dies
+STARTED = -1  # the "item" of a worker's first report: it has started (with its pid)
 CRASH_ERROR = "worker crashed"
 DASK_EXTRA = "pip install 'rem2d-mj[dask]'"
 
@@ -83,6 +102,8 @@ class Outcome(Generic[R]):
             *different* item crashed or hung the worker pool is not counted.
         retried: Whether the item was retried, even if the retry succeeded
             (``attempts > 1``).
+        traceback: The formatted traceback when the last failed attempt was an exception raised
+            by ``fn`` (a bug, usually); None on success and for a crash or a timeout.
 
     Raises:
         ValueError: If ``attempts < 1`` or ``retried`` disagrees with ``attempts``.
@@ -92,6 +113,7 @@ class Outcome(Generic[R]):
     error: str | None
     attempts: int
     retried: bool
+    traceback: str | None = None
 
     def __post_init__(self) -> None:
         """Check that ``attempts`` and ``retried`` agree."""
@@ -185,15 +207,35 @@ def make_backend(
         return SerialBackend(timeout=timeout, retries=retries, initializer=initializer)
     if kind == "process":
         return ProcessBackend(
-            workers=workers or os.cpu_count() or 1, timeout=timeout, retries=retries, initializer=initializer
+            workers=capped_workers(kind, workers), timeout=timeout, retries=retries, initializer=initializer
         )
     return DaskBackend(
         scheduler=scheduler,
-        workers=workers or os.cpu_count() or 1,
+        workers=capped_workers(kind, workers),
         timeout=timeout,
         retries=retries,
         initializer=initializer,
     )
+
+
+def usable_cores() -> int:
+    """The cores this process may run on (its CPU affinity where the platform has one)."""
+    if hasattr(os, "sched_getaffinity"):
+        return len(os.sched_getaffinity(0)) or 1
+    return os.cpu_count() or 1
+
+
+def capped_workers(kind: str, workers: int | None) -> int:
+    """``workers`` (default: one per usable core), at most ``MAX_WORKERS_PER_CORE`` per core."""
+    cap = MAX_WORKERS_PER_CORE * usable_cores()
+    if workers is None:
+        return usable_cores()
+    if workers > cap:
+        logger.warning(
+            "%s backend: %d workers is far more than the %d usable cores; using %d", kind, workers, usable_cores(), cap
+        )
+        return cap
+    return workers
 
 
 def _describe(exc: BaseException) -> str:
@@ -204,6 +246,11 @@ def _describe(exc: BaseException) -> str:
 
 def _timeout_error(timeout: float) -> str:
     return f"timeout after {timeout:g} s"
+
+
+def _raised(exc: BaseException) -> tuple[str, str]:
+    """A failed attempt's one-line reason and formatted traceback, for an exception ``fn`` raised."""
+    return _describe(exc), "".join(format_exception(exc))
 
 
 class _Ledger(Generic[R]):
@@ -223,8 +270,14 @@ class _Ledger(Generic[R]):
         attempts = self._failures[index] + 1
         self._outcomes[index] = Outcome(value=value, error=None, attempts=attempts, retried=attempts > 1)
 
-    def fail(self, index: int, reason: str) -> bool:
-        """Count a failed attempt; return True if the item gets another one."""
+    def fail(self, index: int, reason: str, traceback: str | None = None) -> bool:
+        """Count a failed attempt; return True if the item gets another one.
+
+        Args:
+            index: the item.
+            reason: one line.
+            traceback: the formatted traceback, when ``fn`` raised.
+        """
         self._failures[index] += 1
         attempts = self._failures[index]
         if attempts <= self._retries:
@@ -233,7 +286,9 @@ class _Ledger(Generic[R]):
         logger.warning(
             "%s backend: item %d failed after %d attempt(s): %s", self._backend, index, attempts, reason
         )
-        self._outcomes[index] = Outcome(value=None, error=reason, attempts=attempts, retried=attempts > 1)
+        self._outcomes[index] = Outcome(
+            value=None, error=reason, attempts=attempts, retried=attempts > 1, traceback=traceback
+        )
         return False
 
     def outcomes(self) -> list[Outcome[R]]:
@@ -306,8 +361,8 @@ class SerialBackend(Backend):
                     value = fn(item) if timeout is None else _call_with_alarm(fn, item, timeout)
                 except _EvaluationTimeout as exc:
                     ledger.fail(index, str(exc))
-                except Exception as exc:  # noqa: BLE001  # a failed evaluation is data; the map goes on
-                    ledger.fail(index, _describe(exc))
+                except Exception as exc:  # noqa: BLE001  # reported with its traceback; the map goes on
+                    ledger.fail(index, *_raised(exc))
                 else:
                     ledger.succeed(index, value)
         return ledger.outcomes()
@@ -321,23 +376,43 @@ class SerialBackend(Backend):
 _worker_reports: SimpleQueue[tuple[int, int]] | None = None
 
 
-def _init_worker(reports: SimpleQueue[tuple[int, int]], initializer: Callable[[], None] | None) -> None:
+def _exit_when_closed(parent_alive: Connection) -> None:
+    """Block until the parent's end of the pipe closes (it never writes), then end this worker."""
+    with contextlib.suppress(EOFError, OSError):
+        while True:
+            parent_alive.recv_bytes()
+    os._exit(1)
+
+
+def _die_with_parent(parent_alive: Connection) -> None:
+    """Make this worker exit soon after the process that made its pool ends, however it ends."""
+    if sys.platform.startswith("linux"):  # the forkserver is the parent: killing it ends its workers too
+        with contextlib.suppress(OSError, AttributeError):
+            ctypes.CDLL(None).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
+    threading.Thread(target=_exit_when_closed, args=(parent_alive,), name="rem2d-mj-parent-watch", daemon=True).start()
+
+
+def _init_worker(
+    reports: SimpleQueue[tuple[int, int]], parent_alive: Connection, initializer: Callable[[], None] | None
+) -> None:
     global _worker_reports
+    _die_with_parent(parent_alive)
     _worker_reports = reports
+    reports.put((STARTED, os.getpid()))
     if initializer is not None:
         initializer()
 
 
-# What a chunk sends back: (index, ok, value or error) per item.
-_ChunkResults = list[tuple[int, bool, R | str]]
+# What a chunk sends back per item: (index, True, value) or (index, False, (reason, traceback)).
+_ChunkResults = list[tuple[int, bool, R | tuple[str, str]]]
 
 
-def _evaluate(fn: Callable[[T], R], index: int, item: T) -> tuple[int, bool, R | str]:
-    """``(index, True, fn(item))``, or ``(index, False, reason)`` if it raised."""
+def _evaluate(fn: Callable[[T], R], index: int, item: T) -> tuple[int, bool, R | tuple[str, str]]:
+    """``(index, True, fn(item))``, or ``(index, False, (reason, traceback))`` if it raised."""
     try:
         return index, True, fn(item)
     except Exception as exc:  # noqa: BLE001  # reported per item: one failure must not sink its chunk
-        return index, False, _describe(exc)
+        return index, False, _raised(exc)
 
 
 def _chunked(indices: list[int], workers: int, smallest: int = 1) -> list[list[int]]:
@@ -402,7 +477,16 @@ class ProcessBackend(Backend):
       that moment, each is re-run alone until the culprit is known, so an innocent item never
       gets a failure;
     - an item that runs longer than ``timeout`` has its worker killed (``SIGKILL``), which
-      breaks the pool in the same way; only that item is charged.
+      breaks the pool in the same way; only that item is charged;
+    - a pool operation that blocks longer than ``pool_wait`` (a stopped forkserver cannot start
+      a worker; a stopped worker cannot be shut down) gets the pool's workers and its forkserver
+      killed; the pool is rebuilt (with a fresh forkserver) and every unfinished item is sent
+      again without charge.
+
+    Workers exit within a second of the death of the process that made the pool: each watches a
+    pipe whose write end only that process holds (and, on Linux, gets ``SIGKILL`` when its
+    forkserver dies). Then the forkserver and the resource tracker, which live as long as some
+    worker does, exit too.
 
     Args:
         workers: Worker processes, >= 1.
@@ -410,17 +494,25 @@ class ProcessBackend(Backend):
         retries: Extra attempts per failed item.
         initializer: Called once in each worker process when it starts (again after a pool is
             replaced). If it raises, the workers die and ``map`` raises ``RuntimeError``.
+        pool_wait: Seconds a pool operation may block before the pool is killed and rebuilt.
     """
 
     name = "process"
 
     def __init__(
-        self, *, workers: int, timeout: float | None, retries: int, initializer: Callable[[], None] | None
+        self,
+        *,
+        workers: int,
+        timeout: float | None,
+        retries: int,
+        initializer: Callable[[], None] | None,
+        pool_wait: float = POOL_WAIT_S,
     ) -> None:
         self.workers = workers
         self._timeout = timeout
         self._retries = retries
         self._initializer = initializer
+        self._pool_wait = pool_wait
         self._context = multiprocessing.get_context("forkserver")
         self._context.set_forkserver_preload([__name__])
         self._pool: _WorkerPool | None = None
@@ -446,8 +538,12 @@ class ProcessBackend(Backend):
 
     def _get_pool(self) -> _WorkerPool:
         if self._pool is None:
-            self._pool = _WorkerPool(self._context, self.workers, self._initializer)
+            self._pool = _WorkerPool(self._context, self.workers, self._initializer, self._pool_wait)
         return self._pool
+
+    def _pool_expired(self) -> bool:
+        """Whether the current pool was killed because an operation on it passed its deadline."""
+        return self._pool is not None and self._pool.expired
 
     def _discard_pool(self, kill: list[int], *, cancel: bool = False) -> list[tuple[int, int]]:
         """Kill the given worker pids and shut the pool down; return its last reports."""
@@ -455,11 +551,36 @@ class ProcessBackend(Backend):
         return [] if pool is None else pool.shut_down(kill=kill, cancel=cancel)
 
 
+def _kill(pids: list[int]) -> None:
+    for pid in pids:
+        with contextlib.suppress(ProcessLookupError):  # it died by itself meanwhile
+            os.kill(pid, signal.SIGKILL)
+
+
+def _forkserver_pid() -> int | None:
+    """The PID of this process's forkserver, if it started one (multiprocessing keeps it private)."""
+    from multiprocessing import forkserver
+
+    return getattr(getattr(forkserver, "_forkserver", None), "_forkserver_pid", None)
+
+
+def _kill_forkserver() -> None:
+    """Kill the forkserver and wait until it is dead; multiprocessing starts a new one when asked."""
+    pid = _forkserver_pid()
+    if pid is None:
+        return
+    _kill([pid])
+    with contextlib.suppress(ChildProcessError, OSError):
+        # WNOWAIT: leave the zombie for multiprocessing to reap, so that it sees it died
+        os.waitid(os.P_PID, pid, os.WEXITED | os.WNOWAIT)
+
+
 class _WorkerPool:
-    """A process pool plus the queue on which its workers report each item they start.
+    """A process pool, the queue on which its workers report each item they start, and deadlines.
 
     A fresh queue comes with every pool: a worker killed while writing to the old one could
-    leave its lock held.
+    leave its lock held. So does a fresh pipe whose write end only this process holds; the
+    workers exit when it closes (:func:`_die_with_parent`).
     """
 
     def __init__(
@@ -467,21 +588,63 @@ class _WorkerPool:
         context: multiprocessing.context.BaseContext,
         workers: int,
         initializer: Callable[[], None] | None,
+        wait_s: float,
     ) -> None:
+        self._wait_s = wait_s
+        self._pids: set[int] = set()  # workers that reported they started
+        self.expired = False  # an operation passed its deadline and the pool was killed
         self._reports: SimpleQueue[tuple[int, int]] = context.SimpleQueue()
+        self._alive_r, self._alive_w = context.Pipe(duplex=False)
         self._executor = ProcessPoolExecutor(
-            workers, mp_context=context, initializer=_init_worker, initargs=(self._reports, initializer)
+            workers,
+            mp_context=context,
+            initializer=_init_worker,
+            initargs=(self._reports, self._alive_r, initializer),
         )
 
-    def submit(self, fn: Callable[[T], R], chunk: list[tuple[int, T]]) -> Future[_ChunkResults[R]]:
-        """Send a chunk to the workers; raises BrokenProcessPool if a worker has died."""
-        return self._executor.submit(_run_chunk, fn, chunk)
+    @contextlib.contextmanager
+    def _deadline(self, operation: str) -> Iterator[None]:
+        """Kill the pool's workers and the forkserver if the block overruns.
+
+        The forkserver goes too: a worker's exit status reaches this process through it, so a
+        stopped forkserver blocks a shutdown as well as the start of a worker.
+        """
+
+        def expire() -> None:
+            self.expired = True
+            logger.warning(
+                "process backend: %s blocked for %g s; killing the pool and its forkserver and starting afresh",
+                operation, self._wait_s,
+            )
+            _kill(list(self._pids))
+            _kill_forkserver()
+
+        timer = threading.Timer(self._wait_s, expire)
+        timer.daemon = True
+        timer.start()
+        try:
+            yield
+        finally:
+            timer.cancel()
+
+    def submit(self, fn: Callable[[T], R], chunk: list[tuple[int, T]]) -> Future[_ChunkResults[R]] | None:
+        """Send a chunk to the workers; None if the pool is broken (a worker died, or it expired)."""
+        try:
+            # submit starts a worker through the forkserver when the pool has fewer than it may
+            with self._deadline("starting a worker"):
+                return self._executor.submit(_run_chunk, fn, chunk)
+        except (BrokenProcessPool, EOFError, OSError):  # the last two: the forkserver was killed
+            return None
 
     def drain(self) -> list[tuple[int, int]]:
         """The ``(index, pid)`` reports that arrived since the last call."""
         drained: list[tuple[int, int]] = []
         while not self._reports.empty():
-            drained.append(self._reports.get())
+            index, pid = self._reports.get()
+            if index == STARTED:
+                self._pids.add(pid)
+            else:
+                drained.append((index, pid))
         return drained
 
     def shut_down(self, *, kill: list[int], cancel: bool) -> list[tuple[int, int]]:
@@ -490,14 +653,13 @@ class _WorkerPool:
         Once the workers are gone every future of the pool is settled, and every report they
         wrote is in the queue (a report is written in one atomic pipe write).
         """
-        for pid in kill:
-            try:
-                os.kill(pid, signal.SIGKILL)
-            except ProcessLookupError:  # it died by itself meanwhile
-                pass
-        self._executor.shutdown(wait=True, cancel_futures=cancel)
+        _kill(kill)
+        with self._deadline("shutting the pool down"):
+            self._executor.shutdown(wait=True, cancel_futures=cancel)
         late = self.drain()
         self._reports.close()
+        self._alive_w.close()
+        self._alive_r.close()
         return late
 
 
@@ -579,11 +741,8 @@ class _ProcessMap(Generic[T, R]):
         return True
 
     def _submit(self, indices: list[int]) -> bool:
-        try:
-            future = self._backend._get_pool().submit(
-                self._fn, [(index, self._items[index]) for index in indices]
-            )
-        except BrokenProcessPool:
+        future = self._backend._get_pool().submit(self._fn, [(index, self._items[index]) for index in indices])
+        if future is None:
             return False
         self._chunks[future] = indices
         for index in indices:
@@ -606,13 +765,13 @@ class _ProcessMap(Generic[T, R]):
         if exc is not None:  # the chunk as a whole failed, e.g. a result that cannot be pickled
             if len(indices) > 1:
                 self._todo.extend([index] for index in indices)  # find out which item it was
-            elif self._ledger.fail(indices[0], _describe(exc)):
+            elif self._ledger.fail(indices[0], *_raised(exc)):
                 self._todo.append(indices)
             return
         for index, is_ok, value in future.result():
             if is_ok:
                 self._ledger.succeed(index, value)  # type: ignore[arg-type]  # is_ok means an R
-            elif self._ledger.fail(index, str(value)):
+            elif self._ledger.fail(index, *value):  # type: ignore[misc]  # (reason, traceback)
                 self._todo.append([index])
 
     def _hung(self) -> set[int]:
@@ -631,9 +790,11 @@ class _ProcessMap(Generic[T, R]):
         Args:
             timed_out: Items past the timeout. All busy workers are killed with them (the pool
                 would stop them anyway), but only these items are charged. Empty when the pool
-                broke by itself.
+                broke by itself, or was killed because an operation on it passed its deadline
+                (then nothing is charged).
         """
         kill = [running.pid for running in self._running.values()] if timed_out else []
+        expired = self._backend._pool_expired()
         self._read_reports(self._backend._discard_pool(kill))
         suspects: list[int] = []
         lost: list[int] = []
@@ -649,6 +810,9 @@ class _ProcessMap(Generic[T, R]):
                 suspects.append(running.index)
                 lost.extend(index for index in indices if index != running.index)
         self._owner.clear()
+        if expired:  # the items were killed with the pool: not their fault
+            lost.extend(suspects)
+            suspects = []
         if timed_out:
             for index in suspects:
                 if index not in timed_out:
@@ -667,8 +831,8 @@ class _ProcessMap(Generic[T, R]):
             self._unattributed_breaks += 1
             if self._unattributed_breaks >= MAX_UNATTRIBUTED_BREAKS:
                 raise RuntimeError(
-                    "process backend: worker processes keep dying before they evaluate anything; "
-                    "check the initializer"
+                    "process backend: worker processes keep dying or cannot be started before they "
+                    "evaluate anything; check the initializer and the forkserver"
                 )
         self._queue_chunks(sorted(lost))
 
@@ -873,7 +1037,7 @@ class DaskBackend(Backend):
                 for index, is_ok, value in chunk_results:
                     if is_ok:
                         ledger.succeed(index, value)  # type: ignore[arg-type]  # is_ok means an R
-                    elif ledger.fail(index, str(value)):
+                    elif ledger.fail(index, *value):  # type: ignore[misc]  # (reason, traceback)
                         again.append([index])
             for future, reason in failures.items():
                 chunk = pending.pop(future)
@@ -881,7 +1045,7 @@ class DaskBackend(Backend):
                     again.append(chunk)
                 elif len(chunk) > 1:
                     again.extend([index] for index in chunk)  # find out which item it was
-                elif ledger.fail(chunk[0], reason):
+                elif ledger.fail(chunk[0], *reason):
                     again.append(chunk)
             # A "lost" task finished, but its worker died before the result was fetched: no charge.
             again.extend(pending.pop(future) for future, state in status.items() if state == "lost")
@@ -890,18 +1054,18 @@ class DaskBackend(Backend):
                 submit(again)
         return ledger.outcomes()
 
-    def _failure(self, future: distributed.Future[_ChunkResults[R]], state: str) -> str:
-        """The one-line reason a task ended in ``state`` "error" or "cancelled"."""
+    def _failure(self, future: distributed.Future[_ChunkResults[R]], state: str) -> tuple[str, str | None]:
+        """The one-line reason a task ended in ``state`` "error" or "cancelled", and its traceback."""
         if state != "error":
-            return f"task {state}"
+            return f"task {state}", None
         exc = future.exception()
-        return CRASH_ERROR if isinstance(exc, self._distributed.KilledWorker) else _describe(exc)
+        return (CRASH_ERROR, None) if isinstance(exc, self._distributed.KilledWorker) else _raised(exc)
 
     def _fetch(
         self, finished: list[distributed.Future[_ChunkResults[R]]]
     ) -> tuple[
         dict[distributed.Future[_ChunkResults[R]], _ChunkResults[R]],
-        dict[distributed.Future[_ChunkResults[R]], str],
+        dict[distributed.Future[_ChunkResults[R]], tuple[str, str | None]],
     ]:
         """Fetch the results of finished tasks, in one round trip when nothing goes wrong.
 
@@ -921,7 +1085,7 @@ class DaskBackend(Backend):
                     results[future] = future.result()
                 except Exception as exc:  # noqa: BLE001
                     if future.status == "finished":
-                        broken[future] = _describe(exc)
+                        broken[future] = _raised(exc)
             return results, broken
 
     def _end_hung(

@@ -45,6 +45,14 @@ def _assert_clean(outcomes: list[Outcome[float]], items: list[int], skip: tuple[
             assert outcome == Outcome(value=score(x), error=None, attempts=1, retried=False), x
 
 
+def _assert_raised_bad_item_3(outcome: Outcome[float], attempts: int) -> None:
+    """The outcome of ``fail_on_three(3)``: its one-line error and the traceback from where it ran."""
+    assert (outcome.value, outcome.error, outcome.attempts) == (None, "ValueError: bad item 3", attempts)
+    assert outcome.retried == (attempts > 1)
+    assert outcome.traceback is not None and "in fail_on_three" in outcome.traceback
+    assert outcome.traceback.rstrip().endswith("ValueError: bad item 3")
+
+
 @pytest.fixture(scope="module")
 def shared() -> Iterator[dict[str, Backend]]:
     """A serial and a two-process backend with the default timeout and retries."""
@@ -82,7 +90,7 @@ def test_exception_is_retried_once_then_reported(
     items = list(range(8))
     with caplog.at_level(logging.WARNING, logger="rem2d_mj.parallel"):
         outcomes = shared[kind].map(fail_on_three, items)
-    assert outcomes[3] == Outcome(value=None, error="ValueError: bad item 3", attempts=2, retried=True)
+    _assert_raised_bad_item_3(outcomes[3], attempts=2)
     _assert_clean(outcomes, items, skip=(3,))
     assert "retrying item 3 after ValueError: bad item 3" in caplog.text
 
@@ -91,7 +99,7 @@ def test_exception_is_retried_once_then_reported(
 def test_without_retries_a_failure_is_final(kind: str) -> None:
     with make_backend(kind, workers=2, retries=0) as backend:
         outcomes = backend.map(fail_on_three, [2, 3])
-    assert outcomes[1] == Outcome(value=None, error="ValueError: bad item 3", attempts=1, retried=False)
+    _assert_raised_bad_item_3(outcomes[1], attempts=1)
     assert outcomes[0].is_ok
 
 
@@ -168,7 +176,7 @@ def test_dask_matches_serial(dask_backend: Backend) -> None:
 def test_dask_exception_is_retried_once(dask_backend: Backend) -> None:
     items = list(range(6))
     outcomes = dask_backend.map(fail_on_three, items)
-    assert outcomes[3] == Outcome(value=None, error="ValueError: bad item 3", attempts=2, retried=True)
+    _assert_raised_bad_item_3(outcomes[3], attempts=2)
     _assert_clean(outcomes, items, skip=(3,))
 
 
