@@ -1,15 +1,23 @@
 """The ``rem2d-mj`` command line: the only module that parses argv.
 
-Every subcommand has ``--help``. Bad input prints one line to stderr and exits with status 2.
+Every subcommand has ``--help``. Bad input, and an output that cannot be written (a full disk,
+a read-only or missing location), print one line to stderr and exit with status 2. Ctrl-C
+(``SIGINT``) and ``SIGTERM`` stop a command in the same orderly way (workers shut down, the run
+directory at its last checkpoint, its lock released) with status 130 and 143; a second
+``SIGTERM`` kills at once. Anything else is a bug and keeps its traceback (status 1).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import signal
 import sys
-from collections.abc import Callable, Sequence
+import threading
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
+from types import FrameType
 
 import numpy as np
 
@@ -20,17 +28,36 @@ __all__ = ["main"]
 Command = Callable[[argparse.Namespace], int]
 
 
+def _check_outputs(args: argparse.Namespace) -> None:
+    """Refuse unwritable output paths of ``evaluate`` before anything is simulated."""
+    from rem2d_mj.atomic import check_writable
+
+    for path in (args.video, args.mjcf, args.mesh):
+        if path is not None:
+            check_writable(path)
+    if args.mesh is not None:
+        from rem2d_mj.export import mesh_format
+
+        mesh_format(args.mesh)
+
+
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     from rem2d_mj.evaluation import EvalConfig, evaluate
     from rem2d_mj.genome_file import load_creature
     from rem2d_mj.terrain import TerrainConfig
 
-    blueprint, _ = load_creature(args.file)
+    _check_outputs(args)
     config = EvalConfig(terrain=TerrainConfig(seed=args.terrain_seed, mode=args.terrain_mode))
+    video = None
     if args.video:
-        from rem2d_mj.render import VideoConfig, render_video
+        from rem2d_mj.render import VideoConfig
 
-        result = render_video(blueprint, args.video, config, VideoConfig(width=args.width, height=args.height))
+        video = VideoConfig(width=args.width, height=args.height)
+    blueprint, _ = load_creature(args.file)
+    if video is not None:
+        from rem2d_mj.render import render_video
+
+        result = render_video(blueprint, args.video, config, video)
     else:
         result = evaluate(blueprint, config)
     if args.mjcf:
@@ -48,10 +75,16 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
 
 
 def _cmd_random(args: argparse.Namespace) -> int:
+    from rem2d_mj.atomic import check_writable
     from rem2d_mj.blueprint import Limits
     from rem2d_mj.encodings import get_encoding
+    from rem2d_mj.errors import ConfigError
     from rem2d_mj.genome_file import save_genome
+    from rem2d_mj.terrain import MAX_SEED
 
+    if not 0 <= args.seed <= MAX_SEED:
+        raise ConfigError(f"--seed: expected an int in [0, 2**64 - 1], got {args.seed}")
+    check_writable(args.output)
     encoding = get_encoding(args.encoding, Limits(args.max_depth, args.max_modules))
     genome = encoding.random_genome(np.random.default_rng(args.seed))
     save_genome(args.output, encoding, genome)
@@ -99,17 +132,47 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+class _Terminated(KeyboardInterrupt):
+    """Raised by ``SIGTERM`` in the main thread, so that a command stops as after Ctrl-C."""
+
+
+@contextlib.contextmanager
+def _sigterm_interrupts() -> Iterator[None]:
+    """While the block runs, ``SIGTERM`` raises :class:`_Terminated` (once; a second one kills)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def on_term(signum: int, frame: FrameType | None) -> None:
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+        raise _Terminated
+
+    previous = signal.signal(signal.SIGTERM, on_term)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status."""
     args = _parser().parse_args(argv)
     try:
-        return int(args.func(args))
+        with _sigterm_interrupts():
+            return int(args.func(args))
     except Rem2dError as exc:
         print(f"rem2d-mj {args.command}: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:  # an output the library did not name (a figure of a report, say)
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"rem2d-mj {args.command}: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 2
+    except _Terminated:
+        print(f"rem2d-mj {args.command}: terminated", file=sys.stderr)
+        return 128 + signal.SIGTERM
     except KeyboardInterrupt:
         print(f"rem2d-mj {args.command}: interrupted", file=sys.stderr)
-        return 130
+        return 128 + signal.SIGINT
 
 
 if __name__ == "__main__":

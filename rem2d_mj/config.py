@@ -41,6 +41,9 @@ value is a one-line :class:`~rem2d_mj.ConfigError` naming it)::
     scheduler = ""              # Dask scheduler address (backend = "dask"); "" = a local cluster
     timeout = 120.0             # s per evaluation before a worker counts as hung
     retries = 1
+    tolerate_errors = 0         # evaluations that may raise an exception (a bug) before the run
+                                # stops with its traceback; crashes, timeouts and numerical
+                                # trouble are never errors: they score the failure fitness
 
     [store]
     save_every = 1              # write the whole population every k generations
@@ -170,6 +173,7 @@ class EvaluationConfig:
     scheduler: str = ""
     timeout: float = 120.0
     retries: int = 1
+    tolerate_errors: int = 0
 
     def __post_init__(self) -> None:
         if self.backend not in BACKENDS:
@@ -187,6 +191,7 @@ class EvaluationConfig:
         if _rate("[evaluation] timeout", self.timeout, None) <= 0:
             raise ConfigError(f"config [evaluation] timeout: expected a number > 0, got {self.timeout!r}")
         _int("[evaluation] retries", self.retries, 0)
+        _int("[evaluation] tolerate_errors", self.tolerate_errors, 0)
 
 
 @dataclass(frozen=True, slots=True)

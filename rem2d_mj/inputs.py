@@ -36,6 +36,7 @@ __all__ = [
 MAX_INPUT_BYTES = 1 << 20  # 1 MiB: a blueprint, genome or run file (a 64-module blueprint is ~30 KB)
 MAX_RUN_FILE_BYTES = 1 << 28  # 256 MiB: a run directory's checkpoint or population file
 MAX_INT_DIGITS = 40  # digits of a JSON integer: 128-bit random states fit (39), longer ones are refused
+_READ_CHUNK = 1 << 20  # bytes per read
 _UTF16_BOMS = (b"\xff\xfe", b"\xfe\xff")
 _UTF8_BOM = b"\xef\xbb\xbf"
 
@@ -63,14 +64,22 @@ def read_bytes(path: str | os.PathLike[str], *, error: type[Rem2dError], limit: 
         fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC)
     except OSError as exc:
         raise error(f"{path}: cannot read ({exc.strerror})") from None
-    with open(fd, "rb", closefd=True) as fh:
+    try:
         mode = os.fstat(fd).st_mode
         if not stat.S_ISREG(mode):
             raise error(f"{path}: is {_kind(mode)}; give a regular file")
-        try:
-            data = fh.read(limit + 1)
-        except OSError as exc:
-            raise error(f"{path}: cannot read ({exc.strerror})") from None
+        chunks, size = [], 0
+        while size <= limit:
+            chunk = os.read(fd, min(limit + 1 - size, _READ_CHUNK))
+            if not chunk:
+                break
+            chunks.append(chunk)
+            size += len(chunk)
+    except OSError as exc:
+        raise error(f"{path}: cannot read ({exc.strerror})") from None
+    finally:
+        os.close(fd)
+    data = b"".join(chunks)
     if len(data) > limit:
         raise error(f"{path}: larger than the {limit:,} bytes this file may have")
     return data

@@ -25,7 +25,16 @@ Every whole-file write is atomic (temporary file + rename). CSV and JSON Lines f
 ``checkpoint.json`` is the commit point: on resume, rows and lines for generations after the
 checkpoint are dropped (a torn last line included), so a run killed at any moment (``kill -9``)
 continues exactly where its last checkpoint left it. Readers skip a torn last line, so runs still
-in progress can be read.
+in progress can be read. Population files are gzipped reproducibly (no time or file name in the
+header): the same seed gives the same bytes.
+
+One writer at a time: a :class:`RunStore` holds the directory's lock (:mod:`rem2d_mj.lock`,
+the file ``.lock``) from :meth:`RunStore.create` or :meth:`RunStore.open` until
+:meth:`RunStore.close`, and a second writer is refused with the holder's PID. The writer first
+deletes the temporary files that a killed writer left (:func:`rem2d_mj.atomic.remove_temporaries`).
+``run.json`` is written last when a run is created and deleted last (before ``config.toml``) when
+``--overwrite`` clears one, so a directory holding only ``config.toml`` (and ``.lock``) is a
+creation that was interrupted: ``evolve`` replaces it and ``resume`` completes it.
 """
 
 from __future__ import annotations
@@ -40,10 +49,21 @@ import time
 import zlib
 from collections.abc import Iterator, Sequence
 from pathlib import Path
+from types import TracebackType
 from typing import Any
 
-from rem2d_mj.atomic import atomic_path, write_json_atomic, write_text_atomic
+from rem2d_mj.atomic import (
+    atomic_path,
+    check_writable,
+    is_temporary,
+    output_error,
+    remove_temporaries,
+    write_json_atomic,
+    write_text_atomic,
+)
 from rem2d_mj.errors import StoreError
+from rem2d_mj.inputs import MAX_RUN_FILE_BYTES, check_header, decode, load_json, read_bytes
+from rem2d_mj.lock import LOCK_FILE, DirectoryLock, check_unlocked
 
 __all__ = [
     "LOG_FIELDS",
@@ -52,6 +72,7 @@ __all__ = [
     "RunStore",
     "is_run_dir",
     "population_path",
+    "read_checkpoint",
     "read_csv",
     "read_elites",
     "read_jsonl",
@@ -79,11 +100,28 @@ LOG_FIELDS = (
     "modules_mean",
 )
 TIMING_FIELDS = ("generation", "simulated", "cache_hits", "retried", "eval_seconds", "wall_seconds")
+# Every file a run directory holds, in the order --overwrite deletes them: run.json and then
+# config.toml last, so an interrupted clear leaves a run or an interrupted creation
+RUN_FILES = (
+    "checkpoint.json",
+    "log.csv",
+    "timing.csv",
+    "elites.jsonl",
+    "best.json",
+    "best_blueprint.json",
+    "best.xml",
+    "archive.json",
+    "qd_log.csv",
+    "run.json",
+    "config.toml",
+)
+POPULATION_DIR = "population"
+GZIP_LEVEL = 6
 
 
 def population_path(run_dir: str | os.PathLike[str], generation: int) -> Path:
     """Where generation ``generation``'s population is stored."""
-    return Path(run_dir) / "population" / f"gen_{generation:06d}.jsonl.gz"
+    return Path(run_dir) / POPULATION_DIR / f"gen_{generation:06d}.jsonl.gz"
 
 
 def is_run_dir(path: str | os.PathLike[str]) -> bool:
@@ -92,17 +130,28 @@ def is_run_dir(path: str | os.PathLike[str]) -> bool:
 
 
 def read_run_info(run_dir: str | os.PathLike[str]) -> dict[str, Any]:
-    """The contents of ``run.json``; :class:`StoreError` if missing or not a run."""
+    """The contents of ``run.json``; :class:`StoreError` if missing, malformed or not a run."""
     path = Path(run_dir) / "run.json"
-    try:
-        info = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise StoreError(f"{run_dir}: not a run directory (no run.json)") from None
-    except (OSError, json.JSONDecodeError) as exc:
-        raise StoreError(f"{path}: unreadable ({exc})") from None
-    if not isinstance(info, dict) or info.get("format") != RUN_FORMAT:
-        raise StoreError(f"{path}: not a rem2d-mj run file (format {info.get('format') if isinstance(info, dict) else None!r})")
+    if not os.path.lexists(path):
+        raise StoreError(f"{run_dir}: not a run directory (no run.json)")
+    info = load_json(path, error=StoreError)
+    if not isinstance(info, dict):
+        raise StoreError(f"{path}: expected a JSON object")
+    check_header(str(path), info, fmt=RUN_FORMAT, version=RUN_VERSION, error=StoreError)
+    if not isinstance(info.get("config"), dict):
+        raise StoreError(f"{path}.config: missing or not an object; the run's configuration is lost")
     return info
+
+
+def read_checkpoint(run_dir: str | os.PathLike[str]) -> dict[str, Any] | None:
+    """The run's last checkpoint, or ``None`` if it has not completed a generation."""
+    path = Path(run_dir) / "checkpoint.json"
+    if not os.path.lexists(path):
+        return None
+    state = load_json(path, error=StoreError, limit=MAX_RUN_FILE_BYTES)
+    if not isinstance(state, dict):
+        raise StoreError(f"{path}: expected a JSON object; the run cannot be resumed")
+    return state
 
 
 def _parse_number(value: str) -> Any:
@@ -116,7 +165,7 @@ def _parse_number(value: str) -> Any:
 def read_csv(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
     """Rows of a run's CSV file as dicts of numbers; a torn last line is skipped."""
     try:
-        text = Path(path).read_text(encoding="utf-8")
+        text = read_text(Path(path))
     except FileNotFoundError:
         return []
     lines = text.splitlines(keepends=True)
@@ -142,21 +191,24 @@ def _json_lines(text: str) -> Iterator[dict[str, Any]]:
 
 
 def read_text(path: Path) -> str:
-    """The text of ``path``, gunzipped if its name ends in ``.gz``.
+    """The text of ``path``, gunzipped if its name ends in ``.gz`` (both at most 256 MiB).
 
     Raises:
         FileNotFoundError: there is no such file.
-        StoreError: the file cannot be read or decompressed.
+        StoreError: the file cannot be read or decompressed, or is too large.
     """
-    try:
-        if path.suffix == ".gz":
-            with gzip.open(path, "rt", encoding="utf-8") as fh:
-                return fh.read()
-        return path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise
-    except (OSError, EOFError, zlib.error, UnicodeDecodeError) as exc:
-        raise StoreError(f"{path}: unreadable ({exc})") from None
+    if not os.path.lexists(path):
+        raise FileNotFoundError(path)
+    data = read_bytes(path, error=StoreError, limit=MAX_RUN_FILE_BYTES)
+    if path.suffix == ".gz":
+        try:
+            with gzip.GzipFile(fileobj=io.BytesIO(data)) as fh:
+                data = fh.read(MAX_RUN_FILE_BYTES + 1)
+        except (OSError, EOFError, zlib.error) as exc:
+            raise StoreError(f"{path}: unreadable ({exc})") from None
+        if len(data) > MAX_RUN_FILE_BYTES:
+            raise StoreError(f"{path}: decompresses to more than {MAX_RUN_FILE_BYTES:,} bytes")
+    return decode(data, str(path), error=StoreError)
 
 
 def read_jsonl(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
@@ -175,7 +227,7 @@ def read_elites(run_dir: str | os.PathLike[str]) -> list[dict[str, Any]]:
 
 def saved_generations(run_dir: str | os.PathLike[str]) -> list[int]:
     """Generations whose population was saved, in order."""
-    folder = Path(run_dir) / "population"
+    folder = Path(run_dir) / POPULATION_DIR
     if not folder.is_dir():
         return []
     gens = []
@@ -193,54 +245,108 @@ def read_population(run_dir: str | os.PathLike[str], generation: int) -> list[di
 
 
 class RunStore:
-    """Writes one run directory (see the module docstring for the layout).
+    """Writes one run directory (see the module docstring for the layout), holding its lock.
 
-    Use :meth:`create` for a new run and :meth:`open` to continue one.
+    Use :meth:`create` for a new run and :meth:`open` to continue one, and :meth:`close` (or a
+    ``with`` block) when done, which releases the lock.
     """
 
     def __init__(self, path: str | os.PathLike[str]) -> None:
         self.path = Path(path)
+        self._lock = DirectoryLock(self.path)
+        self.is_incomplete = False  # opened with only config.toml: its creation was interrupted
+
+    @classmethod
+    def check_new(cls, path: str | os.PathLike[str], *, overwrite: bool = False) -> None:
+        """Raise :class:`StoreError` (or ``OutputError``) if :meth:`create` would refuse ``path``.
+
+        Nothing is created: call it before starting anything costly.
+        """
+        path = Path(path)
+        if os.path.lexists(path) and not path.is_dir():
+            raise StoreError(f"{path}: exists and is not a directory")
+        check_unlocked(path)
+        check_writable(path, folder=True)
+        if path.is_dir():
+            _check_replaceable(path, _entries(path), overwrite=overwrite)
 
     @classmethod
     def create(
         cls, path: str | os.PathLike[str], config_dict: dict[str, Any], config_toml: str, *, overwrite: bool = False
     ) -> RunStore:
-        """Start a new run directory; refuses an existing non-empty one unless ``overwrite``."""
-        path = Path(path)
-        if path.exists() and not path.is_dir():
+        """Start a new run directory and lock it.
+
+        An empty directory, one whose creation was interrupted (``config.toml`` only) and, with
+        ``overwrite``, a run directory are accepted; anything else is refused.
+
+        Raises:
+            StoreError: the directory is in use, holds files, or is not a run (with ``overwrite``).
+            OutputError: the directory cannot be written.
+        """
+        store = cls(path)
+        if os.path.lexists(store.path) and not store.path.is_dir():
             raise StoreError(f"{path}: exists and is not a directory")
-        if path.is_dir() and any(path.iterdir()):
-            if not overwrite:
-                raise StoreError(
-                    f"{path}: directory exists and is not empty; use `rem2d-mj resume {path}` to continue it "
-                    "or --overwrite to start afresh"
-                )
-            _clear_run(path)
-        path.mkdir(parents=True, exist_ok=True)
-        import mujoco
-
-        from rem2d_mj import __version__
-
-        info = {
-            "format": RUN_FORMAT,
-            "version": RUN_VERSION,
-            "encoding": config_dict["encoding"],
-            "seed": config_dict["seed"],
-            "config": config_dict,
-            "rem2d_mj_version": __version__,
-            "mujoco_version": mujoco.__version__,
-            "python_version": platform.python_version(),
-            "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-        }
-        write_text_atomic(path / "config.toml", config_toml)
-        write_json_atomic(path / "run.json", info)  # last: its presence marks a run directory
-        return cls(path)
+        store._lock.acquire()
+        try:
+            store._remove_temporaries()
+            entries = _entries(store.path)
+            if _check_replaceable(store.path, entries, overwrite=overwrite):
+                _clear_run(store.path)
+            write_text_atomic(store.path / "config.toml", config_toml)
+            write_json_atomic(store.path / "run.json", _run_info(config_dict))  # last: it marks a run directory
+        except BaseException:
+            store.close()
+            raise
+        return store
 
     @classmethod
     def open(cls, path: str | os.PathLike[str]) -> RunStore:
-        """An existing run directory."""
-        read_run_info(path)
-        return cls(path)
+        """An existing run directory, locked for writing.
+
+        A directory whose creation was interrupted (only ``config.toml``) opens too, with
+        :attr:`is_incomplete` set; :meth:`complete` writes its ``run.json``.
+
+        Raises:
+            StoreError: it is not a run directory, or another writer holds it.
+        """
+        store = cls(path)
+        if not store.path.is_dir():
+            raise StoreError(f"{path}: not a run directory (no run.json)")
+        store._lock.acquire()
+        try:
+            store._remove_temporaries()
+            if not is_run_dir(store.path):
+                if _entries(store.path) != {"config.toml"}:
+                    raise StoreError(f"{path}: not a run directory (no run.json)")
+                store.is_incomplete = True
+            else:
+                read_run_info(store.path)
+        except BaseException:
+            store.close()
+            raise
+        return store
+
+    def complete(self, config_dict: dict[str, Any], config_toml: str) -> None:
+        """Write the ``run.json`` of a directory whose creation was interrupted."""
+        write_text_atomic(self.path / "config.toml", config_toml)
+        write_json_atomic(self.path / "run.json", _run_info(config_dict))
+        self.is_incomplete = False
+
+    def close(self) -> None:
+        """Release the directory's lock; the store cannot write afterwards."""
+        self._lock.release()
+
+    def __enter__(self) -> RunStore:
+        return self
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        self.close()
+
+    def _remove_temporaries(self) -> None:
+        remove_temporaries(self.path)
+        remove_temporaries(self.path / POPULATION_DIR)
 
     def update_config(self, config_dict: dict[str, Any], config_toml: str) -> None:
         """Record a changed configuration (e.g. a run extended to more generations)."""
@@ -256,13 +362,7 @@ class RunStore:
 
     def read_checkpoint(self) -> dict[str, Any] | None:
         """The last checkpoint, or ``None`` if the run has not completed a generation."""
-        path = self.path / "checkpoint.json"
-        try:
-            return json.loads(path.read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            return None
-        except (OSError, json.JSONDecodeError) as exc:
-            raise StoreError(f"{path}: unreadable ({exc}); the run cannot be resumed") from None
+        return read_checkpoint(self.path)
 
     def write_checkpoint(self, state: dict[str, Any]) -> None:
         """Commit a generation: written last, atomically."""
@@ -283,16 +383,25 @@ class RunStore:
             if gen > generation:
                 population_path(self.path, gen).unlink(missing_ok=True)
 
+    def _append(self, name: str, text: str) -> None:
+        """Append ``text`` to a file of the run, durably; a failure is an ``OutputError``."""
+        path = self.path / name
+        try:
+            with open(path, "a", encoding="utf-8", newline="") as fh:
+                fh.write(text)
+                fh.flush()
+                os.fsync(fh.fileno())
+        except OSError as exc:
+            raise output_error(path, exc) from None
+
     def _append_csv(self, name: str, fields: Sequence[str], row: dict[str, Any]) -> None:
         path = self.path / name
-        new = not path.exists() or path.stat().st_size == 0
-        with open(path, "a", newline="", encoding="utf-8") as fh:
-            writer = csv.DictWriter(fh, fieldnames=fields)
-            if new:
-                writer.writeheader()
-            writer.writerow({k: row[k] for k in fields})
-            fh.flush()
-            os.fsync(fh.fileno())
+        out = io.StringIO()
+        writer = csv.DictWriter(out, fieldnames=fields)
+        if not path.exists() or path.stat().st_size == 0:
+            writer.writeheader()
+        writer.writerow({k: row[k] for k in fields})
+        self._append(name, out.getvalue())
 
     def append_log(self, row: dict[str, Any], timing: dict[str, Any]) -> None:
         """Append one generation's statistics and timing rows."""
@@ -301,18 +410,14 @@ class RunStore:
 
     def append_elite(self, record: dict[str, Any]) -> None:
         """Append one generation's best individual."""
-        with open(self.path / "elites.jsonl", "a", encoding="utf-8") as fh:
-            fh.write(json.dumps(record) + "\n")
-            fh.flush()
-            os.fsync(fh.fileno())
+        self._append("elites.jsonl", json.dumps(record) + "\n")
 
     def write_population(self, generation: int, records: Sequence[dict[str, Any]]) -> None:
-        """Store every individual of ``generation`` (gzipped JSON Lines, atomically)."""
-        path = population_path(self.path, generation)
-        with atomic_path(path) as tmp:
-            with gzip.open(tmp, "wt", encoding="utf-8", compresslevel=6) as fh:
-                for record in records:
-                    fh.write(json.dumps(record) + "\n")
+        """Store every individual of ``generation`` (gzipped JSON Lines, atomically, reproducibly)."""
+        text = "".join(json.dumps(record) + "\n" for record in records)
+        with atomic_path(population_path(self.path, generation)) as tmp:
+            # gzip.compress writes neither a file name nor, with mtime=0, a time into the header
+            tmp.write_bytes(gzip.compress(text.encode("utf-8"), compresslevel=GZIP_LEVEL, mtime=0))
 
     def write_best(self, record: dict[str, Any], mjcf: str) -> None:
         """The best individual so far: its record, blueprint file and MJCF model."""
@@ -321,11 +426,59 @@ class RunStore:
         write_text_atomic(self.path / "best.xml", mjcf)
 
 
-def _clear_run(path: Path) -> None:
-    if not is_run_dir(path):
+def _run_info(config_dict: dict[str, Any]) -> dict[str, Any]:
+    """The contents of ``run.json`` for a run of ``config_dict``."""
+    import mujoco
+
+    from rem2d_mj import __version__
+
+    return {
+        "format": RUN_FORMAT,
+        "version": RUN_VERSION,
+        "encoding": config_dict["encoding"],
+        "seed": config_dict["seed"],
+        "config": config_dict,
+        "rem2d_mj_version": __version__,
+        "mujoco_version": mujoco.__version__,
+        "python_version": platform.python_version(),
+        "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+    }
+
+
+def _entries(path: Path) -> set[str]:
+    """The names in a directory, its lock file and temporary files left out."""
+    try:
+        return {name for name in os.listdir(path) if name != LOCK_FILE and not is_temporary(name)}
+    except OSError as exc:
+        raise StoreError(f"{path}: cannot list ({exc.strerror})") from None
+
+
+def _check_replaceable(path: Path, entries: set[str], *, overwrite: bool) -> bool:
+    """Whether a new run in ``path`` must first clear it; raise if it may not go there at all."""
+    if not entries or entries == {"config.toml"}:  # empty, or a creation that was interrupted
+        return bool(entries)
+    is_run = "run.json" in entries
+    is_partial = entries <= {*RUN_FILES, POPULATION_DIR}  # only the files of a run
+    if not overwrite:
+        if is_run:
+            raise StoreError(
+                f"{path}: directory exists and is not empty; use `rem2d-mj resume {path}` to continue it "
+                "or --overwrite to start afresh"
+            )
+        if is_partial:
+            raise StoreError(f"{path}: holds part of a run but no run.json; use --overwrite to replace it")
+        raise StoreError(f"{path}: directory exists and is not empty; choose another or empty it")
+    if not (is_run or is_partial):
         raise StoreError(f"{path}: --overwrite refuses to empty a directory that is not a rem2d-mj run")
-    for name in ("run.json", "config.toml", "log.csv", "timing.csv", "elites.jsonl", "best.json",
-                 "best_blueprint.json", "best.xml", "checkpoint.json", "archive.json", "qd_log.csv"):
-        (path / name).unlink(missing_ok=True)
-    for gen in saved_generations(path):
-        population_path(path, gen).unlink(missing_ok=True)
+    return True
+
+
+def _clear_run(path: Path) -> None:
+    """Delete a run's files; run.json and config.toml go last (see ``RUN_FILES``)."""
+    try:
+        for gen in saved_generations(path):
+            population_path(path, gen).unlink(missing_ok=True)
+        for name in RUN_FILES:
+            (path / name).unlink(missing_ok=True)
+    except OSError as exc:
+        raise output_error(path, exc) from None

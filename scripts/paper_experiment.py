@@ -24,7 +24,7 @@ import numpy as np
 from rem2d_mj import ENCODING_NAMES, RunConfig, get_encoding
 from rem2d_mj.evaluation import Evaluator
 from rem2d_mj.evolution import evolve, resume
-from rem2d_mj.store import RunStore, is_run_dir
+from rem2d_mj.store import is_run_dir, read_checkpoint
 
 # Evolved creatures outrun the wall for longer than random ones; in the original's runs the mean
 # evaluation length grew from ~125 to ~250 steps within 30 generations. The estimate brackets the
@@ -76,7 +76,7 @@ def main(argv: list[str] | None = None) -> int:
         for k in range(args.seeds):
             run_dir = args.output / name / f"seed{k}"
             if is_run_dir(run_dir):
-                state = RunStore.open(run_dir).read_checkpoint()
+                state = read_checkpoint(run_dir)
                 if state is None or not state.get("finished"):
                     resume(run_dir)
                 continue

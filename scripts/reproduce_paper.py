@@ -51,7 +51,7 @@ from rem2d_mj.evolution.presets import (
 )
 from rem2d_mj.evolution.sweep import run_sweep
 from rem2d_mj.parallel import Backend, make_backend
-from rem2d_mj.store import RunStore, is_run_dir
+from rem2d_mj.store import is_run_dir, read_checkpoint
 
 EVOLVED_SLOWDOWN = 8.0  # random creatures survive ~125 control steps; evolved ones several times more
 MEASURE_PER_ENCODING = 6  # random creatures simulated per encoding to measure the speed
@@ -149,7 +149,7 @@ def _estimate(scale: Scale, args: argparse.Namespace) -> dict[str, object]:
 def _run(config: RunConfig, run_dir: Path, backend: Backend) -> str:
     """Run, resume or skip one run; returns what was done."""
     if is_run_dir(run_dir):
-        state = RunStore.open(run_dir).read_checkpoint()
+        state = read_checkpoint(run_dir)
         if state is not None and state.get("finished"):
             return "finished already"
         resume(run_dir, backend=backend)

@@ -15,9 +15,11 @@ __all__ = ["add_report_command"]
 
 def _cmd_report(args: argparse.Namespace) -> int:
     from rem2d_mj.analysis.report import make_report
+    from rem2d_mj.atomic import check_writable
 
     if args.video_frames < 1:
         raise ConfigError(f"report --video-frames: expected an int >= 1, got {args.video_frames}")
+    check_writable(args.output, folder=True)
     report = make_report(args.run_dirs, args.output, videos=not args.no_video, video_frames=args.video_frames)
     print(json.dumps(report.to_dict()))
     return 0

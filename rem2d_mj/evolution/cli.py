@@ -61,7 +61,7 @@ def _overrides(args: argparse.Namespace) -> dict[str, Any]:
     if ea:
         over["ea"] = ea
     evaluation: dict[str, Any] = {}
-    for key in ("backend", "workers", "scheduler", "timeout"):
+    for key in ("backend", "workers", "scheduler", "timeout", "tolerate_errors"):
         value = getattr(args, key, None)
         if value is not None:
             evaluation[key] = value
@@ -95,6 +95,14 @@ def _config(args: argparse.Namespace) -> RunConfig:
     return base.replace(**_overrides(args))
 
 
+def _check_video(video: Path | None) -> None:
+    """Refuse an unwritable ``--video`` path before the run, not after it."""
+    if video is not None:
+        from rem2d_mj.atomic import check_writable
+
+        check_writable(video)
+
+
 def _finish(summary: Any, video: Path | None, config: RunConfig) -> None:
     out = {
         "run_dir": str(summary.run_dir),
@@ -117,6 +125,7 @@ def _cmd_evolve(args: argparse.Namespace) -> int:
     from rem2d_mj.evolution.loop import evolve
 
     config = _config(args)
+    _check_video(args.video)
     bar = _progress_bar(config.ea.n_generations, 0, args.quiet)
     try:
         summary = evolve(config, args.output, overwrite=args.overwrite, progress=bar)
@@ -128,17 +137,20 @@ def _cmd_evolve(args: argparse.Namespace) -> int:
 
 
 def _cmd_resume(args: argparse.Namespace) -> int:
-    from rem2d_mj.config import from_dict
-    from rem2d_mj.evolution.loop import resume
-    from rem2d_mj.store import RunStore, read_run_info
+    from rem2d_mj.evolution.loop import resume, stored_config
+    from rem2d_mj.store import read_checkpoint
 
-    config = from_dict(read_run_info(args.run_dir)["config"])
-    state = RunStore.open(args.run_dir).read_checkpoint()
-    done = 0 if state is None else int(state["generation"]) + 1
+    _check_video(args.video)
+    config = stored_config(args.run_dir)
+    state = read_checkpoint(args.run_dir)
+    done = 0 if state is None else int(state.get("generation", -1)) + 1
     total = args.generations or config.ea.n_generations
     bar = _progress_bar(total, min(done, total), args.quiet)
     try:
-        summary = resume(args.run_dir, generations=args.generations, progress=bar, workers=args.workers)
+        summary = resume(
+            args.run_dir, generations=args.generations, progress=bar, workers=args.workers,
+            tolerate_errors=args.tolerate_errors,
+        )
     finally:
         if bar is not None:
             bar.close()
@@ -178,6 +190,8 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--workers", type=int, help="worker processes (default: one per core)")
     p.add_argument("--scheduler", help="Dask scheduler address (implies --backend dask)")
     p.add_argument("--timeout", type=float, help="seconds per evaluation before a worker counts as hung (default 120)")
+    p.add_argument("--tolerate-errors", dest="tolerate_errors", type=int, metavar="N",
+                   help="evaluations that may raise (a bug) before the run stops with the traceback (default 0)")
     p.add_argument("--save-every", dest="save_every", type=int, help="save the whole population every k generations (default 1)")
     p.add_argument("--algorithm", choices=ALGORITHMS, help="the optimiser (default ea; see docs/map-elites.md)")
     p.add_argument("--descriptors", choices=DESCRIPTORS,
@@ -202,6 +216,8 @@ def add_evolution_commands(sub: Any) -> None:
     rs.add_argument("run_dir", type=Path)
     rs.add_argument("--generations", type=int, help="new total number of generations")
     rs.add_argument("--workers", type=int, help="worker processes (results do not depend on it)")
+    rs.add_argument("--tolerate-errors", dest="tolerate_errors", type=int, metavar="N",
+                    help="a new [evaluation] tolerate_errors for the rest of the run")
     rs.add_argument("--video", type=Path, help="render the best creature to this MP4 at the end")
     rs.add_argument("--quiet", action="store_true", help="no progress bar")
     rs.set_defaults(func=_cmd_resume)

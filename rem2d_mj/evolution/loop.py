@@ -17,16 +17,27 @@ to an uninterrupted one and any backend or worker count gives the same results.
 
 ``[qd] algorithm = "map-elites"`` runs :class:`~rem2d_mj.evolution.map_elites.MapElitesRun`
 instead: the same evaluation, cache and run directory, plus its archive.
+
+Failures: an evaluation that crashed its worker, timed out or met numerical trouble (flagged by
+the simulation) scores the failure fitness, as the paper's runs did. An evaluation that *raised*
+(a ``TypeError``, a ``KeyError``: a bug) stops the run with :class:`EvaluationError`, which
+carries the traceback from where it ran; the run directory stays at its last checkpoint and can
+be resumed once the bug is fixed. ``[evaluation] tolerate_errors = N`` lets up to ``N`` of them
+in the whole run score the failure fitness instead (counted in the checkpoint).
+
+A run holds its directory's lock from start to end (:class:`~rem2d_mj.store.RunStore`), and
+:func:`evolve` checks the directory and starts the evaluation backend before it writes a byte.
 """
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
 import random
 import time
 from collections import OrderedDict
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -34,10 +45,10 @@ from typing import Any
 import numpy as np
 
 from rem2d_mj.blueprint import Blueprint
-from rem2d_mj.config import RunConfig, from_dict
+from rem2d_mj.config import RunConfig, from_dict, load_config
 from rem2d_mj.diversity import morphological_coordinates, population_ted
 from rem2d_mj.encodings import Encoding, MutationRates, get_encoding
-from rem2d_mj.errors import StoreError
+from rem2d_mj.errors import Rem2dError, StoreError
 from rem2d_mj.evaluation import EvaluationResult
 from rem2d_mj.evolution._worker import evaluate_task
 from rem2d_mj.encodings.direct import from_blueprint
@@ -47,10 +58,10 @@ from rem2d_mj.fitness import FAILURE_FITNESS
 from rem2d_mj.genome_file import genome_document
 from rem2d_mj.creature_file import creature_xml
 from rem2d_mj.morphology import place
-from rem2d_mj.parallel import Backend, make_backend
-from rem2d_mj.store import RunStore, read_run_info
+from rem2d_mj.parallel import Backend, Outcome, make_backend
+from rem2d_mj.store import RunStore, is_run_dir, read_run_info
 
-__all__ = ["RunSummary", "evolve", "resolve_rates", "resume"]
+__all__ = ["EvaluationError", "RunSummary", "evaluation_backend", "evolve", "resolve_rates", "resume", "stored_config"]
 
 log = logging.getLogger("rem2d_mj.evolution")
 
@@ -58,6 +69,14 @@ CHECKPOINT_FORMAT = "rem2d-mj/checkpoint"
 CACHE_SIZE = 200_000  # blueprints whose results the exact fitness cache keeps
 
 ProgressFn = Callable[[dict[str, Any]], None]
+
+
+class EvaluationError(RuntimeError):
+    """An evaluation raised an exception: a bug, so the run stops (at its last checkpoint).
+
+    The message gives the one-line error, the count against ``[evaluation] tolerate_errors`` and
+    the formatted traceback from the process where the evaluation ran.
+    """
 
 
 @dataclass(frozen=True, slots=True)
@@ -126,6 +145,7 @@ class _Run:
         self.best_record: dict[str, Any] | None = None
         self.simulated = 0
         self.cache_hits = 0
+        self.evaluation_errors = 0  # evaluations that raised, tolerated so far
 
     def _use_encoding(self, name: str, rates: MutationRates) -> None:
         self.encoding: Encoding = get_encoding(
@@ -161,6 +181,7 @@ class _Run:
         members = list(groups.values())
         tasks = [(self.eval_config, group[0].blueprint) for group in members]
         outcomes = self.backend.map(evaluate_task, tasks) if tasks else []
+        self._tolerate([outcome for outcome in outcomes if outcome.traceback is not None])
         retried = 0
         for group, outcome in zip(members, outcomes, strict=True):
             retried += int(outcome.retried)
@@ -180,6 +201,23 @@ class _Run:
             "retried": retried,
             "eval_seconds": round(time.perf_counter() - started, 4),
         }
+
+    def _tolerate(self, raised: Sequence[Outcome[EvaluationResult]]) -> None:
+        """Count evaluations that raised; raise :class:`EvaluationError` past the tolerated number."""
+        if not raised:
+            return
+        self.evaluation_errors += len(raised)
+        allowed = self.config.evaluation.tolerate_errors
+        if self.evaluation_errors > allowed:
+            first = raised[0]
+            raise EvaluationError(
+                f"an evaluation raised {first.error}: a bug, not a failed creature "
+                f"({self.evaluation_errors} in this run, [evaluation] tolerate_errors = {allowed}); "
+                f"the run stopped at generation {self.generation - 1}, its last checkpoint. "
+                f"Traceback from the evaluation:\n{first.traceback}"
+            )
+        log.warning("%d evaluation(s) raised (%d of %d tolerated); failure fitness %s",
+                    len(raised), self.evaluation_errors, allowed, FAILURE_FITNESS)
 
     @staticmethod
     def _assign(ind: Individual, result: EvaluationResult | None, error: str | None) -> None:
@@ -300,6 +338,7 @@ class _Run:
             "version": 1,
             "generation": self.generation,
             "evaluations": self.evaluations,
+            "evaluation_errors": self.evaluation_errors,
             "finished": self.generation >= self.config.ea.n_generations - 1,
             "encoding": self.encoding.name,
             "best_so_far": self.best_so_far,
@@ -315,6 +354,7 @@ class _Run:
         if state.get("encoding") == "direct" and self.encoding.name != "direct":
             self._use_encoding("direct", self._direct_rates())  # a hybrid run past its switch
         self.evaluations = int(state["evaluations"])
+        self.evaluation_errors = int(state.get("evaluation_errors", 0))
         self.best_so_far = float(state["best_so_far"])
         version, internal, gauss = state["python_random"]
         self.py_random.setstate((version, tuple(internal), gauss))
@@ -378,11 +418,21 @@ def _backend_for(config: RunConfig) -> Backend:
     ev = config.evaluation
     return make_backend(
         ev.backend,
-        workers=ev.workers or os.cpu_count() or 1,
+        workers=ev.workers or None,
         scheduler=ev.scheduler or None,
         timeout=ev.timeout,
         retries=ev.retries,
     )
+
+
+@contextlib.contextmanager
+def evaluation_backend(config: RunConfig, backend: Backend | None) -> Iterator[Backend]:
+    """``backend``, or the configuration's own one, closed at the end (a failure to start raises)."""
+    if backend is not None:
+        yield backend
+        return
+    with _backend_for(config) as own:
+        yield own
 
 
 def evolve(
@@ -393,17 +443,44 @@ def evolve(
     progress: ProgressFn | None = None,
     backend: Backend | None = None,
 ) -> RunSummary:
-    """Run an evolution from scratch into ``run_dir`` (refused if it holds files, unless ``overwrite``)."""
+    """Run an evolution from scratch into ``run_dir``.
+
+    The directory is refused if another writer holds it or it holds files (unless
+    ``overwrite`` and it is a run); nothing is written before the evaluation backend works.
+
+    Raises:
+        StoreError: the directory is in use or holds files.
+        OutputError: the directory cannot be written (also in the middle of the run: it stays
+            resumable).
+        EvaluationError: an evaluation raised (beyond ``[evaluation] tolerate_errors``).
+    """
     resolve_rates(config)  # validate before anything is written
     run_class = _run_class(config)
-    store = RunStore.create(run_dir, config.to_dict(), config.to_toml(), overwrite=overwrite)
-    own = backend is None
-    backend = backend or _backend_for(config)
-    try:
+    RunStore.check_new(run_dir, overwrite=overwrite)
+    with (
+        evaluation_backend(config, backend) as backend,
+        RunStore.create(run_dir, config.to_dict(), config.to_toml(), overwrite=overwrite) as store,
+    ):
         return run_class(config, store, backend, progress).run()
-    finally:
-        if own:
-            backend.close()
+
+
+def stored_config(run_dir: str | os.PathLike[str]) -> RunConfig:
+    """A run's configuration: ``run.json``'s, or ``config.toml``'s if its creation was interrupted."""
+    path = Path(run_dir)
+    if not is_run_dir(path) and (path / "config.toml").is_file():
+        return load_config(path / "config.toml")
+    return from_dict(read_run_info(path)["config"], f"{path}/run.json")
+
+
+def _restore(run: _Run, state: dict[str, Any] | None) -> None:
+    if state is None:
+        return
+    try:
+        run.restore(state)
+    except Rem2dError:
+        raise
+    except (KeyError, TypeError, ValueError, IndexError) as exc:
+        raise StoreError(f"{run.store.path}/checkpoint.json: malformed ({type(exc).__name__}: {exc})") from None
 
 
 def resume(
@@ -413,34 +490,48 @@ def resume(
     progress: ProgressFn | None = None,
     backend: Backend | None = None,
     workers: int | None = None,
+    tolerate_errors: int | None = None,
 ) -> RunSummary:
     """Continue an interrupted run from its last checkpoint (or extend a finished one).
 
+    A directory whose creation was interrupted (only ``config.toml``) is completed and run from
+    generation 0. Nothing is written before the directory's lock is taken and the evaluation
+    backend works.
+
     Args:
         run_dir: the run directory.
-        generations: a new total number of generations (to extend a finished run).
+        generations: a new total number of generations, at least the generations the run has
+            done (a run is extended, never cut back).
         progress: called with each generation's log row.
         backend: evaluation backend; default: the run's own configuration.
         workers: override the run's worker count (results do not depend on it).
+        tolerate_errors: a new ``[evaluation] tolerate_errors`` for the rest of the run (recorded).
+
+    Raises:
+        StoreError: not a run, another writer holds it, or ``generations`` is too small.
     """
-    info = read_run_info(run_dir)
-    config = from_dict(info["config"], f"{run_dir}/run.json")
-    store = RunStore.open(run_dir)
-    run_class = _run_class(config)
-    if generations is not None:
-        config = config.replace(ea={"generations": generations, "evaluations": None})
-        store.update_config(config.to_dict(), config.to_toml())
-    if workers is not None:
-        config = config.replace(evaluation={"workers": workers})
-    own = backend is None
-    backend = backend or _backend_for(config)
-    try:
-        run = run_class(config, store, backend, progress)
+    with RunStore.open(run_dir) as store:
+        stored = stored_config(store.path)
         state = store.read_checkpoint()
-        if state is not None:
-            run.restore(state)
-        run.truncate()
-        return run.run()
-    finally:
-        if own:
-            backend.close()
+        done = 0 if state is None else int(state.get("generation", -1)) + 1
+        if generations is not None and generations < done:
+            raise StoreError(
+                f"resume --generations: {generations} is fewer than the {done} generations {run_dir} "
+                f"has done; a run can only be extended (give {done} or more)"
+            )
+        config = stored
+        if generations is not None:
+            config = config.replace(ea={"generations": generations, "evaluations": None})
+        if tolerate_errors is not None:
+            config = config.replace(evaluation={"tolerate_errors": tolerate_errors})
+        run_class = _run_class(config)
+        machine = config if workers is None else config.replace(evaluation={"workers": workers})
+        with evaluation_backend(machine, backend) as backend:
+            if store.is_incomplete:
+                store.complete(config.to_dict(), config.to_toml())
+            elif config != stored:
+                store.update_config(config.to_dict(), config.to_toml())
+            run = run_class(machine, store, backend, progress)
+            _restore(run, state)
+            run.truncate()
+            return run.run()

@@ -398,6 +398,7 @@ class MapElitesRun(_Run):
             "algorithm": "map-elites",
             "generation": self.generation,
             "evaluations": self.evaluations,
+            "evaluation_errors": self.evaluation_errors,
             "finished": self.generation >= self.config.ea.n_generations - 1,
             "encoding": self.encoding.name,
             "best_so_far": self.best_so_far,
@@ -414,6 +415,7 @@ class MapElitesRun(_Run):
             raise StoreError(f"{self.store.path}/checkpoint.json: not a rem2d-mj MAP-Elites checkpoint")
         self.generation = int(state["generation"])
         self.evaluations = int(state["evaluations"])
+        self.evaluation_errors = int(state.get("evaluation_errors", 0))
         self.best_so_far = float(state["best_so_far"])
         self.var_rng.bit_generator.state = state["numpy_rng"]
         items = state["archive"]

@@ -2,7 +2,9 @@
 
 Each cell is a normal run directory ``SWEEP_DIR/c{controller}_m{morphology}/seed{k}``; a
 ``sweep.json`` manifest lists them. Re-running the same sweep skips finished cells and resumes
-interrupted ones, so a sweep survives being killed like a single run does.
+interrupted ones, so a sweep survives being killed like a single run does. A sweep holds the
+lock of its directory (and each cell's run the lock of the cell) while it runs, and all cells
+share one evaluation backend, started before anything is written.
 """
 
 from __future__ import annotations
@@ -14,9 +16,10 @@ from typing import Any
 from rem2d_mj.atomic import write_json_atomic
 from rem2d_mj.config import RunConfig
 from rem2d_mj.errors import ConfigError
-from rem2d_mj.evolution.loop import evolve, resume
+from rem2d_mj.evolution.loop import evaluation_backend, evolve, resume
 from rem2d_mj.evolution.presets import SWEEP_EVALUATIONS, SWEEP_RATES, SWEEP_SEEDS
-from rem2d_mj.store import RunStore, is_run_dir
+from rem2d_mj.lock import DirectoryLock, check_unlocked
+from rem2d_mj.store import is_run_dir, read_checkpoint
 
 __all__ = ["cell_dir", "run_sweep", "sweep_cells"]
 
@@ -59,15 +62,17 @@ def run_sweep(
          "run_dir": str(cell_dir(sweep_dir, c, m, k).relative_to(sweep_dir))}
         for c, m, k, cfg in cells
     ]
-    write_json_atomic(Path(sweep_dir) / "sweep.json", {"format": "rem2d-mj/sweep", "version": 1,
-                                                       "encoding": config.encoding, "cells": manifest})
-    for (c, m, k, cfg), entry in zip(cells, manifest, strict=True):
-        run_dir = Path(sweep_dir) / entry["run_dir"]
-        if is_run_dir(run_dir):
-            state = RunStore.open(run_dir).read_checkpoint()
-            if state is not None and state.get("finished"):
-                continue
-            resume(run_dir)
-        else:
-            evolve(cfg, run_dir)
+    check_unlocked(sweep_dir)  # before starting a backend
+    with evaluation_backend(config, None) as backend, DirectoryLock(sweep_dir):
+        write_json_atomic(Path(sweep_dir) / "sweep.json", {"format": "rem2d-mj/sweep", "version": 1,
+                                                           "encoding": config.encoding, "cells": manifest})
+        for (_, _, _, cfg), entry in zip(cells, manifest, strict=True):
+            run_dir = Path(sweep_dir) / entry["run_dir"]
+            if is_run_dir(run_dir):
+                state = read_checkpoint(run_dir)
+                if state is not None and state.get("finished"):
+                    continue
+                resume(run_dir, backend=backend)
+            else:
+                evolve(cfg, run_dir, backend=backend)
     return manifest
