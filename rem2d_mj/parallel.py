@@ -172,9 +172,10 @@ def make_backend(
 
     Args:
         kind: ``"serial"``, ``"process"`` or ``"dask"``.
-        workers: Worker processes for ``process`` (default ``os.cpu_count()``) and for the
-            ``LocalCluster`` that ``dask`` starts when ``scheduler`` is None. ``serial`` ignores
-            it, and so does ``dask`` with a scheduler (the cluster has the workers it has).
+        workers: Worker processes for ``process`` (default: one per usable core) and for the
+            ``LocalCluster`` that ``dask`` starts when ``scheduler`` is None; more than
+            ``MAX_WORKERS_PER_CORE`` per core are lowered to that, with a warning. ``serial``
+            ignores it, and so does ``dask`` with a scheduler (the cluster has the workers it has).
         scheduler: Address of a running Dask scheduler, such as ``"tcp://10.0.0.5:8786"``; only
             for ``dask``.
         timeout: Seconds one evaluation may run before it counts as a failed attempt, or None
@@ -1079,7 +1080,7 @@ class DaskBackend(Backend):
             return dict(zip(finished, self._client.gather(finished), strict=True)), {}
         except Exception:  # noqa: BLE001  # sorted out task by task below
             results = {}
-            broken = {}
+            broken: dict[distributed.Future[_ChunkResults[R]], tuple[str, str | None]] = {}
             for future in finished:
                 try:
                     results[future] = future.result()

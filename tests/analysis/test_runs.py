@@ -83,7 +83,7 @@ def test_damaged_runs_are_skipped_with_a_reason(results_copy: Path) -> None:
     found = collect_runs([runs])
     reasons = {Path(s.what).relative_to(runs).as_posix(): s.reason for s in found.skipped}
     assert reasons["direct/seed0"] == "no completed generation in log.csv"
-    assert reasons["direct/seed1"].startswith("unreadable")
+    assert reasons["direct/seed1"].startswith("not valid JSON")
     assert reasons["cppn/seed0"] == "no completed generation in log.csv"
     assert len(found.runs) == len(ENCODINGS) * len(SEEDS) - 3
     with pytest.raises(StoreError, match="no completed generation"):
