@@ -263,8 +263,7 @@ class RunStore:
         Nothing is created: call it before starting anything costly.
         """
         path = Path(path)
-        if os.path.lexists(path) and not path.is_dir():
-            raise StoreError(f"{path}: exists and is not a directory")
+        _refuse_non_directory(path)
         check_unlocked(path)
         check_writable(path, folder=True)
         if path.is_dir():
@@ -284,8 +283,7 @@ class RunStore:
             OutputError: the directory cannot be written.
         """
         store = cls(path)
-        if os.path.lexists(store.path) and not store.path.is_dir():
-            raise StoreError(f"{path}: exists and is not a directory")
+        _refuse_non_directory(store.path)
         store._lock.acquire()
         try:
             store._remove_temporaries()
@@ -443,6 +441,11 @@ def _run_info(config_dict: dict[str, Any]) -> dict[str, Any]:
         "python_version": platform.python_version(),
         "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
     }
+
+
+def _refuse_non_directory(path: Path) -> None:
+    if os.path.lexists(path) and not path.is_dir():
+        raise StoreError(f"{path}: exists and is not a directory")
 
 
 def _entries(path: Path) -> set[str]:

@@ -15,7 +15,6 @@ colour per encoding.
 
 from __future__ import annotations
 
-import json
 import os
 from collections.abc import Iterable, Sequence
 from pathlib import Path
@@ -39,6 +38,7 @@ from rem2d_mj.analysis._plotting import (
 )
 from rem2d_mj.analysis.runs import NotEnoughData
 from rem2d_mj.errors import StoreError
+from rem2d_mj.inputs import MAX_RUN_FILE_BYTES, load_json
 from rem2d_mj.store import read_csv, read_run_info
 
 __all__ = ["archive_grid", "plot_archive", "plot_qd_progress", "read_archive"]
@@ -71,14 +71,9 @@ def read_archive(run_dir: str | os.PathLike[str]) -> dict[str, Any]:
         StoreError: the file is unreadable or not an archive.
     """
     path = Path(run_dir) / ARCHIVE_FILE
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise NotEnoughData(
-            f"{run_dir}: no {ARCHIVE_FILE} (not a MAP-Elites run, or no generation committed)"
-        ) from None
-    except (OSError, json.JSONDecodeError) as exc:
-        raise StoreError(f"{path}: unreadable ({exc})") from None
+    if not path.exists():
+        raise NotEnoughData(f"{run_dir}: no {ARCHIVE_FILE} (not a MAP-Elites run, or no generation committed)")
+    doc = load_json(path, error=StoreError, limit=MAX_RUN_FILE_BYTES)
     if not isinstance(doc, dict) or doc.get("format") != ARCHIVE_FORMAT:
         raise StoreError(f"{path}: not a rem2d-mj archive file")
     return doc

@@ -33,6 +33,7 @@ from numpy.typing import NDArray
 
 from rem2d_mj.errors import Rem2dError, StoreError
 from rem2d_mj.evolution.presets import PAPER_SIGMA, TABLE1
+from rem2d_mj.inputs import load_json
 from rem2d_mj.store import (
     LOG_FIELDS,
     is_run_dir,
@@ -256,8 +257,8 @@ def load_run(path: str | os.PathLike[str], sweep: SweepCell | None = None) -> Ru
 def _sweep_cells(sweep_dir: Path) -> Iterator[tuple[Path, SweepCell | None, str | None]]:
     """(run dir, cell, reason) per cell of a sweep; a reason means the entry is unusable."""
     try:
-        manifest = json.loads((sweep_dir / "sweep.json").read_text(encoding="utf-8"))
-    except (OSError, json.JSONDecodeError) as exc:
+        manifest = load_json(sweep_dir / "sweep.json", error=StoreError)
+    except StoreError as exc:
         yield sweep_dir, None, f"sweep.json unreadable ({exc})"
         return
     if (
@@ -440,8 +441,8 @@ def read_best(run: Run) -> dict[str, Any] | None:
     The record has at least ``blueprint`` (a blueprint dict), ``fitness`` and ``generation``.
     """
     try:
-        best = json.loads((run.path / "best.json").read_text(encoding="utf-8"))
-    except (OSError, json.JSONDecodeError):
+        best = load_json(run.path / "best.json", error=StoreError)
+    except StoreError:
         best = None
     if isinstance(best, dict) and isinstance(best.get("blueprint"), dict):
         return best

@@ -13,7 +13,7 @@ import os
 from pathlib import Path
 from typing import Any
 
-from rem2d_mj.atomic import write_json_atomic
+from rem2d_mj.atomic import check_writable, write_json_atomic
 from rem2d_mj.config import RunConfig
 from rem2d_mj.errors import ConfigError
 from rem2d_mj.evolution.loop import evaluation_backend, evolve, resume
@@ -63,6 +63,7 @@ def run_sweep(
         for c, m, k, cfg in cells
     ]
     check_unlocked(sweep_dir)  # before starting a backend
+    check_writable(sweep_dir, folder=True)
     with evaluation_backend(config, None) as backend, DirectoryLock(sweep_dir):
         write_json_atomic(Path(sweep_dir) / "sweep.json", {"format": "rem2d-mj/sweep", "version": 1,
                                                            "encoding": config.encoding, "cells": manifest})
