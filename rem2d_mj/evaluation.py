@@ -19,7 +19,7 @@ import numpy as np
 from rem2d_mj._libmujoco import compile_into
 from rem2d_mj.blueprint import Blueprint
 from rem2d_mj.controller import SineController, sine_targets
-from rem2d_mj.fitness import fitness
+from rem2d_mj.fitness import FAILURE_FITNESS, fitness
 from rem2d_mj.mjcf import build_spec
 from rem2d_mj.morphology import Morphology, place
 from rem2d_mj.simulation import SimConfig, StepHook, simulate
@@ -175,8 +175,14 @@ class Evaluator:
             return evaluate(blueprint, self.config, on_step=on_step)
         morphology = place(blueprint)
         spec = build_spec(morphology, self.config.terrain, timestep=self.config.simulation.timestep)
-        prepared = Prepared(morphology, spec, compile_into(spec, self._models, DATA_POOL_SIZE))
-        return run(prepared, self.data_for(prepared.model), self.config, on_step=on_step)
+        try:
+            prepared = Prepared(morphology, spec, compile_into(spec, self._models, DATA_POOL_SIZE))
+            return run(prepared, self.data_for(prepared.model), self.config, on_step=on_step)
+        except mujoco.FatalError:  # numerical trouble outside the steps, which simulate() flags itself
+            return EvaluationResult(
+                fitness=FAILURE_FITNESS, steps=0, final_x=float("nan"), caught=False, flags=("fatal_error",),
+                expressed=morphology.expressed, culled=morphology.culled,
+            )
 
 
 def run(

@@ -143,3 +143,13 @@ def test_500_random_blueprints_simulate_without_crash_or_nan() -> None:
         fits.append(result.fitness)
     # random creatures barely move: on average they score about their start x, as in the original
     assert 4.0 < float(np.mean(fits)) < 7.0
+
+
+def test_a_fatal_error_outside_the_steps_is_flagged_not_raised(monkeypatch: pytest.MonkeyPatch) -> None:
+    def fatal(*args: object) -> None:
+        raise mujoco.FatalError("mj_resetData: a fatal error")
+
+    evaluator = Evaluator()
+    monkeypatch.setattr(evaluator, "data_for", fatal)
+    result = evaluator(WALKER)
+    assert (result.fitness, result.flags, result.steps) == (FAILURE_FITNESS, ("fatal_error",), 0)
