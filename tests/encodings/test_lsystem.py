@@ -40,7 +40,7 @@ LIMITS = (DEFAULT_LIMITS, Limits(3, 5), Limits(1, 1), Limits(2, 3), Limits(8, 40
 UNIT = st.floats(0.0, 1.0)
 RATES = st.builds(MutationRates, controller=UNIT, morphology=UNIT, sigma=UNIT)
 SEEDS = st.integers(0, 2**32 - 1)
-UNLIMITED_SIZE = Limits(4, 10_000)  # 3 rewrites: at most 1 + 3 + 9 + 27 = 40 nodes
+UNLIMITED_SIZE = Limits(4, 64)  # the module cap; 3 rewrites: at most 1 + 3 + 9 + 27 = 40 nodes
 FULL = Rule(tuple(Product(site, 1) for site in SITES))
 
 
