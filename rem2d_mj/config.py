@@ -43,6 +43,9 @@ value is a one-line :class:`~rem2d_mj.ConfigError` naming it)::
     scheduler = ""              # Dask scheduler address (backend = "dask"); "" = a local cluster
     timeout = 120.0             # s per evaluation before a worker counts as hung
     retries = 1
+    tolerate_errors = 0         # evaluations that may raise an exception (a bug) before the run
+                                # stops with its traceback; crashes, timeouts and numerical
+                                # trouble are never errors: they score the failure fitness
 
     [store]
     save_every = 1              # write the whole population every k generations
@@ -70,8 +73,9 @@ from rem2d_mj.blueprint import DEFAULT_LIMITS, Limits
 from rem2d_mj.encodings import ENCODING_NAMES, Compat, parse_compat
 from rem2d_mj.errors import BlueprintError, ConfigError, suggest
 from rem2d_mj.evaluation import EvalConfig
+from rem2d_mj.inputs import read_text
 from rem2d_mj.simulation import SimConfig
-from rem2d_mj.terrain import TerrainConfig
+from rem2d_mj.terrain import MAX_SEED, TerrainConfig
 
 __all__ = [
     "ALGORITHMS",
@@ -183,6 +187,7 @@ class EvaluationConfig:
     scheduler: str = ""
     timeout: float = 120.0
     retries: int = 1
+    tolerate_errors: int = 0
 
     def __post_init__(self) -> None:
         if self.backend not in BACKENDS:
@@ -200,6 +205,7 @@ class EvaluationConfig:
         if _rate("[evaluation] timeout", self.timeout, None) <= 0:
             raise ConfigError(f"config [evaluation] timeout: expected a number > 0, got {self.timeout!r}")
         _int("[evaluation] retries", self.retries, 0)
+        _int("[evaluation] tolerate_errors", self.tolerate_errors, 0)
 
 
 @dataclass(frozen=True, slots=True)
@@ -285,7 +291,8 @@ class RunConfig:
                 f"config encoding: unknown encoding {self.encoding!r}{suggest(str(self.encoding), ENCODING_NAMES)}; "
                 f"choose from {', '.join(ENCODING_NAMES)}"
             )
-        _int("seed", self.seed, 0)
+        if _int("seed", self.seed, 0) > MAX_SEED:
+            raise ConfigError(f"config seed: expected an int <= 2**64 - 1, got {self.seed}")
         if self.qd.algorithm == "map-elites":
             defaults = EAConfig()
             for name in _EA_ONLY:
@@ -393,12 +400,14 @@ def from_dict(data: dict[str, Any], where: str = "config") -> RunConfig:
 
 
 def load_config(path: str | Path) -> RunConfig:
-    """Read and validate a TOML run file."""
+    """Read and validate a TOML run file (a regular UTF-8 file of at most ``MAX_INPUT_BYTES``)."""
+    text = read_text(path, error=ConfigError)
     try:
-        with open(path, "rb") as fh:
-            data = tomllib.load(fh)
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read ({exc.strerror})") from None
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML ({exc})") from None
+    except RecursionError:
+        raise ConfigError(f"{path}: not valid TOML (nested too deeply)") from None
+    except ValueError as exc:  # an integer of more digits than Python converts
         raise ConfigError(f"{path}: not valid TOML ({exc})") from None
     return from_dict(data, str(path))

@@ -35,7 +35,16 @@ from rem2d_mj.mjcf import MODULE_THICKNESS, names, scene_xml_path
 from rem2d_mj.modules import Disc, Rectangle
 from rem2d_mj.morphology import PlacedModule, place
 
-__all__ = ["DISC_SECTIONS", "MESH_FORMATS", "Z_UP_TO_Y_UP", "creature_scene", "creature_solid", "export_mesh", "module_mesh"]
+__all__ = [
+    "DISC_SECTIONS",
+    "MESH_FORMATS",
+    "Z_UP_TO_Y_UP",
+    "creature_scene",
+    "creature_solid",
+    "export_mesh",
+    "mesh_format",
+    "module_mesh",
+]
 
 DISC_SECTIONS = 64  # facets around a disc's rim: its volume is 0.16 % below the true cylinder's
 MESH_FORMATS = {".glb": "glb", ".stl": "stl"}  # file suffix -> trimesh file type
@@ -111,6 +120,15 @@ def creature_solid(blueprint: Blueprint, *, union: bool = True) -> trimesh.Trime
     return trimesh.util.concatenate(solids)
 
 
+def mesh_format(path: str | os.PathLike[str]) -> str:
+    """The trimesh file type for ``path``'s suffix; :class:`RenderError` if it is neither .glb nor .stl."""
+    path = Path(path)
+    file_type = MESH_FORMATS.get(path.suffix.lower())
+    if file_type is None:
+        raise RenderError(f"{path}: unknown mesh format {path.suffix!r}; use .glb or .stl")
+    return file_type
+
+
 def export_mesh(blueprint: Blueprint, path: str | os.PathLike[str], *, union: bool = True) -> None:
     """Write ``blueprint``'s expressed modules in the build pose to ``path`` (atomically).
 
@@ -124,10 +142,7 @@ def export_mesh(blueprint: Blueprint, path: str | os.PathLike[str], *, union: bo
         RenderError: the suffix is neither ``.glb`` nor ``.stl``.
     """
     path = Path(path)
-    file_type = MESH_FORMATS.get(path.suffix.lower())
-    if file_type is None:
-        raise RenderError(f"{path}: unknown mesh format {path.suffix!r}; use .glb or .stl")
-    if file_type == "stl":
+    if mesh_format(path) == "stl":
         data = creature_solid(blueprint, union=union).export(file_obj=None, file_type="stl")
     else:
         data = creature_scene(blueprint, y_up=True).export(file_type="glb")

@@ -125,7 +125,7 @@ def render_video(
     wall_id = model.body("wall").mocapid[0]
     frames = 0
     try:
-        with atomic_path(path) as tmp:
+        with atomic_path(path, keep_suffix=True) as tmp:  # ffmpeg picks the container by the suffix
             writer = imageio.get_writer(
                 tmp, format="FFMPEG", fps=VIDEO_FPS / video.every, codec="libx264", quality=7,
                 macro_block_size=2, ffmpeg_log_level="error",
