@@ -543,9 +543,9 @@ def creature(tmp_path: Path) -> Path:
 @pytest.mark.parametrize(
     ("args", "message"),
     [
-        (["--video", "{tmp}/v.mp4", "--width", "0"], "video width: expected an int >= 1, got 0"),
-        (["--video", "{tmp}/v.mp4", "--height", "-5"], "video height: expected an int >= 1, got -5"),
-        (["--video", "{tmp}/v.mp4", "--width", "5000"], "larger than the scene's off-screen framebuffer"),
+        (["--video", "{tmp}/v.mp4", "--width", "0"], "video width: expected an even number of pixels >= 2"),
+        (["--video", "{tmp}/v.mp4", "--height", "-5"], "video height: expected an even number of pixels >= 2"),
+        (["--video", "{tmp}/v.mp4", "--width", "641"], "video width: expected an even number of pixels >= 2"),
         (["--terrain-seed", "-1"], "[terrain] seed: expected an int in [0, 2**64 - 1], got -1"),
         (["--mjcf", "{tmp}"], "is a directory"),
         (["--video", "/proc/rem2d-mj-test/v.mp4"], "cannot write"),
