@@ -11,7 +11,8 @@ so the command can be stopped and started again; finished runs are skipped.
 
 ``summarize`` reads the original's runs and one or more rem2d-mj protocol folders (made by
 ``scripts/reproduce_paper.py --scale replication``; the first is rem2d-mj's default, any further
-ones are named profiles, e.g. ``--rem2d original=DIR``) and writes ``summary.json``, ``claims.csv``
+ones are named profiles, e.g. ``--rem2d compat-original=DIR``; the original's own column is
+``gym_rem2D``) and writes ``summary.json``, ``claims.csv``
 and the figures into ``--out``. Every measure is computed the same way for both engines, from the
 runs' blueprints with rem2d-mj's simplified TED.
 
@@ -20,7 +21,7 @@ Usage::
     python scripts/replication.py original --original-dir ORIG --original-python ORIG_VENV/bin/python \
         --out results/original --seeds 10 --generations 20
     python scripts/replication.py summarize --original results/original \
-        --rem2d rem2d-mj=results/default --rem2d original=results/original-profile --out docs/replication
+        --rem2d rem2d-mj=results/default --rem2d compat-original=results/original-profile --out docs/replication
 """
 
 from __future__ import annotations
@@ -48,6 +49,7 @@ HERE = Path(__file__).resolve().parent
 TED_EVERY = 10  # generations between stored populations (the original's dumps)
 TED_TOLERANCE = 0.20  # a faithful profile's population TED is within 20 % of the original's
 ALPHA = 0.05
+ENGINE = "gym_rem2D"  # the column of the original code's runs
 LABELS = {"direct": "Direct", "lsystem": "L-System", "cppn": "CPPN", "ce": "CE"}
 
 
@@ -120,7 +122,7 @@ def read_rem2d_run(path: Path, every: int = TED_EVERY) -> RunData:
 
 
 def read_original(root: Path) -> Column:
-    column = Column("original")
+    column = Column(ENGINE)
     for encoding in ENCODING_NAMES:
         dirs = sorted(root.glob(f"{encoding}_s*/done"), key=lambda p: int(p.parent.name.split("_s")[1]))
         column.runs[encoding] = [read_original_run(d.parent) for d in dirs]
@@ -398,7 +400,7 @@ def plot(columns: list[Column], out: Path) -> list[str]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    colours = {"original": "black", "rem2d-mj": "tab:blue"}
+    colours = {ENGINE: "black", "rem2d-mj": "tab:blue"}
     extra = iter(["tab:orange", "tab:green", "tab:red", "tab:purple"])
     for c in columns:
         colours.setdefault(c.name, next(extra))
@@ -525,6 +527,9 @@ def cmd_summarize(args: argparse.Namespace) -> int:
     sweeps: dict[str, Any] = {}
     for item in args.rem2d:
         name, _, folder = item.partition("=")
+        if not folder or name == ENGINE or name in {c.name for c in columns}:
+            print(f"replication: --rem2d {item!r}: expected NAME=DIR with a new NAME (not {ENGINE})", file=sys.stderr)
+            return 2
         columns.append(read_rem2d(name, Path(folder)))
         sweeps[name] = read_sweep(Path(folder))
     summaries = {c.name: column_summary(c) for c in columns}
@@ -533,7 +538,7 @@ def cmd_summarize(args: argparse.Namespace) -> int:
         "protocol": {"population": 100, "rates": "Table 1", "ted_every": TED_EVERY},
         "columns": summaries,
         "pairwise_p": {name: pairwise(s) for name, s in summaries.items() if len(s) == len(ENCODING_NAMES)},
-        "faithfulness": {c.name: faithfulness(summaries[c.name], summaries["original"]) for c in columns[1:]},
+        "faithfulness": {c.name: faithfulness(summaries[c.name], summaries[ENGINE]) for c in columns[1:]},
         "sweep": {name: sweep_effects(s) for name, s in sweeps.items() if s},
         "claims": {name: {k: {"value": v, "agrees": a} for k, (v, a) in c.items()} for name, c in claims.items()},
         "figures": plot(columns, args.out),
@@ -548,7 +553,7 @@ def cmd_summarize(args: argparse.Namespace) -> int:
         writer = csv.writer(fh)
         writer.writerow(["claim", "paper", "original", "rem2d_mj", "verdict"])
         for claim in sorted(PAPER, key=lambda c: int(c[1:])):
-            orig_text, orig_ok = claims["original"][claim]
+            orig_text, orig_ok = claims[ENGINE][claim]
             mj_text, mj_ok = claims[default][claim] if default else ("not run", None)
             writer.writerow([claim, PAPER[claim], _column_text(orig_text, orig_ok), _column_text(mj_text, mj_ok),
                              verdict(mj_ok)])

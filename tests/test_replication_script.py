@@ -73,7 +73,7 @@ def test_summary_has_every_claim_and_the_same_numbers_for_the_same_runs(protocol
     assert {c["verdict"] for c in claims} <= VERDICTS
     assert claims[0]["verdict"] == "not testable"  # no sweep was run
     summary = json.loads((out / "summary.json").read_text())
-    original, mine = summary["columns"]["original"], summary["columns"]["rem2d-mj"]
+    original, mine = summary["columns"]["gym_rem2D"], summary["columns"]["rem2d-mj"]
     for encoding in ENCODING_NAMES:
         # the same runs read through both readers give the same measures
         assert original[encoding]["best"] == pytest.approx(mine[encoding]["best"])
