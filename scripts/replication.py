@@ -551,12 +551,13 @@ def cmd_summarize(args: argparse.Namespace) -> int:
     default = columns[1].name if len(columns) > 1 else None
     with open(args.out / "claims.csv", "w", newline="") as fh:
         writer = csv.writer(fh)
-        writer.writerow(["claim", "paper", "original", "rem2d_mj", "verdict"])
+        extra = [c.name for c in columns[2:]]  # further profiles get a column each, after the verdict
+        writer.writerow(["claim", "paper", "original", "rem2d_mj", "verdict", *(f"rem2d_mj_{n}" for n in extra)])
         for claim in sorted(PAPER, key=lambda c: int(c[1:])):
             orig_text, orig_ok = claims[ENGINE][claim]
             mj_text, mj_ok = claims[default][claim] if default else ("not run", None)
             writer.writerow([claim, PAPER[claim], _column_text(orig_text, orig_ok), _column_text(mj_text, mj_ok),
-                             verdict(mj_ok)])
+                             verdict(mj_ok), *(_column_text(*claims[n][claim]) for n in extra)])
     print(json.dumps({"out": str(args.out), "faithfulness": result["faithfulness"]}, indent=1, default=str))
     return 0
 
