@@ -474,7 +474,7 @@ def plot_sweep(sweep: dict[str, Any], out: Path, name: str) -> str | None:
     fig, axes = plt.subplots(2, len(encodings), figsize=(3.2 * len(encodings), 5.6), squeeze=False)
     for j, encoding in enumerate(encodings):
         cells = sweep[encoding]
-        rates = sorted({float(k.split(",")[0]) for k in cells})
+        rates = sorted({float(r) for k in cells for r in k.split(",")})
         for i, (what, label) in enumerate(((0, "best (m)"), (1, "final TED"))):
             grid = np.full((len(rates), len(rates)), np.nan)
             for key, values in cells.items():
@@ -548,6 +548,7 @@ def cmd_summarize(args: argparse.Namespace) -> int:
         if file:
             result["figures"].append(file)
     (args.out / "summary.json").write_text(json.dumps(result, indent=1) + "\n")
+    (args.out / "tables.md").write_text(tables_markdown(result))
     default = columns[1].name if len(columns) > 1 else None
     with open(args.out / "claims.csv", "w", newline="") as fh:
         writer = csv.writer(fh)
@@ -560,6 +561,30 @@ def cmd_summarize(args: argparse.Namespace) -> int:
                              verdict(mj_ok), *(_column_text(*claims[n][claim]) for n in extra)])
     print(json.dumps({"out": str(args.out), "faithfulness": result["faithfulness"]}, indent=1, default=str))
     return 0
+
+
+def tables_markdown(result: dict[str, Any]) -> str:
+    """The summary's numbers as Markdown tables (``tables.md``), for the replication page."""
+    lines = ["| encoding | column | runs | accumulated best: median (IQR) | population TED at generation 0 / 10 / 20 "
+             "| elite turnover | map step | distinct shapes |", "|---|---|---|---|---|---|---|---|"]
+    for encoding in ENCODING_NAMES:
+        for name, column in result["columns"].items():
+            d = column.get(encoding)
+            if not d:
+                continue
+            ted = " / ".join(f"{d['ted'][g]:.0f}" for g in sorted(d["ted"], key=int))
+            lines.append(
+                f"| {LABELS[encoding]} | {name} | {d['runs']} | {d['best_median']:.1f} ({d['best_iqr']:.1f}) | {ted} "
+                f"| {d['elite_turnover']:.1f} | {d['map_jump']:.1f} | {d['unique_shapes']:.0f} |"
+            )
+    lines += ["", f"Against {ENGINE} (Mann-Whitney p of the accumulated best; relative difference of the mean "
+              "population TED at generations 0 / 10 / 20; indistinguishable: p > 0.05 and every TED within 20 %):", "",
+              "| profile | encoding | p | TED difference | indistinguishable |", "|---|---|---|---|---|"]
+    for name, per_encoding in result["faithfulness"].items():
+        for encoding, f in per_encoding.items():
+            ted = " / ".join(f"{f['ted_relative_difference'][g]:+.0%}" for g in sorted(f["ted_relative_difference"], key=int))
+            lines.append(f"| {name} | {LABELS[encoding]} | {_fmt(f['best_p'])} | {ted} | {'yes' if f['indistinguishable'] else 'no'} |")
+    return "\n".join(lines) + "\n"
 
 
 def _column_text(text: str, agrees: Agreement) -> str:
