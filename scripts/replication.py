@@ -401,7 +401,7 @@ def plot(columns: list[Column], out: Path) -> list[str]:
     import matplotlib.pyplot as plt
 
     colours = {ENGINE: "black", "rem2d-mj": "tab:blue"}
-    extra = iter(["tab:orange", "tab:green", "tab:red", "tab:purple"])
+    extra = itertools.cycle(["tab:red", "tab:orange", "tab:green", "tab:purple", "tab:brown", "tab:pink", "tab:olive"])
     for c in columns:
         colours.setdefault(c.name, next(extra))
     written = []
