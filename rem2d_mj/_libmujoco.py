@@ -31,7 +31,7 @@ from functools import lru_cache
 import mujoco
 import numpy as np
 
-__all__ = ["AVAILABLE", "compile_into", "sizes", "timers_off"]
+__all__ = ["AVAILABLE", "compile_into", "compile_raw", "copy_raw", "delete_raw", "raw_sizes", "sizes", "timers_off"]
 
 
 @lru_cache(maxsize=1)
@@ -83,6 +83,36 @@ def _self_check(lib: ctypes.CDLL) -> bool:
 
 _N_SIZES = len(mujoco.MjModel._size_fields)
 AVAILABLE: bool = _library() is not None
+
+
+def compile_raw(spec: mujoco.MjSpec) -> int:
+    """``mj_compile(spec)``: the address of a new ``mjModel`` the caller owns, or 0 on failure.
+
+    Free it with :func:`delete_raw`; read it through a wrapper (:func:`copy_raw` into one).
+    """
+    lib = _library()
+    return (lib.mj_compile(spec._address, None) or 0) if lib is not None else 0
+
+
+def copy_raw(dest: int | None, src: int) -> int:
+    """``mj_copyModel(dest, src)``: copy the ``mjModel`` at ``src`` into one of its sizes.
+
+    With ``dest`` ``None`` a new model is made (owned by the caller, or handed to a wrapper with
+    ``mujoco.MjModel._from_model_ptr``); returns the address of the copy.
+    """
+    return _library().mj_copyModel(dest, src)
+
+
+def delete_raw(raw: int) -> None:
+    """``mj_deleteModel``: free a model made by :func:`compile_raw` or :func:`copy_raw`."""
+    lib = _library()
+    if lib is not None and raw:
+        lib.mj_deleteModel(raw)
+
+
+def raw_sizes(raw: int) -> bytes:
+    """:func:`sizes` of the ``mjModel`` at address ``raw``."""
+    return _raw_sizes(raw, _N_SIZES).tobytes()
 
 
 def sizes(model: mujoco.MjModel) -> bytes:

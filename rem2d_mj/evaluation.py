@@ -16,7 +16,9 @@ from functools import cached_property, lru_cache
 import mujoco
 import numpy as np
 
+from rem2d_mj import _libmujoco
 from rem2d_mj._libmujoco import compile_into
+from rem2d_mj._model_cache import ModelCache
 from rem2d_mj.blueprint import Blueprint
 from rem2d_mj.controller import SineController, sine_targets
 from rem2d_mj.fitness import fitness
@@ -75,10 +77,13 @@ class EvaluationResult:
 
 @dataclass(frozen=True)  # not slotted: cached_property needs an instance __dict__
 class Prepared:
-    """A blueprint ready to simulate: its morphology, spec, compiled model and controllers."""
+    """A blueprint ready to simulate: its morphology, spec, compiled model and controllers.
+
+    ``spec`` is ``None`` where the model came from an :class:`Evaluator`'s model cache.
+    """
 
     morphology: Morphology
-    spec: mujoco.MjSpec
+    spec: mujoco.MjSpec | None
     model: mujoco.MjModel
 
     @cached_property
@@ -132,26 +137,41 @@ def _fixed_mmap_threshold() -> bool:
 
 
 class Evaluator:
-    """Evaluates blueprints under one configuration, reusing MuJoCo data between models.
+    """Evaluates blueprints under one configuration, reusing MuJoCo models and data.
 
-    Making an ``mujoco.MjData`` through the Python bindings costs about a millisecond, more than
-    compiling a creature, and the ``MjModel`` wrapper another half. Models with the same size
-    signature (the same numbers of expressed modules of each shape and the same tree sizes) can
-    share one ``MjData`` (as ``mujoco.rollout`` does); it is reset with ``mj_resetData`` before each
-    evaluation, so results are identical to a fresh one. Each new model is compiled into a kept
-    wrapper of the same sizes (``_libmujoco.compile_into``), so the model an evaluation uses is
-    only valid until the next one, and its by-name lookups are stale (the bindings cache names
-    per wrapper; nothing in an evaluation uses them). Use :func:`prepare` for a model to keep.
+    Building and compiling a creature's model costs more than simulating most creatures. With
+    ``reuse_models`` (the default) each *structure* (expressed blueprint indices, parents and
+    module shapes) is compiled once, and a later creature of that structure gets a copy of the
+    compiled model with its own values written in and MuJoCo's derived constants recomputed: the
+    same model as a fresh compile, byte for byte (:mod:`rem2d_mj._model_cache`). Without it, or
+    for a new structure, the model is built and compiled.
+
+    Making an ``mujoco.MjData`` through the Python bindings costs about a millisecond, and the
+    ``MjModel`` wrapper another half. Models with the same size signature (the same numbers of
+    expressed modules of each shape and the same tree sizes) can share one ``MjData`` (as
+    ``mujoco.rollout`` does); it is reset with ``mj_resetData`` before each evaluation, so results
+    are identical to a fresh one. Models are held in kept wrappers, one per size
+    (``_libmujoco.compile_into``), so the model an evaluation uses is only valid until the next
+    one, and its by-name lookups are stale (the bindings cache names per wrapper; nothing in an
+    evaluation uses them). Use :func:`prepare` for a model to keep.
 
     Args:
         config: terrain and simulation settings.
+        reuse_models: reuse compiled models across creatures of one structure (results are
+            identical either way; off, every creature is compiled, as for timing comparisons).
+
+    Attributes:
+        model_cache: the compiled structures (with ``hits`` and ``misses`` counters), or ``None``
+            when models are not reused (or MuJoCo's C library was not found).
     """
 
-    def __init__(self, config: EvalConfig = EvalConfig()) -> None:
+    def __init__(self, config: EvalConfig = EvalConfig(), *, reuse_models: bool = True) -> None:
         _fixed_mmap_threshold()
         self.config = config
         self._pool: OrderedDict[int, mujoco.MjData] = OrderedDict()
         self._models: OrderedDict[bytes, mujoco.MjModel] = OrderedDict()
+        use_cache = reuse_models and _libmujoco.AVAILABLE
+        self.model_cache = ModelCache(config.terrain, config.simulation.timestep) if use_cache else None
 
     def data_for(self, model: mujoco.MjModel) -> mujoco.MjData:
         """A reset ``MjData`` for ``model`` (reused when one of the same signature exists)."""
@@ -174,9 +194,12 @@ class Evaluator:
         if on_step is not None:
             return evaluate(blueprint, self.config, on_step=on_step)
         morphology = place(blueprint)
+        if self.model_cache is not None:
+            model, data = self.model_cache.model(morphology, self.data_for)
+            return run(Prepared(morphology, None, model), data, self.config)
         spec = build_spec(morphology, self.config.terrain, timestep=self.config.simulation.timestep)
         prepared = Prepared(morphology, spec, compile_into(spec, self._models, DATA_POOL_SIZE))
-        return run(prepared, self.data_for(prepared.model), self.config, on_step=on_step)
+        return run(prepared, self.data_for(prepared.model), self.config)
 
 
 def run(

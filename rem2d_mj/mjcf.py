@@ -25,6 +25,7 @@ from __future__ import annotations
 import math
 from functools import lru_cache
 from pathlib import Path
+from typing import NamedTuple
 from xml.etree import ElementTree
 
 import mujoco
@@ -34,7 +35,16 @@ from rem2d_mj.modules import Disc, ModuleType, Rectangle
 from rem2d_mj.morphology import Morphology
 from rem2d_mj.terrain import Terrain, TerrainConfig, generate_terrain
 
-__all__ = ["MODULE_THICKNESS", "build_model", "build_spec", "names", "scene_xml_path", "to_xml"]
+__all__ = [
+    "MODULE_THICKNESS",
+    "CreatureParameters",
+    "build_model",
+    "build_spec",
+    "creature_parameters",
+    "names",
+    "scene_xml_path",
+    "to_xml",
+]
 
 MODULE_THICKNESS = 0.1  # m: half-thickness (along y) of the 2D modules' 3D geoms
 TERRAIN_HALF_WIDTH = 1.0  # m: half-extent of the heightfield along y
@@ -44,6 +54,7 @@ VALLEY_OVERLAP = 0.2  # m: how far neighbouring ground boxes reach into each oth
 CLOCK_MASS = 1.0  # kg: a clock body's mass (it only turns about its own axis)
 CLOCK_INERTIA = 1000.0  # kg m^2: a clock's inertia; the motor's reaction (<= 50 N m for 0.02 s) changes its speed by < 1e-3 rad/s
 SCENE_FILE = "scene.xml"
+DISC_QUAT = [math.sqrt(0.5), math.sqrt(0.5), 0.0, 0.0]  # a disc's cylinder: its axis (local z) along y
 
 
 def scene_xml_path() -> Path:
@@ -139,6 +150,70 @@ def _add_surface(spec: mujoco.MjSpec, terrain: Terrain) -> None:
     geom.pos = [terrain.x[0] + half_length, 0.0, zmin]
 
 
+class CreatureParameters(NamedTuple):
+    """The values :func:`build_spec` gives the creature's elements: all that depends on the blueprint.
+
+    One row per expressed module, in ``Morphology.modules`` order (the root first).
+
+    Attributes:
+        body_pos: shape (n, 3): each body's position in its parent's frame (m).
+        body_quat: shape (n, 4): each body's orientation in its parent's frame (the root's is
+            the identity, which the spec leaves at its default).
+        joint_pos: shape (n, 3): each hinge's anchor in its body's frame (m; the root's row is
+            unused: its joints are at its centre).
+        mass: shape (n,): kg.
+        inertia: shape (n, 3): the diagonal inertia (kg m^2).
+        geom_size: shape (n, 3): a box's half-extents, or a cylinder's radius, half-length, 0 (m).
+        is_disc: shape (n,): whether the module is a disc (a cylinder geom turned by
+            ``DISC_QUAT``) rather than a rectangle (a box).
+        material: each geom's material.
+    """
+
+    body_pos: np.ndarray
+    body_quat: np.ndarray
+    joint_pos: np.ndarray
+    mass: np.ndarray
+    inertia: np.ndarray
+    geom_size: np.ndarray
+    is_disc: np.ndarray
+    material: tuple[str, ...]
+
+
+def creature_parameters(morphology: Morphology) -> CreatureParameters:
+    """The blueprint-dependent values of the creature of ``morphology`` (see :class:`CreatureParameters`)."""
+    frames: dict[int, tuple[float, float, float]] = {}
+    pos, quat, joint_pos, mass, inertia, size, is_disc, material = [], [], [], [], [], [], [], []
+    for placed in morphology.modules:
+        module = placed.node.module
+        if placed.parent is None:
+            pos.append((placed.x, 0.0, placed.z))
+            quat.append((1.0, 0.0, 0.0, 0.0))
+            joint_pos.append((0.0, 0.0, 0.0))
+        else:
+            px, pz, pangle = frames[placed.parent]
+            dx, dz = placed.x - px, placed.z - pz
+            c, s = math.cos(-pangle), math.sin(-pangle)
+            pos.append((c * dx - s * dz, 0.0, s * dx + c * dz))
+            quat.append(_quat(placed.angle - pangle))
+            joint_pos.append((0.0, 0.0, -module.half_height))
+        if isinstance(module, Rectangle):
+            size.append((module.width / 2, MODULE_THICKNESS, module.height / 2))
+            is_disc.append(False)
+        else:
+            assert isinstance(module, Disc)
+            size.append((module.radius, MODULE_THICKNESS, 0.0))
+            is_disc.append(True)
+        template = placed.node.template
+        material.append(f"template{template}" if template is not None else module.type.value)
+        mass.append(module.mass)
+        inertia.append((module.inertia,) * 3)
+        frames[placed.index] = (placed.x, placed.z, placed.angle)
+    return CreatureParameters(
+        np.array(pos), np.array(quat), np.array(joint_pos), np.array(mass), np.array(inertia),
+        np.array(size), np.array(is_disc, dtype=bool), tuple(material),
+    )
+
+
 def build_spec(
     morphology: Morphology, terrain_config: TerrainConfig = TerrainConfig(), *, timestep: float | None = None
 ) -> mujoco.MjSpec:
@@ -153,45 +228,38 @@ def build_spec(
     clock_class = spec.find_default("clock")
     servo_class = spec.find_default("servo")
     shape_class = {shape: spec.find_default(shape.value) for shape in ModuleType}
-    bodies: dict[int, tuple[mujoco.MjsBody, float, float, float]] = {}
-    for placed in morphology.modules:
+    bodies: dict[int, mujoco.MjsBody] = {}
+    values = creature_parameters(morphology)
+    for k, placed in enumerate(morphology.modules):
         n = names(placed.index)
         if placed.parent is None:
             body = spec.worldbody.add_body(default=module_class)
-            body.pos = [placed.x, 0.0, placed.z]
+            body.pos = values.body_pos[k].tolist()
             for name, axis in (("root_x", [1, 0, 0]), ("root_z", [0, 0, 1])):
                 joint = body.add_joint(default=module_class)
                 joint.name, joint.type, joint.axis, joint.limited = name, mujoco.mjtJoint.mjJNT_SLIDE, axis, 0
             joint = body.add_joint(default=module_class)
             joint.name, joint.limited = "root_rot", 0
         else:
-            parent_body, px, pz, pangle = bodies[placed.parent]
-            dx, dz = placed.x - px, placed.z - pz
-            c, s = math.cos(-pangle), math.sin(-pangle)
-            body = parent_body.add_body(default=module_class)
-            body.pos = [c * dx - s * dz, 0.0, s * dx + c * dz]
-            body.quat = _quat(placed.angle - pangle)
+            body = bodies[placed.parent].add_body(default=module_class)
+            body.pos = values.body_pos[k].tolist()
+            body.quat = values.body_quat[k].tolist()
             joint = body.add_joint(default=module_class)
             joint.name = n["joint"]
-            joint.pos = [0.0, 0.0, -placed.node.module.half_height]
+            joint.pos = values.joint_pos[k].tolist()
             _add_motor(spec, n, clock_class, servo_class)
         body.name = n["body"]
-        module = placed.node.module
-        body.mass = module.mass
-        body.inertia = [module.inertia] * 3
+        body.mass = float(values.mass[k])
+        body.inertia = values.inertia[k].tolist()
         body.explicitinertial = True
         body.ipos = [0.0, 0.0, 0.0]
-        geom = body.add_geom(default=shape_class[module.type])
+        geom = body.add_geom(default=shape_class[placed.node.module.type])
         geom.name = n["geom"]
-        if isinstance(module, Rectangle):
-            geom.size = [module.width / 2, MODULE_THICKNESS, module.height / 2]
-        else:
-            assert isinstance(module, Disc)
-            geom.size = [module.radius, MODULE_THICKNESS, 0.0]
-            geom.quat = [math.sqrt(0.5), math.sqrt(0.5), 0.0, 0.0]  # cylinder axis along y
-        template = placed.node.template
-        geom.material = f"template{template}" if template is not None else module.type.value
-        bodies[placed.index] = (body, placed.x, placed.z, placed.angle)
+        geom.size = values.geom_size[k].tolist()
+        if values.is_disc[k]:
+            geom.quat = DISC_QUAT  # cylinder axis along y
+        geom.material = values.material[k]
+        bodies[placed.index] = body
     spec.nuserdata = len(morphology.modules) - 1  # the joint targets (rem2d_mj.servo)
     return spec
 
