@@ -24,14 +24,14 @@ import ctypes
 import glob
 import os
 from collections import OrderedDict
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from functools import lru_cache
 
 import mujoco
 import numpy as np
 
-__all__ = ["AVAILABLE", "compile_into", "compile_raw", "copy_raw", "delete_raw", "raw_sizes", "sizes", "timers_off"]
+__all__ = ["AVAILABLE", "compile_into", "compile_raw", "copy_raw", "raw_deleter", "raw_sizes", "sizes", "timers_off"]
 
 
 @lru_cache(maxsize=1)
@@ -88,7 +88,7 @@ AVAILABLE: bool = _library() is not None
 def compile_raw(spec: mujoco.MjSpec) -> int:
     """``mj_compile(spec)``: the address of a new ``mjModel`` the caller owns, or 0 on failure.
 
-    Free it with :func:`delete_raw`; read it through a wrapper (:func:`copy_raw` into one).
+    Free it with :func:`raw_deleter`; read it through a wrapper (:func:`copy_raw` into one).
     """
     lib = _library()
     return (lib.mj_compile(spec._address, None) or 0) if lib is not None else 0
@@ -103,11 +103,12 @@ def copy_raw(dest: int | None, src: int) -> int:
     return _library().mj_copyModel(dest, src)
 
 
-def delete_raw(raw: int) -> None:
-    """``mj_deleteModel``: free a model made by :func:`compile_raw` or :func:`copy_raw`."""
-    lib = _library()
-    if lib is not None and raw:
-        lib.mj_deleteModel(raw)
+def raw_deleter() -> Callable[[int], None]:
+    """``mj_deleteModel``, which frees a model made by :func:`compile_raw` or :func:`copy_raw`.
+
+    The C function itself, so that a finalizer can hold it while the interpreter shuts down.
+    """
+    return _library().mj_deleteModel
 
 
 def raw_sizes(raw: int) -> bytes:

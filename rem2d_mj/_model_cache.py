@@ -188,6 +188,7 @@ class ModelCache:
     ) -> None:
         if not _libmujoco.AVAILABLE:
             raise RuntimeError("ModelCache: MuJoCo's C library was not found; use the compiling path")
+        self._delete = _libmujoco.raw_deleter()  # bound now: __del__ may run at interpreter exit
         self._terrain = terrain
         self._timestep = timestep
         self._capacity = capacity
@@ -201,9 +202,9 @@ class ModelCache:
         self.misses = 0
 
     def __del__(self) -> None:
-        for entry in self._entries.values():
-            _libmujoco.delete_raw(entry.raw)
-        self._entries.clear()
+        delete = getattr(self, "_delete", None)
+        for entry in getattr(self, "_entries", {}).values():
+            delete(entry.raw)
 
     @property
     def hit_rate(self) -> float:
@@ -252,7 +253,7 @@ class ModelCache:
         entry = _Entry(raw, _libmujoco.raw_sizes(raw))
         model = self._wrapper(entry, key, fresh=True)
         if not self.is_reusing:
-            _libmujoco.delete_raw(raw)
+            self._delete(raw)
             return model, data_for(model)
         if not self._materials:
             kind = mujoco.mjtObj.mjOBJ_MATERIAL
@@ -262,12 +263,12 @@ class ModelCache:
             self._checks_left -= 1
             self._check(entry, model, morphology, data_for)
             if not self.is_reusing:
-                _libmujoco.delete_raw(raw)
+                self._delete(raw)
                 return model, data_for(model)
         self._entries[key] = entry
         while len(self._entries) > self._capacity:
             _, old = self._entries.popitem(last=False)
-            _libmujoco.delete_raw(old.raw)
+            self._delete(old.raw)
         return model, data_for(model)
 
     def _check(

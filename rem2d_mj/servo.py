@@ -22,6 +22,7 @@ order), so hooks and viewers can read what the joints were told.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import mujoco
@@ -68,3 +69,33 @@ class Servo:
         """Command the motors towards ``targets`` (rad) for the next control step."""
         data.userdata[: self.n] = targets
         data.qvel[self.clock_dof] = SERVO_GAIN * (targets - data.qpos[self.hinge_qpos])
+
+    def driver(self, data: mujoco.MjData) -> Callable[[np.ndarray], None]:
+        """:meth:`drive` bound to ``data``: the same numbers, with less Python per call.
+
+        The views of ``data`` are taken once, and where the hinges' angles (the clocks' speeds)
+        are consecutive in ``qpos`` (``qvel``), as they are when the blueprint is in pre-order,
+        they are read (written) as one slice.
+        """
+        n = self.n
+        commanded = data.userdata[:n]
+        qpos, qvel, hinges, clocks = data.qpos, data.qvel, self.hinge_qpos, self.clock_dof
+        angles, speeds = _slice(qpos, hinges), _slice(qvel, clocks)
+        error = np.empty(n)
+
+        def drive(targets: np.ndarray) -> None:
+            commanded[:] = targets
+            np.subtract(targets, qpos[hinges] if angles is None else angles, out=error)
+            if speeds is None:
+                qvel[clocks] = SERVO_GAIN * error
+            else:
+                np.multiply(SERVO_GAIN, error, out=speeds)
+
+        return drive
+
+
+def _slice(array: np.ndarray, index: np.ndarray) -> np.ndarray | None:
+    """``array[index]`` as a view when ``index`` is a run of consecutive addresses, else ``None``."""
+    if len(index) and np.array_equal(index, np.arange(index[0], index[0] + len(index))):
+        return array[index[0] : index[0] + len(index)]
+    return None

@@ -226,6 +226,7 @@ def _step_loop(
     wall_speed, bonus_x, max_steps = config.wall_speed, config.bonus_x, config.max_steps
     wall = 0.0
     feedback = None if gains is None or not nu else _Feedback(model, data, servo, gains)
+    drive = servo.driver(data) if nu else None
     step_fn = mujoco.mj_step
     step = 0
     previous_x = root_x0 + qpos.item(0)
@@ -235,9 +236,9 @@ def _step_loop(
             chunk = targets(step, min(TARGET_CHUNK, max_steps - step + 1))
             chunk_end = step + len(chunk) - 1
         if feedback is not None:
-            servo.drive(data, feedback(chunk[step - chunk_start]))
-        elif nu:
-            servo.drive(data, chunk[step - chunk_start])
+            drive(feedback(chunk[step - chunk_start]))
+        elif drive is not None:
+            drive(chunk[step - chunk_start])
         try:
             step_fn(model, data, substeps)
         except mujoco.FatalError:
