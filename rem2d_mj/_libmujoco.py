@@ -1,4 +1,4 @@
-"""Two fast paths through MuJoCo's public C API, for the evaluation hot loop.
+"""Fast paths through MuJoCo's public C API, for the evaluation hot loop.
 
 The Python bindings cost more than MuJoCo itself in two places that an evaluation hits every time:
 
@@ -10,7 +10,9 @@ The Python bindings cost more than MuJoCo itself in two places that an evaluatio
 * **Model wrappers.** ``MjSpec.compile()`` spends about 0.15 ms compiling and 0.5 ms building the
   Python ``MjModel`` wrapper (a numpy view per field). :func:`compile_into` compiles with
   ``mj_compile`` and copies the result into an existing wrapper of the same sizes with
-  ``mj_copyModel``, so wrappers are made once per model size and reused.
+  ``mj_copyModel``, so wrappers are made once per model size and reused. The same calls keep
+  compiled models without a wrapper (:func:`compile_raw`, :func:`copy_raw`, :func:`raw_deleter`)
+  for :mod:`rem2d_mj._model_cache`.
 
 Both go through :mod:`ctypes` to the shared library the bindings themselves load, and both check
 at first use that it behaves as expected (the size fields are where the bindings say they are; the

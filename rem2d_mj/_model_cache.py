@@ -66,7 +66,8 @@ def structure(morphology: Morphology) -> Structure:
 class _Entry:
     """One compiled structure: the raw ``mjModel*`` it compiled to and where its elements are."""
 
-    __slots__ = ("raw", "sizes", "bodies", "hinges", "geoms", "joint_body", "joint_parent", "body_geoms", "geom_body")
+    __slots__ = ("raw", "sizes", "bodies", "hinges", "geoms", "reach_body", "reach_point", "reach_slot", "reach_geom",
+                 "reach_start", "reach_of")
 
     def __init__(self, raw: int, sizes: bytes) -> None:
         self.raw = raw
@@ -83,10 +84,25 @@ class _Entry:
         self.bodies = ids(mujoco.mjtObj.mjOBJ_BODY, "body", modules)  # per module
         self.hinges = ids(mujoco.mjtObj.mjOBJ_JOINT, "joint", modules[1:])
         self.geoms = ids(mujoco.mjtObj.mjOBJ_GEOM, "geom", modules)
-        self.joint_body = model.jnt_bodyid.astype(np.int64)  # per joint: its body and its parent
-        self.joint_parent = model.body_parentid[self.joint_body].astype(np.int64)
-        self.body_geoms = np.flatnonzero(model.geom_bodyid > 0)  # the geoms not on the world
-        self.geom_body = model.geom_bodyid[self.body_geoms].astype(np.int64)
+        # The candidates for each body's size in the model statistics (the compiler's setStat): the
+        # distance from the body's com to each of its joints' anchors and its children's, and
+        # from it to each of its geoms plus the geom's bounding radius. Grouped by body (bodies
+        # 1 ... nbody - 1, each has at least one): ``reach_body`` is the body, ``reach_point``
+        # the point (into anchors then geom centres), ``reach_slot`` / ``reach_geom`` where the
+        # geoms' radii are added, and ``reach_start`` where each body's candidates start.
+        joint_body = model.jnt_bodyid.astype(np.int64)
+        geoms_off_world = np.flatnonzero(model.geom_bodyid > 0)
+        body = np.concatenate((joint_body, model.body_parentid[joint_body], model.geom_bodyid[geoms_off_world]))
+        joints = np.arange(model.njnt)
+        point = np.concatenate((joints, joints, model.njnt + geoms_off_world))
+        geom = np.concatenate((np.full(2 * model.njnt, -1), geoms_off_world))
+        keep = np.flatnonzero(body > 0)
+        order = keep[np.argsort(body[keep], kind="stable")]
+        self.reach_body, self.reach_point = body[order], point[order]
+        self.reach_slot = np.flatnonzero(geom[order] >= 0)
+        self.reach_geom = geom[order][self.reach_slot]
+        self.reach_start = np.flatnonzero(np.diff(self.reach_body, prepend=0))
+        self.reach_of = self.reach_body[self.reach_start]  # the bodies, 1 ... nbody - 1
 
 
 def _saved(model: mujoco.MjModel) -> bytes:
@@ -126,14 +142,11 @@ def _set_statistics(model: mujoco.MjModel, data: mujoco.MjData, entry: _Entry) -
     span = (high - low).tolist()
     extent = max(1e-5, max(span[0], max(span[1], span[2]))) if high[0] > low[0] else float(stat.extent)
     # a body's size: its largest com-joint distance (its own joints and its children's), and its
-    # geoms' bounding spheres around its com
+    # geoms' bounding spheres around its com (the maximum does not depend on the order either)
+    reach = _distances(xipos[entry.reach_body], np.concatenate((xanchor, geom_xpos))[entry.reach_point])
+    reach[entry.reach_slot] += rbound[entry.reach_geom]
     size = np.zeros(model.nbody)
-    np.maximum.at(size, entry.joint_body, _distances(xipos[entry.joint_body], xanchor))
-    np.maximum.at(size, entry.joint_parent, _distances(xipos[entry.joint_parent], xanchor))
-    size[0] = 0.0
-    geoms = entry.body_geoms
-    reach = rbound[geoms] + _distances(xipos[entry.geom_body], geom_xpos[geoms])
-    np.maximum.at(size, entry.geom_body, reach)
+    size[entry.reach_of] = np.maximum.reduceat(reach, entry.reach_start)
     nbody = model.nbody
     if nbody > 1:
         meansize = 0.0
@@ -205,6 +218,13 @@ class ModelCache:
         delete = getattr(self, "_delete", None)
         for entry in getattr(self, "_entries", {}).values():
             delete(entry.raw)
+
+    def forget(self) -> None:
+        """Drop every compiled structure (the next creature of each is compiled again)."""
+        for entry in self._entries.values():
+            self._delete(entry.raw)
+        self._entries.clear()
+        self._holds.clear()
 
     @property
     def hit_rate(self) -> float:

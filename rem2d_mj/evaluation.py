@@ -3,6 +3,9 @@
 ``evaluate`` places the blueprint's modules (culling the ones built below the terrain), builds
 and compiles the MuJoCo model, steps it under the nodes' sine controllers (closed loop when any
 of them has feedback gains) until the wall of death catches the root, and scores the trajectory.
+An :class:`Evaluator` does the same with less fixed cost per creature: it reuses MuJoCo data,
+model wrappers and, for creatures of a structure it has compiled before, the compiled model
+itself (:mod:`rem2d_mj._model_cache`), with identical results.
 """
 
 from __future__ import annotations

@@ -14,6 +14,10 @@ For each creature it copies that base spec and adds bodies, hinge joints and the
 ``m{i}_clock``, and the fixed tendon ``m{i}_servo`` (hinge minus clock) whose friction loss is
 the motor's torque limit.
 
+Everything in a creature's model that depends on the blueprint's values (rather than on its
+structure) is in :func:`creature_parameters`; the evaluation's model cache writes exactly those
+into a compiled model of the same structure.
+
 Names come from :func:`names`: body ``m{i}`` (``i`` = blueprint index), geom ``m{i}_geom``, hinge
 ``m{i}_hinge``, root joints ``root_x``, ``root_z`` and ``root_rot``, plus ``terrain`` and
 ``wall``. Every creature model can be written with :func:`to_xml` and re-loaded with

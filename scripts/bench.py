@@ -1,11 +1,28 @@
-"""Benchmark the evaluation path (not a test): evaluations/s, physics steps/s, build+compile time,
-and the ratio of a whole evaluation (develop included) to bare MuJoCo on the same compiled models:
-a loop of ``mj_step`` with the motors' one ``qvel`` write per control step (the least any
-evaluation of this world does), MuJoCo's profiling timers off.
+"""Benchmark the evaluation path (not a test): the compiling path against the model-reusing one, and
+both against bare MuJoCo and (optionally) the original, measured side by side.
+
+Paths, on the same creatures in the same sitting, interleaved (each repetition runs them in turn,
+and the figures are medians over the repetitions of each path's time and of the ratios taken
+within a repetition):
+
+* ``compile``: ``Evaluator(reuse_models=False)``, every creature built and compiled (the path
+  before the model cache);
+* ``reuse, first sight``: ``Evaluator()`` with an empty model cache: every structure is new, so
+  every creature is compiled (as the first creature of a structure in evolution is), but for the
+  few creatures of the set that share a structure (counted);
+* ``reuse, seen``: the same creatures again: every structure was compiled before, so each model is
+  a copy with the creature's values written in (``rem2d_mj._model_cache``; the work is the same
+  whether the values differ or not, and ``tests/test_model_cache.py`` checks both);
+* ``bare``: a loop of ``mj_step`` over the same compiled models for the same control steps with
+  the motors driven as in an evaluation (``Servo.driver``), profiling timers off: the least any
+  evaluation of this world does.
+
+A whole evaluation is develop, place, build and compile (or re-parametrise), simulate and score.
+All paths must give identical results (checked). ``--pieces`` adds a per-piece timing table.
 
 With ``--original DIR --original-python PY`` (``shared/reference/running_the_original.md``) the
-original is timed on the same ``small`` blueprints in the same sitting, through
-``scripts/original_driver.py`` (its matplotlib colormap cached), and the ratio is reported.
+original is timed on the same ``small`` blueprints in each repetition, through
+``scripts/original_driver.py`` (its matplotlib colormap cached), and the ratios are reported.
 
 Blueprint sets (fixed seeds):
 * ``small``: 200 random creatures, 50 per encoding, each a random genome mutated 3 times at its
@@ -14,24 +31,31 @@ Blueprint sets (fixed seeds):
   stopped (speed 0) and the evaluation runs 2,500 control steps, the time the wall needs to reach
   x = 100, i.e. what a creature that outruns the wall to the end costs.
 
-Usage: python scripts/bench.py [--quick] [--json OUT.json] [--original DIR --original-python PY]
+Usage: python scripts/bench.py [--quick] [--repeats N] [--pieces] [--json OUT.json]
+       [--original DIR --original-python PY]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import platform
 import statistics
 import sys
 import time
+from collections.abc import Callable
 from typing import Any
 
 import mujoco
 import numpy as np
 
 from rem2d_mj import Blueprint, EvalConfig, SimConfig, get_encoding
-from rem2d_mj._libmujoco import timers_off
-from rem2d_mj.evaluation import Evaluator, prepare
+from rem2d_mj._libmujoco import compile_into, timers_off
+from rem2d_mj._model_cache import ModelCache
+from rem2d_mj.evaluation import DATA_POOL_SIZE, Evaluator, Prepared, prepare, run
+from rem2d_mj.mjcf import build_spec
+from rem2d_mj.morphology import place
 from rem2d_mj.evolution.presets import TABLE1
 from rem2d_mj.encodings import ENCODING_NAMES, Encoding, MutationRates
 from rem2d_mj.servo import Servo
@@ -73,64 +97,134 @@ def developed(creatures: list[Creature]) -> list[Blueprint]:
     return [enc.develop(g) for enc, g in creatures]
 
 
-def measure(creatures: list[Creature], config: EvalConfig, repeats: int) -> dict[str, float]:
-    """Time the whole evaluation (develop, place, build, compile, simulate, score) against bare MuJoCo."""
-    ev = Evaluator(config)
-    for enc, g in creatures[:5]:
-        ev(enc.develop(g))  # warm the pools and caches
-    t_full = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        results = [ev(enc.develop(g)) for enc, g in creatures]
-        t_full.append(time.perf_counter() - t0)
-    steps = [r.steps for r in results]
+def _timed(fn: Callable[[], Any]) -> tuple[float, Any]:
+    started = time.perf_counter()
+    out = fn()
+    return time.perf_counter() - started, out
+
+
+def _bare_seconds(models: list[mujoco.MjModel], targets: list[np.ndarray], steps: list[int]) -> float:
+    """Bare MuJoCo: the motors driven and ``mj_step`` called, nothing else (no checks, no wall)."""
+    total = 0.0
+    for model, target, n in zip(models, targets, steps, strict=True):
+        data = mujoco.MjData(model)
+        servo, substeps = Servo.of(model), substeps_for(model)
+        drive = servo.driver(data) if servo.n else None
+        with timers_off():
+            started = time.perf_counter()
+            for k in range(n):
+                if drive is not None:
+                    drive(target[k])
+                mujoco.mj_step(model, data, substeps)
+            total += time.perf_counter() - started
+    return total
+
+
+def measure(creatures: list[Creature], config: EvalConfig, repeats: int, original: Any = None) -> dict[str, Any]:
+    """Time the paths side by side on ``creatures`` (see the module docstring); medians of ``repeats``."""
     blueprints = developed(creatures)
-    t_develop = []
+    compiling, reusing = Evaluator(config, reuse_models=False), Evaluator(config)
+    cache = reusing.model_cache = ModelCache(config.terrain, config.simulation.timestep, capacity=len(creatures))
+
+    def whole(ev: Evaluator) -> list[Any]:
+        return [ev(enc.develop(g)) for enc, g in creatures]
+
+    models = [prepare(bp, config).model for bp in blueprints]
+    results = whole(compiling)  # also warms the pools of MjData and model wrappers, as in a long run
+    assert whole(reusing) == results
+    steps = [r.steps for r in results]
+    targets = [prepare(bp, config).targets(1, n) for bp, n in zip(blueprints, steps, strict=True)]
+    times: dict[str, list[float]] = {k: [] for k in ("compile", "first", "seen", "bare", "develop", "original")}
     for _ in range(repeats):
-        t0 = time.perf_counter()
-        for enc, g in creatures:
-            enc.develop(g)
-        t_develop.append(time.perf_counter() - t0)
-    t_build = []
-    models = []
-    for bp in blueprints:
-        t0 = time.perf_counter()
-        models.append(prepare(bp, config).model)
-        t_build.append(time.perf_counter() - t0)
-    # bare MuJoCo: the same models for the same control steps, the motors driven as in an evaluation
-    # (no build, no checks, no wall, no profiling timers)
-    t_bare = []
-    for _ in range(repeats):
-        total = 0.0
-        for bp, model, n in zip(blueprints, models, steps, strict=True):
-            data = mujoco.MjData(model)
-            servo, substeps = Servo.of(model), substeps_for(model)
-            targets = prepare(bp, config).targets(1, n)
-            with timers_off():
-                t0 = time.perf_counter()
-                for k in range(n):
-                    servo.drive(data, targets[k])
-                    mujoco.mj_step(model, data, substeps)
-                total += time.perf_counter() - t0
-        t_bare.append(total)
-    full, bare, develop = min(t_full), min(t_bare), min(t_develop)
+        t, out = _timed(lambda: whole(compiling))
+        times["compile"].append(t)
+        assert out == results
+        cache.forget()  # the compiled structures; the pools stay warm
+        hits = cache.hits
+        t, out = _timed(lambda: whole(reusing))
+        times["first"].append(t)
+        assert out == results
+        first_hits = cache.hits - hits  # creatures of the set that share a structure
+        t, out = _timed(lambda: whole(reusing))
+        times["seen"].append(t)
+        assert out == results and cache.hits == hits + first_hits + len(creatures)
+        times["bare"].append(_bare_seconds(models, targets, steps))
+        times["develop"].append(_timed(lambda: [enc.develop(g) for enc, g in creatures])[0])
+        if original is not None:
+            times["original"].append(time_original(blueprints, *original) * len(creatures) / 1e3)
+    n = len(creatures)
+    med = {k: statistics.median(v) for k, v in times.items() if v}
+
+    def ratio(a: str, b: str) -> float:  # median over repetitions of a / b within a repetition
+        return statistics.median(x / y for x, y in zip(times[a], times[b], strict=True))
+
+    def ratio_without_develop(a: str) -> float:
+        return statistics.median((x - d) / y for x, d, y in zip(times[a], times["develop"], times["bare"], strict=True))
+
     physics_steps = sum(steps) * substeps_for(models[0])
-    return {
-        "creatures": len(creatures),
+    out: dict[str, Any] = {
+        "creatures": n,
+        "repeats": repeats,
         "modules_mean": float(np.mean([len(b) for b in blueprints])),
         "control_steps_mean": float(np.mean(steps)),
-        "ms_per_evaluation": 1e3 * full / len(creatures),
-        "evaluations_per_s": len(creatures) / full,
-        "develop_ms_mean": 1e3 * develop / len(creatures),
-        "physics_steps_per_s_full": physics_steps / full,
-        "physics_steps_per_s_bare": physics_steps / bare,
-        "us_per_physics_step_bare": 1e6 * bare / physics_steps,
-        "build_compile_ms_median": 1e3 * statistics.median(t_build),
-        "build_compile_ms_max": 1e3 * max(t_build),
-        "full_over_bare": full / bare,
-        "full_without_develop_over_bare": (full - develop) / bare,
         "mean_fitness": float(np.mean([r.fitness for r in results])),
+        "us_per_physics_step_bare": 1e6 * med["bare"] / physics_steps,
+        "develop_ms": 1e3 * med["develop"] / n,
+        "first_sight_structure_hits": first_hits,
     }
+    for path in ("compile", "first", "seen"):
+        out[path] = {
+            "ms_per_evaluation": 1e3 * med[path] / n,
+            "evaluations_per_s": n / med[path],
+            "over_bare": ratio(path, "bare"),
+            "over_bare_without_develop": ratio_without_develop(path),
+            "speedup_over_compile": ratio("compile", path),
+        }
+        if original is not None:
+            out[path]["speedup_over_original"] = ratio("original", path)
+    out["bare_ms_per_evaluation"] = 1e3 * med["bare"] / n
+    if original is not None:
+        out["original_ms_per_evaluation"] = 1e3 * med["original"] / n
+    return out
+
+
+def pieces(creatures: list[Creature], config: EvalConfig) -> dict[str, float]:
+    """Mean ms per evaluation of each piece of both paths, timed creature by creature in one pass."""
+    compiling, reusing = Evaluator(config, reuse_models=False), Evaluator(config)
+    cache = reusing.model_cache = ModelCache(config.terrain, config.simulation.timestep, capacity=len(creatures))
+    timestep = config.simulation.timestep
+    for bp in developed(creatures):  # warm the pools (MjData, model wrappers), as in a long run
+        compiling(bp)
+        reusing(bp)
+    cache.forget()
+    total: dict[str, float] = {}
+    morphologies = []
+
+    def add(name: str, seconds: float) -> None:
+        total[name] = total.get(name, 0.0) + seconds
+
+    for enc, g in creatures:
+        t, bp = _timed(lambda: enc.develop(g))
+        add("develop", t)
+        t, morphology = _timed(lambda: place(bp))
+        add("place", t)
+        t, spec = _timed(lambda: build_spec(morphology, config.terrain, timestep=timestep))
+        add("build the MjSpec", t)
+        t, model = _timed(lambda: compile_into(spec, compiling._models, DATA_POOL_SIZE))
+        add("compile (into a kept wrapper)", t)
+        t, data = _timed(lambda: compiling.data_for(model))
+        add("MjData from the pool", t)
+        prepared = Prepared(morphology, spec, model)
+        t, result = _timed(lambda: run(prepared, data, config))
+        add("simulate and score", t)
+        add("of which bare stepping", _bare_seconds([model], [prepared.targets(1, result.steps)], [result.steps]))
+        t, _ = _timed(lambda: cache.model(morphology, reusing.data_for))
+        add("reuse, first sight: build, compile, MjData", t)
+        morphologies.append(morphology)
+    for morphology in morphologies:  # as in an evaluation pass: the wrappers hold other structures
+        t, _ = _timed(lambda: cache.model(morphology, reusing.data_for))
+        add("reuse, seen: copy, write, mj_setConst, statistics, MjData", t)
+    return {k: 1e3 * v / len(creatures) for k, v in total.items()}
 
 
 def time_original(blueprints: list[Blueprint], folder: str, python: str) -> float:
@@ -144,24 +238,28 @@ def time_original(blueprints: list[Blueprint], folder: str, python: str) -> floa
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--quick", action="store_true", help="smaller sets, one repeat")
+    parser.add_argument("--repeats", type=int, default=5, help="repetitions of every path (default 5)")
+    parser.add_argument("--pieces", action="store_true", help="also time each piece of an evaluation")
     parser.add_argument("--json", help="also write the figures to this JSON file")
     parser.add_argument("--original", help="the original's ModularER_2D folder: time it on the same blueprints")
     parser.add_argument("--original-python", default=sys.executable, help="the original's interpreter")
     args = parser.parse_args(argv)
-    repeats = 1 if args.quick else 3
+    repeats = 1 if args.quick else args.repeats
     small = small_set(10 if args.quick else 50)
     large = large_set(3 if args.quick else 10)
-    out = {
-        "mujoco": mujoco.__version__,
-        "small": measure(small, EvalConfig(), repeats),
-        "large": measure(large, EvalConfig(simulation=SimConfig(wall_speed=0.0, max_steps=2500)), repeats),
-    }
-    if args.original:
-        out["original_ms_per_evaluation"] = time_original(developed(small), args.original, args.original_python)
-        out["speedup_vs_original_per_core"] = out["original_ms_per_evaluation"] / out["small"]["ms_per_evaluation"]
-    else:
+    original = (args.original, args.original_python) if args.original else None
+    if original is None:
         print("bench: the original was not timed (give --original DIR --original-python PY to compare side by side)",
               file=sys.stderr)
+    out: dict[str, Any] = {
+        "mujoco": mujoco.__version__,
+        "machine": f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}",
+        "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+        "small": measure(small, EvalConfig(), repeats, original),
+        "large": measure(large, EvalConfig(simulation=SimConfig(wall_speed=0.0, max_steps=2500)), repeats),
+    }
+    if args.pieces:
+        out["pieces_small"] = pieces(small, EvalConfig())
     print(json.dumps(out, indent=1))
     if args.json:
         with open(args.json, "w", encoding="utf-8") as fh:
