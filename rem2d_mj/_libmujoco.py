@@ -33,7 +33,16 @@ from functools import lru_cache
 import mujoco
 import numpy as np
 
-__all__ = ["AVAILABLE", "compile_into", "compile_raw", "copy_raw", "raw_deleter", "raw_sizes", "sizes", "timers_off"]
+__all__ = [
+    "AVAILABLE",
+    "compile_into",
+    "compile_raw",
+    "copy_raw",
+    "raw_deleter",
+    "raw_sizes",
+    "sizes",
+    "timers_off",
+]
 
 
 @lru_cache(maxsize=1)

@@ -28,7 +28,6 @@ result. A structure seen for the first time is compiled as before.
 from __future__ import annotations
 
 import logging
-import math
 from collections import OrderedDict
 from collections.abc import Callable
 
@@ -66,8 +65,19 @@ def structure(morphology: Morphology) -> Structure:
 class _Entry:
     """One compiled structure: the raw ``mjModel*`` it compiled to and where its elements are."""
 
-    __slots__ = ("raw", "sizes", "bodies", "hinges", "geoms", "reach_body", "reach_point", "reach_slot", "reach_geom",
-                 "reach_start", "reach_of")
+    __slots__ = (
+        "bodies",
+        "geoms",
+        "hinges",
+        "raw",
+        "reach_body",
+        "reach_geom",
+        "reach_of",
+        "reach_point",
+        "reach_slot",
+        "reach_start",
+        "sizes",
+    )
 
     def __init__(self, raw: int, sizes: bytes) -> None:
         self.raw = raw
@@ -92,7 +102,8 @@ class _Entry:
         # geoms' radii are added, and ``reach_start`` where each body's candidates start.
         joint_body = model.jnt_bodyid.astype(np.int64)
         geoms_off_world = np.flatnonzero(model.geom_bodyid > 0)
-        body = np.concatenate((joint_body, model.body_parentid[joint_body], model.geom_bodyid[geoms_off_world]))
+        parent = model.body_parentid[joint_body]
+        body = np.concatenate((joint_body, parent, model.geom_bodyid[geoms_off_world]))
         joints = np.arange(model.njnt)
         point = np.concatenate((joints, joints, model.njnt + geoms_off_world))
         geom = np.concatenate((np.full(2 * model.njnt, -1), geoms_off_world))
@@ -114,7 +125,8 @@ def _saved(model: mujoco.MjModel) -> bytes:
 
 def _normalized(quat: np.ndarray) -> np.ndarray:
     """``mjuu_normvec(quat, 4)`` row by row, operation for operation. Shape (n, 4)."""
-    norm = quat[:, 0] * quat[:, 0] + quat[:, 1] * quat[:, 1] + quat[:, 2] * quat[:, 2] + quat[:, 3] * quat[:, 3]
+    q0, q1, q2, q3 = quat.T
+    norm = q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3
     rescale = (norm >= _EPS) & (np.abs(np.sqrt(norm) - 1.0) > _EPS)
     if not rescale.any():
         return quat
@@ -197,7 +209,11 @@ class ModelCache:
     """
 
     def __init__(
-        self, terrain: TerrainConfig, timestep: float | None, capacity: int = CACHE_SIZE, checks: int = SELF_CHECKS
+        self,
+        terrain: TerrainConfig,
+        timestep: float | None,
+        capacity: int = CACHE_SIZE,
+        checks: int = SELF_CHECKS,
     ) -> None:
         if not _libmujoco.AVAILABLE:
             raise RuntimeError("ModelCache: MuJoCo's C library was not found; use the compiling path")
@@ -307,8 +323,10 @@ class ModelCache:
         self._reparametrise(entry, model, morphology, data_for)
         if _saved(model) != compiled:
             self.is_reusing = False
-            log.warning("model cache: re-derived model differs from MuJoCo %s's compiler; compiling every creature",
-                        mujoco.__version__)
+            log.warning(
+                "model cache: re-derived model differs from MuJoCo %s's compiler; compiling every creature",
+                mujoco.__version__,
+            )
             _libmujoco.copy_raw(model._address, entry.raw)
 
     def _wrapper(self, entry: _Entry, key: Structure, *, fresh: bool) -> mujoco.MjModel:

@@ -35,17 +35,17 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from rem2d_mj.controller import CONTROL_DT, feedback_targets
 from rem2d_mj._libmujoco import timers_off
+from rem2d_mj.controller import CONTROL_DT, feedback_targets
 from rem2d_mj.errors import ConfigError
 from rem2d_mj.servo import Servo
 
 __all__ = [
     "BONUS_X",
     "MAX_SPEED",
+    "WALL_SPEED",
     "SimConfig",
     "Trajectory",
-    "WALL_SPEED",
     "simulate",
 ]
 

@@ -53,14 +53,13 @@ import numpy as np
 from rem2d_mj import Blueprint, EvalConfig, SimConfig, get_encoding
 from rem2d_mj._libmujoco import compile_into, timers_off
 from rem2d_mj._model_cache import ModelCache
+from rem2d_mj.encodings import ENCODING_NAMES, Encoding, MutationRates
 from rem2d_mj.evaluation import DATA_POOL_SIZE, Evaluator, Prepared, prepare, run
+from rem2d_mj.evolution.presets import TABLE1
 from rem2d_mj.mjcf import build_spec
 from rem2d_mj.morphology import place
-from rem2d_mj.evolution.presets import TABLE1
-from rem2d_mj.encodings import ENCODING_NAMES, Encoding, MutationRates
 from rem2d_mj.servo import Servo
 from rem2d_mj.simulation import substeps_for
-
 
 Creature = tuple[Encoding, Any]  # an encoding and one of its genomes
 
@@ -120,11 +119,14 @@ def _bare_seconds(models: list[mujoco.MjModel], targets: list[np.ndarray], steps
     return total
 
 
-def measure(creatures: list[Creature], config: EvalConfig, repeats: int, original: Any = None) -> dict[str, Any]:
+def measure(
+    creatures: list[Creature], config: EvalConfig, repeats: int, original: tuple[str, str] | None = None
+) -> dict[str, Any]:
     """Time the paths side by side on ``creatures`` (see the module docstring); medians of ``repeats``."""
     blueprints = developed(creatures)
     compiling, reusing = Evaluator(config, reuse_models=False), Evaluator(config)
-    cache = reusing.model_cache = ModelCache(config.terrain, config.simulation.timestep, capacity=len(creatures))
+    cache = ModelCache(config.terrain, config.simulation.timestep, capacity=len(creatures))
+    reusing.model_cache = cache
 
     def whole(ev: Evaluator) -> list[Any]:
         return [ev(enc.develop(g)) for enc, g in creatures]
@@ -134,7 +136,8 @@ def measure(creatures: list[Creature], config: EvalConfig, repeats: int, origina
     assert whole(reusing) == results
     steps = [r.steps for r in results]
     targets = [prepare(bp, config).targets(1, n) for bp, n in zip(blueprints, steps, strict=True)]
-    times: dict[str, list[float]] = {k: [] for k in ("compile", "first", "seen", "bare", "develop", "original")}
+    paths = ("compile", "first", "seen", "bare", "develop", "original")
+    times: dict[str, list[float]] = {k: [] for k in paths}
     for _ in range(repeats):
         t, out = _timed(lambda: whole(compiling))
         times["compile"].append(t)
@@ -159,7 +162,8 @@ def measure(creatures: list[Creature], config: EvalConfig, repeats: int, origina
         return statistics.median(x / y for x, y in zip(times[a], times[b], strict=True))
 
     def ratio_without_develop(a: str) -> float:
-        return statistics.median((x - d) / y for x, d, y in zip(times[a], times["develop"], times["bare"], strict=True))
+        rows = zip(times[a], times["develop"], times["bare"], strict=True)
+        return statistics.median((x - d) / y for x, d, y in rows)
 
     physics_steps = sum(steps) * substeps_for(models[0])
     out: dict[str, Any] = {
@@ -191,7 +195,8 @@ def measure(creatures: list[Creature], config: EvalConfig, repeats: int, origina
 def pieces(creatures: list[Creature], config: EvalConfig) -> dict[str, float]:
     """Mean ms per evaluation of each piece of both paths, timed creature by creature in one pass."""
     compiling, reusing = Evaluator(config, reuse_models=False), Evaluator(config)
-    cache = reusing.model_cache = ModelCache(config.terrain, config.simulation.timestep, capacity=len(creatures))
+    cache = ModelCache(config.terrain, config.simulation.timestep, capacity=len(creatures))
+    reusing.model_cache = cache
     timestep = config.simulation.timestep
     for bp in developed(creatures):  # warm the pools (MjData, model wrappers), as in a long run
         compiling(bp)
@@ -203,27 +208,37 @@ def pieces(creatures: list[Creature], config: EvalConfig) -> dict[str, float]:
     def add(name: str, seconds: float) -> None:
         total[name] = total.get(name, 0.0) + seconds
 
+    clock = time.perf_counter
     for enc, g in creatures:
-        t, bp = _timed(lambda: enc.develop(g))
-        add("develop", t)
-        t, morphology = _timed(lambda: place(bp))
-        add("place", t)
-        t, spec = _timed(lambda: build_spec(morphology, config.terrain, timestep=timestep))
-        add("build the MjSpec", t)
-        t, model = _timed(lambda: compile_into(spec, compiling._models, DATA_POOL_SIZE))
-        add("compile (into a kept wrapper)", t)
-        t, data = _timed(lambda: compiling.data_for(model))
-        add("MjData from the pool", t)
+        t = clock()
+        bp = enc.develop(g)
+        add("develop", clock() - t)
+        t = clock()
+        morphology = place(bp)
+        add("place", clock() - t)
+        t = clock()
+        spec = build_spec(morphology, config.terrain, timestep=timestep)
+        add("build the MjSpec", clock() - t)
+        t = clock()
+        model = compile_into(spec, compiling._models, DATA_POOL_SIZE)
+        add("compile (into a kept wrapper)", clock() - t)
+        t = clock()
+        data = compiling.data_for(model)
+        add("MjData from the pool", clock() - t)
         prepared = Prepared(morphology, spec, model)
-        t, result = _timed(lambda: run(prepared, data, config))
-        add("simulate and score", t)
-        add("of which bare stepping", _bare_seconds([model], [prepared.targets(1, result.steps)], [result.steps]))
-        t, _ = _timed(lambda: cache.model(morphology, reusing.data_for))
-        add("reuse, first sight: build, compile, MjData", t)
+        t = clock()
+        result = run(prepared, data, config)
+        add("simulate and score", clock() - t)
+        targets = [prepared.targets(1, result.steps)]
+        add("of which bare stepping", _bare_seconds([model], targets, [result.steps]))
+        t = clock()
+        cache.model(morphology, reusing.data_for)
+        add("reuse, first sight: build, compile, MjData", clock() - t)
         morphologies.append(morphology)
     for morphology in morphologies:  # as in an evaluation pass: the wrappers hold other structures
-        t, _ = _timed(lambda: cache.model(morphology, reusing.data_for))
-        add("reuse, seen: copy, write, mj_setConst, statistics, MjData", t)
+        t = clock()
+        cache.model(morphology, reusing.data_for)
+        add("reuse, seen: copy, write, mj_setConst, statistics, MjData", clock() - t)
     return {k: 1e3 * v / len(creatures) for k, v in total.items()}
 
 

@@ -24,7 +24,14 @@ from rem2d_mj.encodings import ENCODING_NAMES, MutationRates, get_encoding
 from rem2d_mj.evaluation import Evaluator, evaluate
 from rem2d_mj.evolution.presets import TABLE1
 from rem2d_mj.mjcf import build_spec
-from rem2d_mj.modules import DISC_ANGLE_RANGE, DISC_RADIUS_RANGE, RECT_ANGLE_RANGE, RECT_SIZE_RANGE, Disc, Rectangle
+from rem2d_mj.modules import (
+    DISC_ANGLE_RANGE,
+    DISC_RADIUS_RANGE,
+    RECT_ANGLE_RANGE,
+    RECT_SIZE_RANGE,
+    Disc,
+    Rectangle,
+)
 from rem2d_mj.morphology import place
 from rem2d_mj.terrain import TerrainConfig
 from tests.strategies import random_blueprint
@@ -52,11 +59,13 @@ def _variant(blueprint: Blueprint, rng: np.random.Generator, tries: int = 10) ->
             for node in blueprint.nodes:
                 module = node.module
                 if scale is None and isinstance(module, Rectangle):
-                    module = Rectangle(*(rng.uniform(*r) for r in (RECT_SIZE_RANGE, RECT_SIZE_RANGE, RECT_ANGLE_RANGE)))
+                    ranges = (RECT_SIZE_RANGE, RECT_SIZE_RANGE, RECT_ANGLE_RANGE)
+                    module = Rectangle(*(rng.uniform(*r) for r in ranges))
                 elif scale is None:
                     module = Disc(rng.uniform(*DISC_RADIUS_RANGE), rng.uniform(*DISC_ANGLE_RANGE))
                 else:
-                    changed = {f: getattr(module, f) * (1 + rng.uniform(-scale, scale)) for f in module.__slots__}
+                    factor = {f: 1 + rng.uniform(-scale, scale) for f in module.__slots__}
+                    changed = {f: getattr(module, f) * factor[f] for f in module.__slots__}
                     module = type(module)(**changed).clipped()
                 template = node.template if rng.random() < 0.5 else int(rng.integers(0, 8))
                 nodes.append(dataclasses.replace(node, module=module, template=template))

@@ -21,7 +21,8 @@ def test_the_driver_commands_what_drive_commands() -> None:
     for _ in range(20):
         model = prepare(random_blueprint(rng)).model
         servo = Servo.of(model)
-        permuted = Servo(*(field[::-1].copy() for field in (servo.hinge_joint, servo.hinge_qpos, servo.clock_dof)))
+        fields = (servo.hinge_joint, servo.hinge_qpos, servo.clock_dof)
+        permuted = Servo(*(field[::-1].copy() for field in fields))
         for motors in (servo, permuted):  # consecutive addresses (slices) and not
             a, b = _pair(model, rng)
             drive = motors.driver(b)
