@@ -32,7 +32,7 @@ from rem2d_mj.terrain import TerrainConfig
 
 __all__ = ["EvalConfig", "EvaluationResult", "Evaluator", "Prepared", "evaluate", "prepare", "run"]
 
-DATA_POOL_SIZE = 64  # MjData kept per Evaluator, one per model size signature (~0.6 MB each)
+DATA_POOL_SIZE = 64  # MjData kept per Evaluator, one per model size (~0.6 MB each)
 
 
 @dataclass(frozen=True, slots=True)
@@ -150,10 +150,10 @@ class Evaluator:
     for a new structure, the model is built and compiled.
 
     Making an ``mujoco.MjData`` through the Python bindings costs about a millisecond, and the
-    ``MjModel`` wrapper another half. Models with the same size signature (the same numbers of
-    expressed modules of each shape and the same tree sizes) can share one ``MjData`` (as
-    ``mujoco.rollout`` does); it is reset with ``mj_resetData`` before each evaluation, so results
-    are identical to a fresh one. Models are held in kept wrappers, one per size
+    ``MjModel`` wrapper another half. Models with the same sizes (the same numbers of expressed
+    modules of each shape and the same tree sizes) can share one ``MjData`` (as ``mujoco.rollout``
+    does); it is reset with ``mj_resetData`` before each evaluation, so it is identical to a fresh
+    one (its signature included). Models are held in kept wrappers, one per size
     (``_libmujoco.compile_into``), so the model an evaluation uses is only valid until the next
     one, and its by-name lookups are stale (the bindings cache names per wrapper; nothing in an
     evaluation uses them). Use :func:`prepare` for a model to keep.
@@ -171,19 +171,23 @@ class Evaluator:
     def __init__(self, config: EvalConfig = EvalConfig(), *, reuse_models: bool = True) -> None:
         _fixed_mmap_threshold()
         self.config = config
-        self._pool: OrderedDict[int, mujoco.MjData] = OrderedDict()
+        self._pool: OrderedDict[bytes, mujoco.MjData] = OrderedDict()
         self._models: OrderedDict[bytes, mujoco.MjModel] = OrderedDict()
         use_cache = reuse_models and _libmujoco.AVAILABLE
         self.model_cache = ModelCache(config.terrain, config.simulation.timestep) if use_cache else None
 
     def data_for(self, model: mujoco.MjModel) -> mujoco.MjData:
-        """A reset ``MjData`` for ``model`` (reused when one of the same signature exists)."""
-        data = self._pool.pop(model.signature, None)
+        """A reset ``MjData`` for ``model`` (reused when one for a model of the same sizes exists).
+
+        ``mj_resetData`` sets everything, the signature included, from the model it is given.
+        """
+        key = _libmujoco.sizes(model)
+        data = self._pool.pop(key, None)
         if data is None:
             data = mujoco.MjData(model)
         else:
             mujoco.mj_resetData(model, data)
-        self._pool[model.signature] = data
+        self._pool[key] = data
         while len(self._pool) > DATA_POOL_SIZE:
             self._pool.popitem(last=False)
         return data

@@ -16,7 +16,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from rem2d_mj import _model_cache
+from rem2d_mj import _libmujoco, _model_cache
 from rem2d_mj._libmujoco import AVAILABLE
 from rem2d_mj._model_cache import ModelCache, structure
 from rem2d_mj.blueprint import Blueprint
@@ -200,3 +200,25 @@ def test_reuse_can_be_turned_off() -> None:
     rng = np.random.default_rng(26)
     blueprints = [random_blueprint(rng) for _ in range(5)]
     assert [Evaluator(reuse_models=False)(b) for b in blueprints] == [Evaluator()(b) for b in blueprints]
+
+
+def test_a_pooled_data_of_other_structure_is_reset_to_the_models_own() -> None:
+    rng = np.random.default_rng(27)
+    evaluator = Evaluator(reuse_models=False)
+    models: dict[bytes, int] = {}
+    for _ in range(200):  # two random creatures whose models have the same sizes, other structures
+        blueprint = random_blueprint(rng, max_modules=4)
+        model = build_spec(place(blueprint)).compile()
+        key = _libmujoco.sizes(model)
+        if models.get(key, model.signature) != model.signature:
+            break
+        models[key] = model.signature
+        evaluator(blueprint)
+    else:
+        pytest.skip("no two structures of the same sizes")
+    data = evaluator.data_for(model)
+    fresh = mujoco.MjData(model)
+    assert data.signature == fresh.signature == model.signature
+    for field in ("qpos", "qvel", "act", "qacc_warmstart", "userdata", "mocap_pos", "mocap_quat", "ctrl"):
+        np.testing.assert_array_equal(getattr(data, field), getattr(fresh, field))
+    assert data.time == fresh.time == 0.0
