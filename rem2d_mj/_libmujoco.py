@@ -1,4 +1,4 @@
-"""Two fast paths through MuJoCo's public C API, for the evaluation hot loop.
+"""Fast paths through MuJoCo's public C API, for the evaluation hot loop.
 
 The Python bindings cost more than MuJoCo itself in two places that an evaluation hits every time:
 
@@ -10,7 +10,9 @@ The Python bindings cost more than MuJoCo itself in two places that an evaluatio
 * **Model wrappers.** ``MjSpec.compile()`` spends about 0.15 ms compiling and 0.5 ms building the
   Python ``MjModel`` wrapper (a numpy view per field). :func:`compile_into` compiles with
   ``mj_compile`` and copies the result into an existing wrapper of the same sizes with
-  ``mj_copyModel``, so wrappers are made once per model size and reused.
+  ``mj_copyModel``, so wrappers are made once per model size and reused. The same calls keep
+  compiled models without a wrapper (:func:`compile_raw`, :func:`copy_raw`, :func:`raw_deleter`)
+  for :mod:`rem2d_mj._model_cache`.
 
 Both go through :mod:`ctypes` to the shared library the bindings themselves load, and both check
 at first use that it behaves as expected (the size fields are where the bindings say they are; the
@@ -24,14 +26,23 @@ import ctypes
 import glob
 import os
 from collections import OrderedDict
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from functools import lru_cache
 
 import mujoco
 import numpy as np
 
-__all__ = ["AVAILABLE", "compile_into", "sizes", "timers_off"]
+__all__ = [
+    "AVAILABLE",
+    "compile_into",
+    "compile_raw",
+    "copy_raw",
+    "raw_deleter",
+    "raw_sizes",
+    "sizes",
+    "timers_off",
+]
 
 
 @lru_cache(maxsize=1)
@@ -83,6 +94,37 @@ def _self_check(lib: ctypes.CDLL) -> bool:
 
 _N_SIZES = len(mujoco.MjModel._size_fields)
 AVAILABLE: bool = _library() is not None
+
+
+def compile_raw(spec: mujoco.MjSpec) -> int:
+    """``mj_compile(spec)``: the address of a new ``mjModel`` the caller owns, or 0 on failure.
+
+    Free it with :func:`raw_deleter`; read it through a wrapper (:func:`copy_raw` into one).
+    """
+    lib = _library()
+    return (lib.mj_compile(spec._address, None) or 0) if lib is not None else 0
+
+
+def copy_raw(dest: int | None, src: int) -> int:
+    """``mj_copyModel(dest, src)``: copy the ``mjModel`` at ``src`` into one of its sizes.
+
+    With ``dest`` ``None`` a new model is made (owned by the caller, or handed to a wrapper with
+    ``mujoco.MjModel._from_model_ptr``); returns the address of the copy.
+    """
+    return _library().mj_copyModel(dest, src)
+
+
+def raw_deleter() -> Callable[[int], None]:
+    """``mj_deleteModel``, which frees a model made by :func:`compile_raw` or :func:`copy_raw`.
+
+    The C function itself, so that a finalizer can hold it while the interpreter shuts down.
+    """
+    return _library().mj_deleteModel
+
+
+def raw_sizes(raw: int) -> bytes:
+    """:func:`sizes` of the ``mjModel`` at address ``raw``."""
+    return _raw_sizes(raw, _N_SIZES).tobytes()
 
 
 def sizes(model: mujoco.MjModel) -> bytes:

@@ -3,6 +3,9 @@
 ``evaluate`` places the blueprint's modules (culling the ones built below the terrain), builds
 and compiles the MuJoCo model, steps it under the nodes' sine controllers (closed loop when any
 of them has feedback gains) until the wall of death catches the root, and scores the trajectory.
+An :class:`Evaluator` does the same with less fixed cost per creature: it reuses MuJoCo data,
+model wrappers and, for creatures of a structure it has compiled before, the compiled model
+itself (:mod:`rem2d_mj._model_cache`), with identical results.
 """
 
 from __future__ import annotations
@@ -16,7 +19,9 @@ from functools import cached_property, lru_cache
 import mujoco
 import numpy as np
 
+from rem2d_mj import _libmujoco
 from rem2d_mj._libmujoco import compile_into
+from rem2d_mj._model_cache import ModelCache
 from rem2d_mj.blueprint import Blueprint
 from rem2d_mj.controller import SineController, sine_targets
 from rem2d_mj.fitness import FAILURE_FITNESS, fitness
@@ -27,7 +32,7 @@ from rem2d_mj.terrain import TerrainConfig
 
 __all__ = ["EvalConfig", "EvaluationResult", "Evaluator", "Prepared", "evaluate", "prepare", "run"]
 
-DATA_POOL_SIZE = 64  # MjData kept per Evaluator, one per model size signature (~0.6 MB each)
+DATA_POOL_SIZE = 64  # MjData kept per Evaluator, one per model size (~0.6 MB each)
 
 
 @dataclass(frozen=True, slots=True)
@@ -75,10 +80,13 @@ class EvaluationResult:
 
 @dataclass(frozen=True)  # not slotted: cached_property needs an instance __dict__
 class Prepared:
-    """A blueprint ready to simulate: its morphology, spec, compiled model and controllers."""
+    """A blueprint ready to simulate: its morphology, spec, compiled model and controllers.
+
+    ``spec`` is ``None`` where the model came from an :class:`Evaluator`'s model cache.
+    """
 
     morphology: Morphology
-    spec: mujoco.MjSpec
+    spec: mujoco.MjSpec | None
     model: mujoco.MjModel
 
     @cached_property
@@ -132,35 +140,54 @@ def _fixed_mmap_threshold() -> bool:
 
 
 class Evaluator:
-    """Evaluates blueprints under one configuration, reusing MuJoCo data between models.
+    """Evaluates blueprints under one configuration, reusing MuJoCo models and data.
 
-    Making an ``mujoco.MjData`` through the Python bindings costs about a millisecond, more than
-    compiling a creature, and the ``MjModel`` wrapper another half. Models with the same size
-    signature (the same numbers of expressed modules of each shape and the same tree sizes) can
-    share one ``MjData`` (as ``mujoco.rollout`` does); it is reset with ``mj_resetData`` before each
-    evaluation, so results are identical to a fresh one. Each new model is compiled into a kept
-    wrapper of the same sizes (``_libmujoco.compile_into``), so the model an evaluation uses is
-    only valid until the next one, and its by-name lookups are stale (the bindings cache names
-    per wrapper; nothing in an evaluation uses them). Use :func:`prepare` for a model to keep.
+    Building and compiling a creature's model costs more than simulating most creatures. With
+    ``reuse_models`` (the default) each *structure* (expressed blueprint indices, parents and
+    module shapes) is compiled once, and a later creature of that structure gets a copy of the
+    compiled model with its own values written in and MuJoCo's derived constants recomputed: the
+    same model as a fresh compile, byte for byte (:mod:`rem2d_mj._model_cache`). Without it, or
+    for a new structure, the model is built and compiled.
+
+    Making an ``mujoco.MjData`` through the Python bindings costs about a millisecond, and the
+    ``MjModel`` wrapper another half. Models with the same sizes (the same numbers of expressed
+    modules of each shape and the same tree sizes) can share one ``MjData`` (as ``mujoco.rollout``
+    does); it is reset with ``mj_resetData`` before each evaluation, so it is identical to a fresh
+    one (its signature included). Models are held in kept wrappers, one per size
+    (``_libmujoco.compile_into``), so the model an evaluation uses is only valid until the next
+    one, and its by-name lookups are stale (the bindings cache names per wrapper; nothing in an
+    evaluation uses them). Use :func:`prepare` for a model to keep.
 
     Args:
         config: terrain and simulation settings.
+        reuse_models: reuse compiled models across creatures of one structure (results are
+            identical either way; off, every creature is compiled, as for timing comparisons).
+
+    Attributes:
+        model_cache: the compiled structures (with ``hits`` and ``misses`` counters), or ``None``
+            when models are not reused (or MuJoCo's C library was not found).
     """
 
-    def __init__(self, config: EvalConfig = EvalConfig()) -> None:
+    def __init__(self, config: EvalConfig = EvalConfig(), *, reuse_models: bool = True) -> None:
         _fixed_mmap_threshold()
         self.config = config
-        self._pool: OrderedDict[int, mujoco.MjData] = OrderedDict()
+        self._pool: OrderedDict[bytes, mujoco.MjData] = OrderedDict()
         self._models: OrderedDict[bytes, mujoco.MjModel] = OrderedDict()
+        use_cache = reuse_models and _libmujoco.AVAILABLE
+        self.model_cache = ModelCache(config.terrain, config.simulation.timestep) if use_cache else None
 
     def data_for(self, model: mujoco.MjModel) -> mujoco.MjData:
-        """A reset ``MjData`` for ``model`` (reused when one of the same signature exists)."""
-        data = self._pool.pop(model.signature, None)
+        """A reset ``MjData`` for ``model`` (reused when one for a model of the same sizes exists).
+
+        ``mj_resetData`` sets everything, the signature included, from the model it is given.
+        """
+        key = _libmujoco.sizes(model)
+        data = self._pool.pop(key, None)
         if data is None:
             data = mujoco.MjData(model)
         else:
             mujoco.mj_resetData(model, data)
-        self._pool[model.signature] = data
+        self._pool[key] = data
         while len(self._pool) > DATA_POOL_SIZE:
             self._pool.popitem(last=False)
         return data
@@ -174,10 +201,13 @@ class Evaluator:
         if on_step is not None:
             return evaluate(blueprint, self.config, on_step=on_step)
         morphology = place(blueprint)
-        spec = build_spec(morphology, self.config.terrain, timestep=self.config.simulation.timestep)
         try:
+            if self.model_cache is not None:
+                model, data = self.model_cache.model(morphology, self.data_for)
+                return run(Prepared(morphology, None, model), data, self.config)
+            spec = build_spec(morphology, self.config.terrain, timestep=self.config.simulation.timestep)
             prepared = Prepared(morphology, spec, compile_into(spec, self._models, DATA_POOL_SIZE))
-            return run(prepared, self.data_for(prepared.model), self.config, on_step=on_step)
+            return run(prepared, self.data_for(prepared.model), self.config)
         except mujoco.FatalError:  # numerical trouble outside the steps, which simulate() flags itself
             return EvaluationResult(
                 fitness=FAILURE_FITNESS, steps=0, final_x=float("nan"), caught=False, flags=("fatal_error",),
