@@ -44,7 +44,7 @@ __all__ = ["CACHE_SIZE", "ModelCache", "Structure", "structure"]
 
 CACHE_SIZE = 128  # compiled structures kept per cache (~170 KB each)
 SELF_CHECKS = 8  # first compiled structures re-derived and compared with the compiler's model
-WRAPPER_POOL_SIZE = 64  # MjModel wrappers kept, one per model size
+WRAPPER_POOL_SIZE = 80  # MjModel wrappers kept, one per model size (the sizes of a population fit)
 _EPS = 1e-14  # mjEPS of MuJoCo's compiler (user_util.h)
 _MIN_BODY_SIZE = 1e-5  # m: the compiler's floor on a body's size in the model statistics
 

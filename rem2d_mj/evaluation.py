@@ -32,7 +32,7 @@ from rem2d_mj.terrain import TerrainConfig
 
 __all__ = ["EvalConfig", "EvaluationResult", "Evaluator", "Prepared", "evaluate", "prepare", "run"]
 
-DATA_POOL_SIZE = 64  # MjData kept per Evaluator, one per model size (~0.6 MB each)
+DATA_POOL_SIZE = 80  # MjData kept per Evaluator, one per model size (~0.6 MB each)
 
 
 @dataclass(frozen=True, slots=True)
