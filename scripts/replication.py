@@ -34,6 +34,7 @@ import json
 import math
 import subprocess
 import sys
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -253,6 +254,16 @@ def _share(parts: Any) -> float:
     return sum(values) / len(values)
 
 
+def _listing(values: dict[str, Any], fmt: str = ".1f") -> str:
+    """One value per encoding, labelled, in the encodings' order."""
+    return ", ".join(f"{LABELS[e]} {values[e]:{fmt}}" for e in ENCODING_NAMES)
+
+
+def _trees_over_networks(values: dict[str, float]) -> float:
+    """The share of (tree encoding, generator network) pairs where the tree's value is the higher."""
+    return _share(values[a] > values[b] for a in ("direct", "lsystem") for b in ("cppn", "ce"))
+
+
 Agreement = float | None  # share of the claim's parts that hold; None: not testable
 
 
@@ -270,15 +281,11 @@ def claims_for(summary: dict[str, Any], sweep: dict[str, Any] | None) -> dict[st
         else:
             out[claim] = (f"p = {_fmt(value)}, {medians}", float(value < threshold))
     med = {e: summary[e]["best_median"] for e in ENCODING_NAMES}
-    out["C9"] = (
-        ", ".join(f"{LABELS[e]} {med[e]:.1f}" for e in ENCODING_NAMES) + " (median accumulated best)",
-        _share(med[a] > med[b] for a in ("direct", "lsystem") for b in ("cppn", "ce")),
-    )
+    out["C9"] = (_listing(med) + " (median accumulated best)", _trees_over_networks(med))
     iqr = {e: summary[e]["best_iqr"] for e in ENCODING_NAMES}
     outl = {e: summary[e]["best_outliers"] for e in ENCODING_NAMES}
     out["C10"] = (
-        "IQR " + ", ".join(f"{LABELS[e]} {iqr[e]:.2f}" for e in ENCODING_NAMES)
-        + "; outliers " + ", ".join(f"{LABELS[e]} {outl[e]}" for e in ENCODING_NAMES),
+        "IQR " + _listing(iqr, ".2f") + "; outliers " + _listing(outl, ""),
         _share(
             [max(iqr["direct"], iqr["cppn"]) < min(iqr["lsystem"], iqr["ce"]),
              max(outl["direct"], outl["cppn"]) < min(outl["lsystem"], outl["ce"])]
@@ -292,15 +299,11 @@ def claims_for(summary: dict[str, Any], sweep: dict[str, Any] | None) -> dict[st
         _share(last[a] > last[b] for a, b in itertools.combinations(paper_order, 2)),
     )
     turn = {e: summary[e]["elite_turnover"] for e in ENCODING_NAMES}
-    out["C12"] = (
-        "mean TED between consecutive elites " + ", ".join(f"{LABELS[e]} {turn[e]:.1f}" for e in ENCODING_NAMES),
-        _share(turn[a] > turn[b] for a in ("direct", "lsystem") for b in ("cppn", "ce")),
-    )
+    out["C12"] = ("mean TED between consecutive elites " + _listing(turn), _trees_over_networks(turn))
     jump = {e: summary[e]["map_jump"] for e in ENCODING_NAMES}
     uniq = {e: summary[e]["unique_shapes"] for e in ENCODING_NAMES}
     out["C13"] = (
-        "elite map step " + ", ".join(f"{LABELS[e]} {jump[e]:.1f}" for e in ENCODING_NAMES)
-        + "; distinct shapes per run " + ", ".join(f"{LABELS[e]} {uniq[e]:.0f}" for e in ENCODING_NAMES),
+        "elite map step " + _listing(jump) + "; distinct shapes per run " + _listing(uniq, ".0f"),
         _share(
             [jump["direct"] < min(jump["lsystem"], jump["cppn"], jump["ce"]),
              max(uniq["cppn"], uniq["ce"]) < min(uniq["direct"], uniq["lsystem"])]
@@ -394,6 +397,24 @@ def sweep_claims(sweep: dict[str, Any]) -> dict[str, tuple[str, Agreement]]:
 # ---------------------------------------------------------------- figures
 
 
+def _column_runs(columns: list[Column], encoding: str) -> Iterator[tuple[Column, list[RunData]]]:
+    """Each column that has runs of ``encoding``, with them."""
+    for c in columns:
+        runs = c.runs.get(encoding) or []
+        if runs:
+            yield c, runs
+
+
+def _save(fig: Any, out: Path, file: str) -> str:
+    """Lay out, write and close a figure; its file name."""
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    fig.savefig(out / file, dpi=80)
+    plt.close(fig)
+    return file
+
+
 def plot(columns: list[Column], out: Path) -> list[str]:
     import matplotlib
 
@@ -407,10 +428,7 @@ def plot(columns: list[Column], out: Path) -> list[str]:
     written = []
     fig, axes = plt.subplots(1, 4, figsize=(13, 3.2), sharey=True)
     for ax, encoding in zip(axes, ENCODING_NAMES, strict=True):
-        for c in columns:
-            runs = c.runs.get(encoding) or []
-            if not runs:
-                continue
+        for c, runs in _column_runs(columns, encoding):
             curves = np.array([r.best_so_far[: min(len(x.best) for x in runs)] for r in runs])
             q25, q50, q75 = np.percentile(curves, [25, 50, 75], axis=0)
             gens = np.arange(len(q50))
@@ -420,34 +438,23 @@ def plot(columns: list[Column], out: Path) -> list[str]:
         ax.set_xlabel("generation")
     axes[0].set_ylabel("best so far (m), median and IQR")
     axes[0].legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(out / "fitness.png", dpi=80)
-    plt.close(fig)
-    written.append("fitness.png")
+    written.append(_save(fig, out, "fitness.png"))
 
     fig, axes = plt.subplots(1, 4, figsize=(13, 3.2))
     for ax, encoding in zip(axes, ENCODING_NAMES, strict=True):
         data, names = [], []
-        for c in columns:
-            runs = c.runs.get(encoding) or []
-            if runs:
-                data.append([r.accumulated_best for r in runs])
-                names.append(c.name)
+        for c, runs in _column_runs(columns, encoding):
+            data.append([r.accumulated_best for r in runs])
+            names.append(c.name)
         ax.boxplot(data)
         ax.set_xticks(range(1, len(names) + 1), names, fontsize=7)
         ax.set_title(LABELS[encoding])
     axes[0].set_ylabel("accumulated best (m)")
-    fig.tight_layout()
-    fig.savefig(out / "best_boxplot.png", dpi=80)
-    plt.close(fig)
-    written.append("best_boxplot.png")
+    written.append(_save(fig, out, "best_boxplot.png"))
 
     fig, axes = plt.subplots(1, 4, figsize=(13, 3.2))
     for ax, encoding in zip(axes, ENCODING_NAMES, strict=True):
-        for c in columns:
-            runs = c.runs.get(encoding) or []
-            if not runs:
-                continue
+        for c, runs in _column_runs(columns, encoding):
             gens = sorted(set.intersection(*(set(r.ted) for r in runs)))
             mean = [np.mean([r.ted[g] for r in runs]) for g in gens]
             ax.plot(gens, mean, "o-", color=colours[c.name], label=c.name)
@@ -455,10 +462,7 @@ def plot(columns: list[Column], out: Path) -> list[str]:
         ax.set_xlabel("generation")
     axes[0].set_ylabel("mean population TED")
     axes[0].legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(out / "ted.png", dpi=80)
-    plt.close(fig)
-    written.append("ted.png")
+    written.append(_save(fig, out, "ted.png"))
     return written
 
 
@@ -487,11 +491,7 @@ def plot_sweep(sweep: dict[str, Any], out: Path, name: str) -> str | None:
             axes[i][j].set_xlabel("controller rate", fontsize=8)
             axes[i][j].set_ylabel("morphological rate", fontsize=8)
             fig.colorbar(image, ax=axes[i][j], shrink=0.8)
-    fig.tight_layout()
-    file = f"sweep_{name}.png"
-    fig.savefig(out / file, dpi=80)
-    plt.close(fig)
-    return file
+    return _save(fig, out, f"sweep_{name}.png")
 
 
 # ---------------------------------------------------------------- commands

@@ -4,27 +4,22 @@ from __future__ import annotations
 
 import csv
 import gzip
-import importlib.util
 import json
-import sys
 from pathlib import Path
 
 import pytest
+
+from tests._scripts import load_script
 
 from rem2d_mj.config import RunConfig
 from rem2d_mj.encodings import ENCODING_NAMES
 from rem2d_mj.evolution.loop import evolve
 
-ROOT = Path(__file__).resolve().parent.parent
 VERDICTS = {"reproduced", "not reproduced", "partly", "not testable"}
 
 
 def _script():
-    spec = importlib.util.spec_from_file_location("replication", ROOT / "scripts" / "replication.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["replication"] = module  # dataclasses look their module up
-    spec.loader.exec_module(module)  # type: ignore[union-attr]
-    return module
+    return load_script("replication")
 
 
 def _as_original(run: Path, out: Path) -> None:

@@ -2,23 +2,18 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
-import sys
 from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parent.parent
+from tests._scripts import load_script
+
 ELITES = Path(__file__).with_name("data") / "original_elites.jsonl"
 
 
 def _script():
-    spec = importlib.util.spec_from_file_location("transfer_check", ROOT / "scripts" / "transfer_check.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["transfer_check"] = module  # dataclasses look their module up
-    spec.loader.exec_module(module)  # type: ignore[union-attr]
-    return module
+    return load_script("transfer_check")
 
 
 def test_stored_elites_need_no_original(tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch) -> None:

@@ -385,12 +385,7 @@ class CellularEncoding:
         self.limits = limits
         self.closed_loop = closed_loop
         self.compat = compat
-        self._templates = TemplateSource(
-            shared_defaults=compat.default_templates,
-            feedback=closed_loop,
-            doubling=compat.doubling_mutation,
-            initial_mutations=1,
-        )
+        self._templates = TemplateSource.for_encoding(compat, feedback=closed_loop, network=True)
 
     def random_genome(self, rng: np.random.Generator) -> CellularGenome:
         """10 random schemes and 8 random templates.

@@ -312,12 +312,7 @@ class CppnEncoding:
         self.limits = limits
         self.closed_loop = closed_loop
         self.compat = compat
-        self._templates = TemplateSource(
-            shared_defaults=compat.default_templates,
-            feedback=closed_loop,
-            doubling=compat.doubling_mutation,
-            initial_mutations=1,
-        )
+        self._templates = TemplateSource.for_encoding(compat, feedback=closed_loop, network=True)
         self._configs: dict[tuple[float, float, float], DefaultGenomeConfig] = {}
         # development only reads a configuration, so it gets one that mutation never touches
         self._network_config = _network_config()

@@ -210,7 +210,7 @@ class DirectEncoding:
         self.limits = limits
         self.closed_loop = closed_loop
         self.compat = compat
-        self._templates = TemplateSource(shared_defaults=compat.default_templates, feedback=closed_loop)
+        self._templates = TemplateSource.for_encoding(compat, feedback=closed_loop, network=False)
 
     def random_genome(self, rng: np.random.Generator) -> DirectGenome:
         """Template 0's module with a random controller, then 5 mutations at rates 0.5.

@@ -305,7 +305,7 @@ class LSystemEncoding:
         self.split_rate = float(split_rate)
         self.closed_loop = closed_loop
         self.compat = compat
-        self._templates = TemplateSource(shared_defaults=compat.default_templates, feedback=closed_loop)
+        self._templates = TemplateSource.for_encoding(compat, feedback=closed_loop, network=False)
 
     def random_genome(self, rng: np.random.Generator) -> LSystemGenome:
         """8 random templates and 8 random rules.

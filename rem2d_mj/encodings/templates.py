@@ -30,6 +30,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from rem2d_mj.errors import BlueprintError, ConfigError, GenomeError, suggest
+from rem2d_mj.encodings.compat import Compat
 from rem2d_mj.controller import AMPLITUDE_RANGE, FREQUENCY_RANGE, GAIN_RANGE, PHASE_RANGE, SineController
 from rem2d_mj.modules import (
     DISC_ANGLE_RANGE,
@@ -326,6 +327,17 @@ class TemplateSource:
         self.doubling = doubling
         self.initial_mutations = initial_mutations
         self._shared: tuple[Template, ...] | None = None
+
+    @classmethod
+    def for_encoding(cls, compat: Compat, *, feedback: bool, network: bool) -> TemplateSource:
+        """The source an encoding instance holds: its compat switches, and for the generator
+        networks (CPPN, CE) one initial mutation of the shared list per genome, as the original."""
+        return cls(
+            shared_defaults=compat.default_templates,
+            feedback=feedback,
+            doubling=compat.doubling_mutation,
+            initial_mutations=1 if network else 0,
+        )
 
     def new(self, rng: np.random.Generator) -> tuple[Template, ...]:
         """The templates of a new genome."""
