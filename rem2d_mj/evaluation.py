@@ -219,15 +219,8 @@ def run(
     prepared: Prepared, data: mujoco.MjData, config: EvalConfig, *, on_step: StepHook | None = None
 ) -> EvaluationResult:
     """Simulate a prepared creature from ``data`` (a reset state of its model) and score it."""
-    root = prepared.morphology.modules[0]
     trajectory = simulate(
-        prepared.model,
-        data,
-        prepared.targets,
-        config.simulation,
-        root_x0=root.x,
-        on_step=on_step,
-        gains=prepared.gains,
+        prepared.model, data, prepared.targets, config.simulation, on_step=on_step, gains=prepared.gains
     )
     final_x = float(trajectory.root_x[-1]) if trajectory.steps else float("nan")
     return EvaluationResult(
