@@ -4,8 +4,8 @@
 A modular 2D creature, built from a blueprint, on the paper's course. Each step is one 50 Hz
 control step (the physics substeps as in :mod:`rem2d_mj.simulation`). A vertical wall of death
 moves right at 2 m/s from x = 0; the episode ends when it passes the creature's root module, by
-the evaluation's own rules (:func:`rem2d_mj.simulation.is_caught`,
-:func:`~rem2d_mj.simulation.state_flag`).
+the evaluation's own rules: the environment drives the same :class:`rem2d_mj.episode.Episode` as
+:func:`rem2d_mj.simulate`.
 
 ``Rem2d-v0`` (:class:`Rem2dEnv`) has spaces sized by its blueprint's joints. ``Rem2dMorph-v0``
 (:class:`Rem2dMorphEnv`) is morphology-conditioned: its spaces have room for ``max_joints``
@@ -80,18 +80,12 @@ from rem2d_mj._registration import ENV_ID, MORPH_ENV_ID, register_envs
 from rem2d_mj.blueprint import Blueprint, Node, load_blueprint
 from rem2d_mj.controller import JOINT_LIMIT, MAX_TARGET, SineController
 from rem2d_mj.errors import Rem2dError
+from rem2d_mj.episode import Episode, Wall
 from rem2d_mj.evaluation import EvalConfig, prepare
 from rem2d_mj.mjcf import names
 from rem2d_mj.modules import Disc, Rectangle, Site
 from rem2d_mj.servo import Servo
-from rem2d_mj.simulation import (
-    has_reset_warning,
-    is_caught,
-    reset_warnings,
-    route_mujoco_warnings,
-    state_flag,
-    substeps_for,
-)
+from rem2d_mj.simulation import route_mujoco_warnings, substeps_for
 from rem2d_mj.terrain import generate_terrain
 
 __all__ = [
@@ -172,8 +166,6 @@ class Rem2dEnv(gym.Env[np.ndarray, np.ndarray]):
         self._width, self._height = width, height
         self._renderer: mujoco.Renderer | None = None
         self._camera: Any = None
-        self._step = 0
-        self._wall = 0.0
         route_mujoco_warnings()
         self._build(0, self.config.terrain.seed)
         self.action_space, self.observation_space = self._spaces()
@@ -204,43 +196,39 @@ class Rem2dEnv(gym.Env[np.ndarray, np.ndarray]):
         self.model = self._prepared.model
         self.data = mujoco.MjData(self.model)
         self._substeps = substeps_for(self.model)
-        modules = self._prepared.morphology.modules
-        self._root0 = (modules[0].x, modules[0].z)
+        self._episode = Episode(self.model, self.data, config.simulation)
+        self._wall = Wall(self.model)
         self._servo = Servo.of(self.model)
         model = self.model
-        self._root_qpos = [int(model.joint(j).qposadr[0]) for j in ("root_x", "root_z", "root_rot")]
-        self._root_dof = [int(model.joint(j).dofadr[0]) for j in ("root_x", "root_z", "root_rot")]
         self._hinge_dof = model.jnt_dofadr[self._servo.hinge_joint]
-        self._root_body = model.body(names(modules[0].index)["body"]).id
+        modules = self._prepared.morphology.modules
         self._bodies = np.array([model.body(names(m.index)["body"]).id for m in modules[1:]], dtype=np.int64)
         self._terrain = generate_terrain(config.terrain)
-        self._warnings = reset_warnings(self.data)
 
     @property
     def root_x(self) -> float:
         """The root module's x (m), as the evaluation computes it."""
-        return self._root0[0] + float(self.data.qpos[self._root_qpos[0]])
+        return self._episode.root.x()
 
     @property
     def wall_x(self) -> float:
         """The wall of death's x (m)."""
-        return self._wall
+        return self._episode.wall_x
 
     def _parts(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Joint angles (n,), joint speeds (n,), module centres relative to the root (n, 2), and
         the root, wall and terrain values (``N_ROOT_VALUES``,)."""
         model, data = self.model, self.data
         mujoco.mj_kinematics(model, data)  # body positions of this state (mj_step leaves the previous ones)
-        q, v = data.qpos, data.qvel
-        root = data.xpos[self._root_body]
-        relative = data.xpos[self._bodies][:, [0, 2]] - root[[0, 2]]
-        x, z = self.root_x, float(root[2])
+        root = self._episode.root
+        x, z = root.position()
+        relative = data.xpos[self._bodies][:, [0, 2]] - [x, z]
         ground = np.interp(x + np.asarray(TERRAIN_PROBES), self._terrain.x, self._terrain.z, left=np.nan, right=np.nan)
         ground = np.where(np.isnan(ground), -OFF_COURSE_DEPTH, ground - z)
-        angle = float(q[self._root_qpos[2]])
-        dx, dz, dangle = (float(v[i]) for i in self._root_dof)
-        values = np.concatenate([[math.sin(angle), math.cos(angle), dx, dz, dangle, x - self._wall], ground])
-        return q[self._servo.hinge_qpos], v[self._hinge_dof], relative, values
+        angle = root.angle()
+        dx, dz, dangle = root.velocity()
+        values = np.concatenate([[math.sin(angle), math.cos(angle), dx, dz, dangle, x - self.wall_x], ground])
+        return data.qpos[self._servo.hinge_qpos], data.qvel[self._hinge_dof], relative, values
 
     def _observation(self) -> np.ndarray:
         angles, speeds, relative, values = self._parts()
@@ -248,7 +236,7 @@ class Rem2dEnv(gym.Env[np.ndarray, np.ndarray]):
         return np.nan_to_num(obs, nan=0.0, posinf=0.0, neginf=0.0).astype(np.float32)
 
     def _info(self, flags: list[str]) -> dict[str, Any]:
-        return {"root_x": self.root_x, "wall_x": self._wall, "flags": flags, "terrain_seed": self._terrain_seed}
+        return {"root_x": self.root_x, "wall_x": self.wall_x, "flags": flags, "terrain_seed": self._terrain_seed}
 
     def _choose(self, options: dict[str, Any] | None) -> tuple[int, int]:
         """The blueprint index and terrain seed of a new episode (drawn from ``np_random``)."""
@@ -275,8 +263,7 @@ class Rem2dEnv(gym.Env[np.ndarray, np.ndarray]):
             self.data.qpos[qadr] = np.clip(self.np_random.uniform(-s, s, n), -JOINT_LIMIT, JOINT_LIMIT)
             self.data.qvel[self._hinge_dof] = self.np_random.uniform(-s, s, n)
         mujoco.mj_forward(self.model, self.data)
-        self._step = 0
-        self._wall = 0.0
+        self._episode.restart()
         return self._observation(), self._info([])
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
@@ -295,28 +282,22 @@ class Rem2dEnv(gym.Env[np.ndarray, np.ndarray]):
         (:meth:`rem2d_mj.evaluation.Prepared.targets`) this reproduces :func:`rem2d_mj.evaluate`
         bit for bit.
         """
-        sim = self.config.simulation
-        before = self.root_x
+        episode = self._episode
+        before = episode.x
         if self._servo.n:
             self._servo.drive(self.data, np.asarray(targets, dtype=np.float64))
-        self._step += 1
-        flags: list[str] = []
         try:
             mujoco.mj_step(self.model, self.data, nstep=self._substeps)
         except mujoco.FatalError:
-            flags.append("fatal_error")
-        x = self.root_x
-        if not flags:
-            flag = state_flag(self._step, x, before, self.data.qvel, self._warnings)
-            flags.extend([flag] if flag is not None else [])
-        self._wall += sim.wall_speed  # a running sum, as in rem2d_mj.simulation
-        over = is_caught(x, self._wall) or x > sim.bonus_x
-        truncated = not over and self._step >= sim.max_steps
-        if not flags and (over or truncated) and has_reset_warning(self._warnings):
-            flags.append("bad_state")  # the evaluation's check after its last step
-        terminated = bool(flags) or over
-        reward = 0.0 if flags else x - before
-        return self._observation(), float(reward), terminated, truncated and not terminated, self._info(flags)
+            episode.fail()
+        else:
+            episode.end_step()
+        if episode.is_over or episode.is_truncated:
+            episode.finish()  # the evaluation's check after its last step
+        reward = 0.0 if episode.flags else episode.x - before
+        terminated = episode.is_over
+        truncated = episode.is_truncated and not terminated
+        return self._observation(), float(reward), terminated, truncated, self._info(list(episode.flags))
 
     def render(self) -> np.ndarray | None:
         """An RGB frame (``render_mode="rgb_array"``) from the side camera, the wall drawn."""
@@ -325,14 +306,13 @@ class Rem2dEnv(gym.Env[np.ndarray, np.ndarray]):
             return None
         from rem2d_mj import render as _render  # lazy: imports the GL backend
 
+        root = self._episode.root
         if self._renderer is None:
             self._renderer = _render.make_renderer(self.model, self._width, self._height)
-            self._camera = _render.follow_camera(*self._root0)
-        wall_id = self.model.body("wall").mocapid[0]
-        self.data.mocap_pos[wall_id] = [self._wall, 0.0, 0.0]
+            self._camera = _render.follow_camera(root.x0, root.z0)
+        self._wall.show(self.data, self._episode.wall_x)
         mujoco.mj_kinematics(self.model, self.data)
-        root = self.data.xpos[self._root_body]
-        self._renderer.update_scene(self.data, self._camera.follow(float(root[0]), float(root[2])))
+        self._renderer.update_scene(self.data, self._camera.follow(*root.position()))
         return self._renderer.render()
 
     def close(self) -> None:

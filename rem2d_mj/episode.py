@@ -3,8 +3,9 @@
 The evaluation (:func:`rem2d_mj.simulation.simulate`), the gymnasium environment
 (:mod:`rem2d_mj.env`) and the renderer (:mod:`rem2d_mj.render`) all drive one :class:`Episode`,
 in the spirit of dm_control's split of a task from its physics: :class:`Root` reads the root
-module's state through the names of its joints (resolved to addresses once per model), and
-:class:`Episode` applies the rules after every control step. Whoever steps the physics tells the
+module's state through the names of its joints (resolved to addresses once per model),
+:class:`Episode` applies the rules after every control step, and :class:`Wall` draws the wall of
+death where the episode has it. Whoever steps the physics tells the
 episode when a step is done (:meth:`Episode.end_step`) or failed (:meth:`Episode.fail`), and
 when the loop has ended (:meth:`Episode.finish`).
 
@@ -43,6 +44,7 @@ __all__ = [
     "Episode",
     "EpisodeRules",
     "Root",
+    "Wall",
     "has_reset_warning",
     "reset_warnings",
 ]
@@ -175,7 +177,6 @@ class Episode:
         "_max_steps",
         "_qpos",
         "_qvel",
-        "_wall_mocap",
         "_wall_speed",
         "_warnings",
         "_x_adr",
@@ -195,8 +196,6 @@ class Episode:
         self._qpos, self._qvel = data.qpos, data.qvel
         self._x_adr, self._x0 = self.root.qpos[0], self.root.x0
         self._warnings = reset_warnings(data)
-        wall = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, WALL_BODY)
-        self._wall_mocap = int(model.body_mocapid[wall]) if wall >= 0 else -1
         self._wall_speed, self._bonus_x, self._max_steps = rules.wall_speed, rules.bonus_x, rules.max_steps
         self.restart()
 
@@ -262,11 +261,24 @@ class Episode:
             self.flags = ("bad_state",)
             self.is_over = True
 
-    def show_wall(self, data: mujoco.MjData) -> None:
-        """Move the drawn wall of death (the mocap body :data:`WALL_BODY`) in ``data`` to ``wall_x``.
 
-        Takes effect at the next ``mj_kinematics``; the wall has no contacts, so the dynamics
-        never see it. A model without the wall has nothing to move.
-        """
-        if self._wall_mocap >= 0:
-            data.mocap_pos[self._wall_mocap] = [self.wall_x, 0.0, 0.0]
+class Wall:
+    """The drawn wall of death: the mocap body :data:`WALL_BODY`, found by its name once.
+
+    It has no contacts and no mass, so the dynamics never see it; the episode's ``wall_x`` is
+    the wall, and this only draws it there.
+
+    Args:
+        model: a compiled creature; one without the wall has nothing to draw.
+    """
+
+    __slots__ = ("_mocap",)
+
+    def __init__(self, model: mujoco.MjModel) -> None:
+        body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, WALL_BODY)
+        self._mocap = int(model.body_mocapid[body]) if body >= 0 else -1
+
+    def show(self, data: mujoco.MjData, wall_x: float) -> None:
+        """Put the wall at ``wall_x`` (m) in ``data``; it moves at the next ``mj_kinematics``."""
+        if self._mocap >= 0:
+            data.mocap_pos[self._mocap] = [wall_x, 0.0, 0.0]

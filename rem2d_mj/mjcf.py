@@ -19,9 +19,10 @@ structure) is in :func:`creature_parameters`; the evaluation's model cache write
 into a compiled model of the same structure.
 
 Names come from :func:`names`: body ``m{i}`` (``i`` = blueprint index), geom ``m{i}_geom``, hinge
-``m{i}_hinge``, root joints ``root_x``, ``root_z`` and ``root_rot``, plus ``terrain`` and
-``wall``. Every creature model can be written with :func:`to_xml` and re-loaded with
-``mujoco.MjModel.from_xml_string`` (or opened in MuJoCo's viewer).
+``m{i}_hinge``, root joints ``root_x``, ``root_z`` and ``root_rot`` (the names the episode reads
+the root by, :data:`rem2d_mj.episode.ROOT_JOINTS`), plus ``terrain`` and ``wall``. Every creature
+model can be written with :func:`to_xml` and re-loaded with ``mujoco.MjModel.from_xml_string``
+(or opened in MuJoCo's viewer).
 """
 
 from __future__ import annotations
@@ -35,6 +36,7 @@ from xml.etree import ElementTree
 import mujoco
 import numpy as np
 
+from rem2d_mj.episode import ROOT_JOINTS
 from rem2d_mj.modules import Disc, ModuleType, Rectangle
 from rem2d_mj.morphology import Morphology
 from rem2d_mj.terrain import Terrain, TerrainConfig, generate_terrain
@@ -239,11 +241,12 @@ def build_spec(
         if placed.parent is None:
             body = spec.worldbody.add_body(default=module_class)
             body.pos = values.body_pos[k].tolist()
-            for name, axis in (("root_x", [1, 0, 0]), ("root_z", [0, 0, 1])):
+            root_x, root_z, root_rot = ROOT_JOINTS
+            for name, axis in ((root_x, [1, 0, 0]), (root_z, [0, 0, 1])):
                 joint = body.add_joint(default=module_class)
                 joint.name, joint.type, joint.axis, joint.limited = name, mujoco.mjtJoint.mjJNT_SLIDE, axis, 0
             joint = body.add_joint(default=module_class)
-            joint.name, joint.limited = "root_rot", 0
+            joint.name, joint.limited = root_rot, 0
         else:
             body = bodies[placed.parent].add_body(default=module_class)
             body.pos = values.body_pos[k].tolist()

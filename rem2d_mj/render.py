@@ -4,7 +4,8 @@ Rendering uses ``mujoco.Renderer`` with the ``MUJOCO_GL`` backend, ``egl`` by de
 ``rem2d_mj/__init__.py`` before MuJoCo is first imported; the one environment variable the library
 touches). On a machine without a GPU
 Mesa's EGL renders on the CPU. The camera looks along +y at the creature, follows its root
-(smoothed, like the original's scrolling viewport) and shows the wall of death as a blue bar.
+(smoothed, like the original's scrolling viewport; the root's position as the episode reads it,
+:class:`rem2d_mj.episode.Root`) and shows the wall of death as a blue bar where the episode has it.
 
 Frames have exactly the size asked for. The off-screen buffer (the scene template's
 ``offwidth`` x ``offheight``) is enlarged to it before the renderer is made, so any size up to
@@ -23,6 +24,7 @@ import numpy as np
 
 from rem2d_mj.atomic import atomic_path
 from rem2d_mj.blueprint import Blueprint
+from rem2d_mj.episode import Root, Wall
 from rem2d_mj.errors import RenderError
 from rem2d_mj.evaluation import EvalConfig, EvaluationResult, prepare, run
 
@@ -98,10 +100,6 @@ def follow_camera(x: float, z: float) -> _Camera:
     return _Camera(x, z)
 
 
-def _root_position(data: mujoco.MjData, x0: float, z0: float) -> tuple[float, float]:
-    return x0 + float(data.qpos[0]), z0 + float(data.qpos[1])
-
-
 def render_video(
     blueprint: Blueprint,
     path: str | os.PathLike[str],
@@ -119,10 +117,9 @@ def render_video(
     prepared = prepare(blueprint, config)
     model = prepared.model
     data = mujoco.MjData(model)
-    root = prepared.morphology.modules[0]
+    root, wall = Root(model, data), Wall(model)
     renderer = make_renderer(model, video.width, video.height)
-    camera = _Camera(root.x, root.z)
-    wall_id = model.body("wall").mocapid[0]
+    camera = _Camera(root.x0, root.z0)
     frames = 0
     try:
         with atomic_path(path, keep_suffix=True) as tmp:  # ffmpeg picks the container by the suffix
@@ -137,9 +134,9 @@ def render_video(
                     nonlocal frames
                     if step % video.every or (video.max_frames is not None and frames >= video.max_frames):
                         return
-                    d.mocap_pos[wall_id] = [wall_x, 0.0, 0.0]
+                    wall.show(d, wall_x)
                     mujoco.mj_kinematics(model, d)  # place the moved wall; the state is unchanged
-                    renderer.update_scene(d, camera.follow(*_root_position(d, root.x, root.z)))
+                    renderer.update_scene(d, camera.follow(*root.position()))
                     writer.append_data(renderer.render())
                     frames += 1
 
@@ -165,10 +162,10 @@ def render_still(
     prepared = prepare(blueprint, config)
     data = mujoco.MjData(prepared.model)
     mujoco.mj_forward(prepared.model, data)
-    root = prepared.morphology.modules[0]
+    root = Root(prepared.model, data)
     renderer = make_renderer(prepared.model, width, height)
     try:
-        renderer.update_scene(data, _Camera(root.x, root.z).cam)
+        renderer.update_scene(data, _Camera(root.x0, root.z0).cam)
         image = renderer.render()
     finally:
         renderer.close()
