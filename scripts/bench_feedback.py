@@ -58,7 +58,6 @@ def sensing_evaluation(ev: Evaluator, blueprint: Blueprint, config: EvalConfig) 
         ev.data_for(prepared.model),
         sine,
         config.simulation,
-        root_x0=prepared.morphology.modules[0].x,
         gains=np.zeros((len(prepared.controllers), 3)),
     )
     return trajectory.steps

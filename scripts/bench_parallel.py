@@ -31,8 +31,8 @@ sys.path.insert(0, os.path.dirname(__file__))
 from bench import developed, small_set  # noqa: E402
 
 from rem2d_mj import EvalConfig  # noqa: E402
+from rem2d_mj.creature_file import creature_xml  # noqa: E402
 from rem2d_mj.evolution._worker import evaluate_task  # noqa: E402
-from rem2d_mj.evaluation import prepare  # noqa: E402
 from rem2d_mj.parallel import make_backend  # noqa: E402
 
 
@@ -62,7 +62,7 @@ def main(argv: list[str] | None = None) -> int:
     config = EvalConfig()
     tasks = [(config, bp) for bp in population]
     steps = [evaluate_task(t).steps for t in tasks]
-    job = ([prepare(bp).spec.to_xml() for bp in population], steps)
+    job = ([creature_xml(bp, config) for bp in population], steps)  # the creature files, as a run writes them
     n = args.workers
     kinds = ["serial", "process"] + ([] if args.no_dask else ["dask"])
     ctx = mp.get_context("spawn")

@@ -28,6 +28,7 @@ import mujoco
 import numpy as np
 
 from rem2d_mj import Blueprint, Node, Rectangle, SineController, Site, prepare
+from rem2d_mj.episode import Root
 from rem2d_mj.evaluation import evaluate
 from rem2d_mj.mjcf import names
 from rem2d_mj.servo import Servo
@@ -70,6 +71,7 @@ class Box2DPositionStep:
             self.anchor_child.append(np.array([0.0, -pm.node.module.half_height]))
         self.build_angle = [pm.angle for pm in modules]
         self.hinge_qpos = Servo.of(model).hinge_qpos
+        self.root_qpos = Root(model, mujoco.MjData(model)).qpos  # x slide, z slide, hinge
         self.scratch = mujoco.MjData(model)
         self.velocity = np.zeros(6)
 
@@ -105,7 +107,7 @@ class Box2DPositionStep:
             if sweep > 0 and worst <= LINEAR_SLOP:
                 break
         root = self.modules[0]
-        data.qpos[0], data.qpos[1], data.qpos[2] = centre[0][0] - root.x, centre[0][1] - root.z, angle[0]
+        data.qpos[list(self.root_qpos)] = centre[0][0] - root.x, centre[0][1] - root.z, angle[0]
         for k in range(1, len(self.modules)):
             a = self.parent[k]
             built = self.build_angle[k] - self.build_angle[a]
@@ -116,18 +118,20 @@ class Box2DPositionStep:
 def rem2d_root_angle(blueprint: Blueprint, box2d_position_step: bool) -> float:
     prepared = prepare(blueprint)
     model = prepared.model
+    data = mujoco.MjData(model)
+    root = Root(model, data)
     if not box2d_position_step:
         angles: list[float] = []
-        evaluate(blueprint, on_step=lambda k, d, w: angles.append(float(d.qpos[2])))
+        evaluate(blueprint, on_step=lambda k, d, w: angles.append(float(d.qpos[root.qpos[2]])))
         return angles[STEPS - 1]
-    data, servo, targets = mujoco.MjData(model), Servo.of(model), prepared.targets(1, STEPS)
+    servo, targets = Servo.of(model), prepared.targets(1, STEPS)
     position_step = Box2DPositionStep(prepared)
     for k in range(STEPS):
         before = data.qpos.copy()
         servo.drive(data, targets[k])
         mujoco.mj_step(model, data)
         position_step.apply(data, before)
-    return float(data.qpos[2])
+    return root.angle()
 
 
 def original_root_angles(blueprints: list[Blueprint], folder: str, python: str, substeps: int) -> list[float]:

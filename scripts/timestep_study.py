@@ -29,6 +29,7 @@ import numpy as np
 from rem2d_mj import Blueprint, EvalConfig, SimConfig, generate_terrain, get_encoding
 from rem2d_mj.config import RunConfig
 from rem2d_mj.encodings import ENCODING_NAMES, MutationRates
+from rem2d_mj.episode import Root
 from rem2d_mj.evaluation import prepare, run
 from rem2d_mj.evolution.loop import evolve
 from rem2d_mj.evolution.presets import TABLE1
@@ -82,7 +83,8 @@ def evaluate_checked(bp: Blueprint, timestep: float, nudge: float = 0.0) -> dict
     prepared = prepare(bp, config)  # the model carries the timestep
     model = prepared.model
     data = mujoco.MjData(model)
-    data.qpos[0] = nudge
+    root = Root(model, data)
+    data.qpos[root.qpos[0]] = nudge
     terrain = generate_terrain(config.terrain)
     bodies = np.array([model.body(f"m{i}").id for i in prepared.morphology.expressed])
     worst = {"penetration": 0.0, "speed": 0.0}
@@ -93,7 +95,7 @@ def evaluate_checked(bp: Blueprint, timestep: float, nudge: float = 0.0) -> dict
         if inside.any():
             ground = np.interp(xyz[inside, 0], terrain.x, terrain.z)
             worst["penetration"] = max(worst["penetration"], float((ground - xyz[inside, 2]).max()))
-        worst["speed"] = max(worst["speed"], float(np.abs(d.qvel[:2]).max()))
+        worst["speed"] = max(worst["speed"], float(np.abs(root.velocity()[:2]).max()))
 
     t0 = time.perf_counter()
     result = run(prepared, data, config, on_step=check)

@@ -29,6 +29,7 @@ def replay(path: str) -> float:
         sine.append(model.numeric(f"{name}_controller").data)
     amplitude, phase, frequency, offset = np.array(sine, dtype=np.float64).reshape(-1, 4).T
     substeps = round(control_dt / model.opt.timestep)
+    root_x = model.jnt_qposadr[model.joint("root_x").id]  # the root's x slide, found by its name
 
     wall, fitness = 0.0, 0.0
     for k in range(1, max_steps + 1):
@@ -36,7 +37,7 @@ def replay(path: str) -> float:
         # the motor: turn each joint at gain * (target - angle) rad/s, with at most 50 N m
         data.qvel[clock_dof] = gain * (target - data.qpos[hinge_qpos])
         mujoco.mj_step(model, data, substeps)
-        x = root_x0 + data.qpos[0]  # the root's x (its first joint is the x slide)
+        x = root_x0 + data.qpos[root_x]  # the root's x
         wall += wall_speed
         if wall > x or x < 0.0:  # the wall of death passed the root: the previous x counts
             break
