@@ -200,7 +200,7 @@ class ModelCache:
             cache stops reusing models (``is_reusing`` turns false) and compiles every creature.
 
     Raises:
-        RuntimeError: when the C fast path (:data:`rem2d_mj._libmujoco.AVAILABLE`) is missing.
+        RuntimeError: when the C fast path (:func:`rem2d_mj._libmujoco.available`) is missing.
 
     Attributes:
         hits: calls of :meth:`model` that reused a compiled structure.
@@ -215,7 +215,7 @@ class ModelCache:
         capacity: int = CACHE_SIZE,
         checks: int = SELF_CHECKS,
     ) -> None:
-        if not _libmujoco.AVAILABLE:
+        if not _libmujoco.available():
             raise RuntimeError("ModelCache: MuJoCo's C library was not found; use the compiling path")
         self._delete = _libmujoco.raw_deleter()  # bound now: __del__ may run at interpreter exit
         self._terrain = terrain
@@ -327,7 +327,7 @@ class ModelCache:
                 "model cache: re-derived model differs from MuJoCo %s's compiler; compiling every creature",
                 mujoco.__version__,
             )
-            _libmujoco.copy_raw(model._address, entry.raw)
+            _libmujoco.copy_raw_into(model, entry.raw)
 
     def _wrapper(self, entry: _Entry, key: Structure, *, fresh: bool) -> mujoco.MjModel:
         """The wrapper of ``entry``'s sizes, holding a copy of its compiled model (``key``'s).
@@ -338,13 +338,13 @@ class ModelCache:
         sizes = entry.sizes
         model = self._wrappers.get(sizes)
         if model is None:
-            model = mujoco.MjModel._from_model_ptr(_libmujoco.copy_raw(None, entry.raw))
+            model = _libmujoco.wrap_raw_copy(entry.raw)
             self._wrappers[sizes] = model
             while len(self._wrappers) > WRAPPER_POOL_SIZE:
                 dropped, _ = self._wrappers.popitem(last=False)
                 self._holds.pop(dropped, None)
         elif fresh or self._holds.get(sizes) != key:
-            _libmujoco.copy_raw(model._address, entry.raw)
+            _libmujoco.copy_raw_into(model, entry.raw)
         self._wrappers.move_to_end(sizes)
         self._holds[sizes] = key
         return model

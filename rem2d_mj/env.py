@@ -79,8 +79,8 @@ import numpy as np
 from rem2d_mj._registration import ENV_ID, MORPH_ENV_ID, register_envs
 from rem2d_mj.blueprint import Blueprint, Node, load_blueprint
 from rem2d_mj.controller import JOINT_LIMIT, MAX_TARGET, SineController
-from rem2d_mj.errors import Rem2dError
 from rem2d_mj.episode import Episode, Wall
+from rem2d_mj.errors import Rem2dError
 from rem2d_mj.evaluation import EvalConfig, prepare
 from rem2d_mj.mjcf import names
 from rem2d_mj.modules import Disc, Rectangle, Site

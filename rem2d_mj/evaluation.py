@@ -10,11 +10,9 @@ itself (:mod:`rem2d_mj._model_cache`), with identical results.
 
 from __future__ import annotations
 
-import ctypes
-import sys
 from collections import OrderedDict
 from dataclasses import dataclass, field
-from functools import cached_property, lru_cache
+from functools import cached_property
 
 import mujoco
 import numpy as np
@@ -117,28 +115,6 @@ def prepare(blueprint: Blueprint, config: EvalConfig = EvalConfig()) -> Prepared
     return Prepared(morphology, spec, spec.compile())
 
 
-M_MMAP_THRESHOLD = -3  # glibc mallopt parameter
-MMAP_THRESHOLD = 128 * 1024  # bytes: glibc's initial threshold, kept fixed
-
-
-@lru_cache(maxsize=1)
-def _fixed_mmap_threshold() -> bool:
-    """On glibc, keep serving blocks of 128 KB and more by ``mmap`` (so freeing returns them).
-
-    glibc raises its mmap threshold after the first large block is freed, after which the
-    0.6 MB ``MjData`` buffers that the pool drops and makes again come from the heap, which then
-    fragments: a worker's memory grew by about 2 KB per evaluation for as long as it ran.
-    With the threshold fixed it stays flat (``scripts/memory_check.py``). Elsewhere, a no-op.
-    """
-    if not sys.platform.startswith("linux"):
-        return False
-    try:
-        libc = ctypes.CDLL(None)
-        return bool(libc.mallopt(M_MMAP_THRESHOLD, MMAP_THRESHOLD))
-    except (OSError, AttributeError):
-        return False
-
-
 class Evaluator:
     """Evaluates blueprints under one configuration, reusing MuJoCo models and data.
 
@@ -155,8 +131,11 @@ class Evaluator:
     does); it is reset with ``mj_resetData`` before each evaluation, so it is identical to a fresh
     one (its signature included). Models are held in kept wrappers, one per size
     (``_libmujoco.compile_into``), so the model an evaluation uses is only valid until the next
-    one, and its by-name lookups are stale (the bindings cache names per wrapper; nothing in an
-    evaluation uses them). Use :func:`prepare` for a model to keep.
+    one, and its by-name lookups through the bindings are stale (they cache names per wrapper;
+    the evaluation finds elements with ``mj_name2id``). Use :func:`prepare` for a model to keep.
+    All of this rides on MuJoCo's C fast paths (:mod:`rem2d_mj._libmujoco`); where they are not
+    available, every creature is compiled into a new model with a new ``MjData``, with the same
+    results.
 
     Args:
         config: terrain and simulation settings.
@@ -169,11 +148,11 @@ class Evaluator:
     """
 
     def __init__(self, config: EvalConfig = EvalConfig(), *, reuse_models: bool = True) -> None:
-        _fixed_mmap_threshold()
+        _libmujoco.fix_mmap_threshold()
         self.config = config
         self._pool: OrderedDict[bytes, mujoco.MjData] = OrderedDict()
         self._models: OrderedDict[bytes, mujoco.MjModel] = OrderedDict()
-        use_cache = reuse_models and _libmujoco.AVAILABLE
+        use_cache = reuse_models and _libmujoco.available()
         self.model_cache = ModelCache(config.terrain, config.simulation.timestep) if use_cache else None
 
     def data_for(self, model: mujoco.MjModel) -> mujoco.MjData:
@@ -182,6 +161,8 @@ class Evaluator:
         ``mj_resetData`` sets everything, the signature included, from the model it is given.
         """
         key = _libmujoco.sizes(model)
+        if key is None:  # without MuJoCo's C fast paths no MjData is shared
+            return mujoco.MjData(model)
         data = self._pool.pop(key, None)
         if data is None:
             data = mujoco.MjData(model)

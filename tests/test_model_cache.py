@@ -17,7 +17,6 @@ import numpy as np
 import pytest
 
 from rem2d_mj import _libmujoco, _model_cache
-from rem2d_mj._libmujoco import AVAILABLE
 from rem2d_mj._model_cache import ModelCache, structure
 from rem2d_mj.blueprint import Blueprint
 from rem2d_mj.encodings import ENCODING_NAMES, MutationRates, get_encoding
@@ -37,7 +36,7 @@ from rem2d_mj.terrain import TerrainConfig
 from tests.strategies import random_blueprint
 from tests.test_fidelity import ELITES, RECORDED_WITH
 
-pytestmark = pytest.mark.skipif(not AVAILABLE, reason="the model cache needs MuJoCo's C library")
+pytestmark = pytest.mark.skipif(not _libmujoco.available(), reason="the model cache needs MuJoCo's C library")
 
 
 def _saved(model: mujoco.MjModel) -> bytes:
