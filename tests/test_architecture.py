@@ -25,6 +25,7 @@ FORBIDDEN = {
     "rem2d_mj.mjcf": ("rem2d_mj.encodings", "rem2d_mj.evolution"),
     "rem2d_mj.simulation": ("rem2d_mj.encodings", "rem2d_mj.evolution", "rem2d_mj.mjcf"),
     "rem2d_mj._libmujoco": ("rem2d_mj",),  # a leaf: MuJoCo's C API only
+    "rem2d_mj.episode": ("rem2d_mj",),  # a leaf: reads compiled models by name, builds nothing
     "rem2d_mj._model_cache": ("rem2d_mj.encodings", "rem2d_mj.evolution", "rem2d_mj.simulation"),
     "rem2d_mj.fitness": ("rem2d_mj.encodings", "rem2d_mj.evolution", "mujoco"),
     "rem2d_mj.evaluation": ("rem2d_mj.encodings", "rem2d_mj.evolution"),
