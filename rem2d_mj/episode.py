@@ -238,13 +238,13 @@ class Episode:
             self.is_truncated = True
         return self.is_over or self.is_truncated
 
-    def fail(self, flag: str = "fatal_error") -> bool:
-        """End the episode on a control step whose physics failed (``mujoco.FatalError``).
+    def fail(self) -> bool:
+        """End the episode on a control step whose physics raised ``mujoco.FatalError``.
 
-        The step counts as ended, and flagged; returns ``True``: the episode is over.
+        The step counts as ended, flagged ``fatal_error``; returns ``True``: the episode is over.
         """
         self.step += 1
-        return self._flag(flag)
+        return self._flag("fatal_error")
 
     def _flag(self, flag: str) -> bool:
         self.flags = (flag,)
@@ -258,8 +258,7 @@ class Episode:
         episode now (and its last step no longer counts).
         """
         if not self.flags and has_reset_warning(self._warnings):
-            self.flags = ("bad_state",)
-            self.is_over = True
+            self._flag("bad_state")
 
 
 class Wall:
