@@ -43,8 +43,7 @@ from rem2d_mj.morphology import Morphology, PlacedModule, place  # noqa: E402
 from rem2d_mj.servo import Servo  # noqa: E402
 from rem2d_mj.simulation import SimConfig, Trajectory, simulate  # noqa: E402
 from rem2d_mj.terrain import Terrain, TerrainConfig, generate_terrain  # noqa: E402
-
-__version__ = "0.1.0"
+from rem2d_mj._version import __version__  # noqa: E402
 
 # gymnasium.make("rem2d_mj:Rem2d-v0") imports this package: the ids are registered here, by
 # string entry points (rem2d_mj.env is imported only when an environment is made).

@@ -101,7 +101,7 @@ def _cmd_random(args: argparse.Namespace) -> int:
 
 
 def _parser() -> argparse.ArgumentParser:
-    from rem2d_mj import __version__
+    from rem2d_mj._version import __version__
     from rem2d_mj.encodings import ENCODING_NAMES
 
     parser = argparse.ArgumentParser(

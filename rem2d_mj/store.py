@@ -428,7 +428,7 @@ def _run_info(config_dict: dict[str, Any]) -> dict[str, Any]:
     """The contents of ``run.json`` for a run of ``config_dict``."""
     import mujoco
 
-    from rem2d_mj import __version__
+    from rem2d_mj._version import __version__
 
     return {
         "format": RUN_FORMAT,
