@@ -1,9 +1,22 @@
-"""Every module imports on Linux, and data flows one way (checked on the import graph with ast)."""
+"""The package's architecture: every module imports on Linux, and imports follow an allow-list of layers.
+
+Every module of ``rem2d_mj`` sits on one layer of :data:`LAYERS`, bottom first; a layer's rank is
+its place there. A module imports, from the package, only modules on the layers its layer
+``uses``, all of them lower, and a module of its own layer only where the layer allows ``peers``
+(then only within one package, and the cycle check keeps that one way). Only the layers marked
+``mujoco`` import MuJoCo. The whole package's import graph has no cycle. Imports are read
+statically with ``ast``, those inside functions and ``TYPE_CHECKING`` blocks included; ``from
+package import submodule`` is an import of the submodule.
+
+A new module must be given a layer: ``test_every_module_has_one_layer`` fails until it is.
+"""
 
 from __future__ import annotations
 
 import ast
 import importlib
+from dataclasses import dataclass, field
+from functools import cache
 from pathlib import Path
 
 import pytest
@@ -11,42 +24,218 @@ import pytest
 import rem2d_mj
 
 PACKAGE = Path(rem2d_mj.__file__).parent
+ROOT = "rem2d_mj"
+
+
+@dataclass(frozen=True, slots=True)
+class Layer:
+    """One layer of the package.
+
+    Attributes:
+        name: What the layer is.
+        modules: Its modules, relative to ``rem2d_mj`` (``""`` is the package itself).
+        uses: The names of the lower layers whose modules these may import.
+        peers: Whether a module may import another module of this layer in the same package.
+        mujoco: Whether these modules may import MuJoCo.
+    """
+
+    name: str
+    modules: tuple[str, ...]
+    uses: tuple[str, ...] = field(default=())
+    peers: bool = False
+    mujoco: bool = False
+
+
+LAYERS: tuple[Layer, ...] = (
+    Layer("core", ("errors", "_version", "_registration", "controller", "modules")),
+    Layer("bindings", ("_libmujoco", "servo"), mujoco=True),
+    Layer("files", ("atomic", "inputs", "lock"), uses=("core",), peers=True),
+    Layer("course", ("terrain",), uses=("core",)),
+    Layer("blueprint", ("blueprint",), uses=("core", "files")),
+    Layer(
+        "genome",
+        (
+            "encodings._activations",
+            "encodings.compat",
+            "encodings.templates",
+            "encodings._network",
+            "encodings.direct",
+            "encodings.lsystem",
+            "encodings.cellular",
+            "encodings.cppn",
+            "encodings",
+        ),
+        uses=("core", "blueprint"),
+        peers=True,
+    ),
+    Layer("body", ("morphology", "diversity"), uses=("core", "course", "blueprint")),
+    Layer(
+        "model",
+        ("mjcf", "_model_cache", "export"),
+        uses=("core", "bindings", "files", "course", "blueprint", "body"),
+        peers=True,
+        mujoco=True,
+    ),
+    # below the model and the evaluation, beside them: stepping a compiled model needs no MJCF
+    Layer("simulation", ("simulation",), uses=("core", "bindings"), mujoco=True),
+    Layer("fitness", ("fitness",), uses=("core", "simulation")),
+    Layer(
+        "evaluation",
+        ("evaluation", "creature_file", "render"),
+        uses=("core", "bindings", "files", "course", "blueprint", "body", "model", "simulation", "fitness"),
+        peers=True,
+        mujoco=True,
+    ),
+    Layer(
+        "environment",
+        ("env",),
+        uses=("core", "bindings", "files", "course", "blueprint", "body", "model", "simulation", "fitness",
+              "evaluation"),
+        mujoco=True,
+    ),
+    Layer(
+        "backends",
+        (
+            "parallel.base",
+            "parallel.ledger",
+            "parallel.chunking",
+            "parallel.serial",
+            "parallel.pool",
+            "parallel.process",
+            "parallel.dask",
+            "parallel.factory",
+            "parallel",
+        ),
+        uses=("core",),
+        peers=True,
+    ),
+    Layer("store", ("store",), uses=("core", "files"), mujoco=True),  # MuJoCo: its version, in run.json
+    Layer("presets", ("evolution.presets",), uses=("core",)),
+    Layer(
+        "configuration",
+        ("config", "genome_file", "schema"),
+        uses=("core", "files", "course", "blueprint", "genome", "simulation", "evaluation", "presets"),
+        peers=True,
+    ),
+    # evolution.strategy and evolution.run, the run skeleton of branch `skeleton`, belong here
+    Layer(
+        "skeleton",
+        ("evolution._progress", "evolution._worker", "evolution.toolbox"),
+        uses=("core", "files", "blueprint", "genome", "body", "evaluation", "fitness", "backends", "store",
+              "presets", "configuration"),
+        peers=True,
+    ),
+    # the optimisers plug into the skeleton and never import each other
+    Layer(
+        "optimisers",
+        ("evolution.loop", "evolution.map_elites"),
+        uses=("core", "files", "blueprint", "genome", "body", "evaluation", "fitness", "backends", "store",
+              "presets", "configuration", "skeleton"),
+    ),
+    # evolution.driver of branch `skeleton` (starting, resuming and finishing runs) belongs here
+    Layer(
+        "runs",
+        ("evolution.sweep", "evolution", "evolution.cli"),
+        uses=("core", "files", "blueprint", "genome", "evaluation", "backends", "store", "presets",
+              "configuration", "skeleton", "optimisers"),
+        peers=True,
+    ),
+    Layer(
+        "analysis",
+        (
+            "analysis._plotting",
+            "analysis.stats",
+            "analysis.runs",
+            "analysis.comparison",
+            "analysis.curves",
+            "analysis.heatmaps",
+            "analysis.hybrid",
+            "analysis.qd",
+            "analysis.trees",
+            "analysis.media",
+            "analysis.patterns",
+            "analysis.report",
+            "analysis",
+            "analysis.cli",
+        ),
+        uses=("core", "files", "blueprint", "genome", "body", "evaluation", "store", "presets", "configuration"),
+        peers=True,
+    ),
+    Layer(
+        "interface",
+        ("", "cli"),
+        uses=("core", "bindings", "files", "course", "blueprint", "genome", "body", "model", "simulation",
+              "fitness", "evaluation", "configuration", "runs", "analysis"),
+    ),
+)
+
+# Temporary, to be deleted when branch `skeleton` merges (issue 15): the EA and MAP-Elites import
+# each other today, MAP-Elites subclassing the EA's private run (``loop._Run``). The skeleton
+# branch moves the run skeleton to evolution/run.py, which both optimisers plug into.
+KNOWN_EXCEPTIONS: frozenset[tuple[str, str]] = frozenset(
+    {
+        ("rem2d_mj.evolution.loop", "rem2d_mj.evolution.map_elites"),
+        ("rem2d_mj.evolution.map_elites", "rem2d_mj.evolution.loop"),
+    }
+)
+
+
+def _full(relative: str) -> str:
+    return f"{ROOT}.{relative}" if relative else ROOT
+
+
+def _path(module: str) -> Path:
+    parts = module.split(".")[1:]
+    path = PACKAGE.joinpath(*parts).with_suffix(".py") if parts else PACKAGE / "__init__.py"
+    return path if path.exists() else PACKAGE.joinpath(*parts, "__init__.py")
+
+
 MODULES = sorted(
     ".".join(p.relative_to(PACKAGE.parent).with_suffix("").parts).removesuffix(".__init__")
     for p in PACKAGE.rglob("*.py")
 )
-
-# module (prefix) -> modules (prefixes) it must never import
-FORBIDDEN = {
-    "rem2d_mj.encodings": ("mujoco", "rem2d_mj.mjcf", "rem2d_mj.simulation", "rem2d_mj.evaluation", "rem2d_mj.evolution"),
-    "rem2d_mj.modules": ("mujoco", "rem2d_mj.encodings"),
-    "rem2d_mj.blueprint": ("mujoco", "rem2d_mj.encodings"),
-    "rem2d_mj.morphology": ("mujoco", "rem2d_mj.encodings", "rem2d_mj.evolution"),
-    "rem2d_mj.mjcf": ("rem2d_mj.encodings", "rem2d_mj.evolution"),
-    "rem2d_mj.simulation": ("rem2d_mj.encodings", "rem2d_mj.evolution", "rem2d_mj.mjcf"),
-    "rem2d_mj._libmujoco": ("rem2d_mj",),  # a leaf: MuJoCo's C API only
-    "rem2d_mj._model_cache": ("rem2d_mj.encodings", "rem2d_mj.evolution", "rem2d_mj.simulation"),
-    "rem2d_mj.fitness": ("rem2d_mj.encodings", "rem2d_mj.evolution", "mujoco"),
-    "rem2d_mj.evaluation": ("rem2d_mj.encodings", "rem2d_mj.evolution"),
-    "rem2d_mj.diversity": ("mujoco", "rem2d_mj.encodings", "rem2d_mj.evolution"),
-    "rem2d_mj.store": ("rem2d_mj.encodings", "rem2d_mj.evolution", "rem2d_mj.analysis"),
-    "rem2d_mj.evolution": ("rem2d_mj.simulation", "rem2d_mj.analysis"),
-    "rem2d_mj.analysis": ("rem2d_mj.evolution.loop", "rem2d_mj.simulation"),
-}
+LAYER_OF = {_full(module): layer for layer in LAYERS for module in layer.modules}
+RANK = {layer.name: rank for rank, layer in enumerate(LAYERS)}
 
 
-def _imports(module: str) -> set[str]:
-    path = PACKAGE.parent / (module.replace(".", "/") + ".py")
-    if not path.exists():
-        path = PACKAGE.parent / module.replace(".", "/") / "__init__.py"
-    tree = ast.parse(path.read_text(encoding="utf-8"))
-    out: set[str] = set()
-    for node in ast.walk(tree):
+def _package(module: str) -> str:
+    """The package a module belongs to (a package's ``__init__`` belongs to the package itself)."""
+    return module if _path(module).name == "__init__.py" else module.rpartition(".")[0]
+
+
+@cache
+def _imports(module: str) -> tuple[frozenset[str], frozenset[str]]:
+    """The package's modules that ``module`` imports, and the top-level names of the others."""
+    path = _path(module)
+    inside: set[str] = set()
+    outside: set[str] = set()
+
+    def add(name: str) -> None:
+        if name != ROOT and not name.startswith(ROOT + "."):
+            outside.add(name.partition(".")[0])
+            return
+        while name not in MODULES:  # rem2d_mj.parallel.Backend -> rem2d_mj.parallel
+            name = name.rpartition(".")[0]
+        if name != module:
+            inside.add(name)
+
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
         if isinstance(node, ast.Import):
-            out.update(a.name for a in node.names)
-        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
-            out.add(node.module)
-    return out
+            for alias in node.names:
+                add(alias.name)
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                anchor = _package(module).split(".")[: len(_package(module).split(".")) - node.level + 1]
+                base = ".".join([*anchor, *([base] if base else [])])
+            for alias in node.names:
+                submodule = f"{base}.{alias.name}"
+                add(submodule if submodule in MODULES else base)
+    return frozenset(inside), frozenset(outside)
+
+
+def _graph() -> dict[str, frozenset[str]]:
+    return {module: _imports(module)[0] for module in MODULES}
 
 
 @pytest.mark.parametrize("module", MODULES)
@@ -54,19 +243,79 @@ def test_every_module_imports(module: str) -> None:
     importlib.import_module(module)
 
 
+def test_every_module_has_one_layer() -> None:
+    listed = [_full(module) for layer in LAYERS for module in layer.modules]
+    missing = sorted(set(MODULES) - set(listed))
+    assert not missing, (
+        f"{', '.join(missing)}: no layer; add each to LAYERS in tests/test_architecture.py, on the layer "
+        "whose concept it belongs to (its imports must be on layers that layer uses)"
+    )
+    twice = sorted({module for module in listed if listed.count(module) > 1})
+    assert not twice, f"{', '.join(twice)}: on more than one layer of LAYERS"
+    stale = sorted(set(listed) - set(MODULES))
+    assert not stale, f"{', '.join(stale)}: in LAYERS but not in the package; remove them"
+
+
+def test_layers_use_only_lower_layers() -> None:
+    assert len(RANK) == len(LAYERS), "two layers share a name"
+    for rank, layer in enumerate(LAYERS):
+        for used in layer.uses:
+            assert used in RANK, f"layer {layer.name!r} uses {used!r}, which is no layer"
+            assert RANK[used] < rank, f"layer {layer.name!r} (rank {rank}) uses {used!r} (rank {RANK[used]}), not below it"
+
+
 @pytest.mark.parametrize("module", MODULES)
-def test_data_flows_one_way(module: str) -> None:
-    imports = _imports(module)
-    for owner, banned in FORBIDDEN.items():
-        if module == owner or module.startswith(owner + "."):
-            bad = sorted(i for i in imports if any(i == b or i.startswith(b + ".") for b in banned))
-            assert not bad, f"{module} imports {bad}"
+def test_imports_follow_the_layers(module: str) -> None:
+    layer = LAYER_OF[module]
+    bad = []
+    for imported in sorted(_imports(module)[0]):
+        other = LAYER_OF[imported]
+        if other.name in layer.uses or (module, imported) in KNOWN_EXCEPTIONS:
+            continue
+        if other is layer and layer.peers and _package(module) == _package(imported):
+            continue
+        bad.append(f"{imported} (layer {other.name!r}, rank {RANK[other.name]})")
+    assert not bad, (
+        f"{module} (layer {layer.name!r}, rank {RANK[layer.name]}) imports {', '.join(bad)}; "
+        f"it may import the layers {', '.join(layer.uses) or 'none'}"
+        + (" and same-package peers" if layer.peers else "")
+    )
+
+
+@pytest.mark.parametrize("module", MODULES)
+def test_only_mujoco_layers_import_mujoco(module: str) -> None:
+    layer = LAYER_OF[module]
+    assert layer.mujoco or "mujoco" not in _imports(module)[1], f"{module} (layer {layer.name!r}) imports mujoco"
+
+
+def test_the_import_graph_has_no_cycle() -> None:
+    graph = {module: imports - {b for a, b in KNOWN_EXCEPTIONS if a == module} for module, imports in _graph().items()}
+    done: set[str] = set()
+
+    def visit(module: str, path: list[str]) -> None:
+        if module in path:
+            cycle = path[path.index(module) :] + [module]
+            pytest.fail(f"import cycle: {' -> '.join(cycle)}")
+        if module in done:
+            return
+        for imported in sorted(graph[module]):
+            visit(imported, [*path, module])
+        done.add(module)
+
+    for module in MODULES:
+        visit(module, [])
+
+
+def test_known_exceptions_still_exist() -> None:
+    graph = _graph()
+    gone = sorted(f"{a} -> {b}" for a, b in KNOWN_EXCEPTIONS if b not in graph.get(a, frozenset()))
+    assert not gone, f"KNOWN_EXCEPTIONS lists imports that are gone: {', '.join(gone)}; delete them"
 
 
 @pytest.mark.parametrize("module", MODULES)
 def test_only_cli_modules_parse_argv(module: str) -> None:
     if not module.endswith("cli"):
-        assert "argparse" not in _imports(module), module
+        assert "argparse" not in _imports(module)[1], module
 
 
 def test_public_api_is_sorted_and_exported() -> None:
