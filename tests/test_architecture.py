@@ -161,11 +161,18 @@ LAYERS: tuple[Layer, ...] = (
         uses=("core", "files", "blueprint", "genome", "body", "evaluation", "store", "presets", "configuration"),
         peers=True,
     ),
+    # the public API re-exported at the top; no module of the package imports it but the command line
     Layer(
-        "interface",
-        ("", "cli"),
+        "api",
+        ("",),
         uses=("core", "bindings", "files", "course", "blueprint", "genome", "body", "model", "simulation",
-              "fitness", "evaluation", "configuration", "runs", "analysis"),
+              "fitness", "evaluation", "configuration"),
+    ),
+    Layer(
+        "command line",
+        ("cli",),
+        uses=("core", "bindings", "files", "course", "blueprint", "genome", "body", "model", "simulation",
+              "fitness", "evaluation", "configuration", "runs", "analysis", "api"),
     ),
 )
 
@@ -181,10 +188,12 @@ KNOWN_EXCEPTIONS: frozenset[tuple[str, str]] = frozenset(
 
 
 def _full(relative: str) -> str:
+    """``"parallel.base"`` -> ``"rem2d_mj.parallel.base"``; ``""`` -> ``"rem2d_mj"``."""
     return f"{ROOT}.{relative}" if relative else ROOT
 
 
 def _path(module: str) -> Path:
+    """The source file of a module of the package."""
     parts = module.split(".")[1:]
     path = PACKAGE.joinpath(*parts).with_suffix(".py") if parts else PACKAGE / "__init__.py"
     return path if path.exists() else PACKAGE.joinpath(*parts, "__init__.py")
@@ -196,6 +205,13 @@ MODULES = sorted(
 )
 LAYER_OF = {_full(module): layer for layer in LAYERS for module in layer.modules}
 RANK = {layer.name: rank for rank, layer in enumerate(LAYERS)}
+
+
+def _layer(module: str) -> Layer:
+    """The layer of ``module``; a module without one fails the test that asks, with the fix."""
+    if module not in LAYER_OF:
+        pytest.fail(f"{module}: no layer; add it to LAYERS in tests/test_architecture.py")
+    return LAYER_OF[module]
 
 
 def _package(module: str) -> str:
@@ -225,9 +241,9 @@ def _imports(module: str) -> tuple[frozenset[str], frozenset[str]]:
                 add(alias.name)
         elif isinstance(node, ast.ImportFrom):
             base = node.module or ""
-            if node.level:
-                anchor = _package(module).split(".")[: len(_package(module).split(".")) - node.level + 1]
-                base = ".".join([*anchor, *([base] if base else [])])
+            if node.level:  # relative: from the module's package, one level up per extra dot
+                anchor = _package(module).split(".")
+                base = ".".join([*anchor[: len(anchor) - node.level + 1], *([base] if base else [])])
             for alias in node.names:
                 submodule = f"{base}.{alias.name}"
                 add(submodule if submodule in MODULES else base)
@@ -235,6 +251,7 @@ def _imports(module: str) -> tuple[frozenset[str], frozenset[str]]:
 
 
 def _graph() -> dict[str, frozenset[str]]:
+    """The package's import graph: each module and the package's modules it imports."""
     return {module: _imports(module)[0] for module in MODULES}
 
 
@@ -266,10 +283,10 @@ def test_layers_use_only_lower_layers() -> None:
 
 @pytest.mark.parametrize("module", MODULES)
 def test_imports_follow_the_layers(module: str) -> None:
-    layer = LAYER_OF[module]
+    layer = _layer(module)
     bad = []
     for imported in sorted(_imports(module)[0]):
-        other = LAYER_OF[imported]
+        other = _layer(imported)
         if other.name in layer.uses or (module, imported) in KNOWN_EXCEPTIONS:
             continue
         if other is layer and layer.peers and _package(module) == _package(imported):
@@ -284,7 +301,7 @@ def test_imports_follow_the_layers(module: str) -> None:
 
 @pytest.mark.parametrize("module", MODULES)
 def test_only_mujoco_layers_import_mujoco(module: str) -> None:
-    layer = LAYER_OF[module]
+    layer = _layer(module)
     assert layer.mujoco or "mujoco" not in _imports(module)[1], f"{module} (layer {layer.name!r}) imports mujoco"
 
 
