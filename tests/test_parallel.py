@@ -251,3 +251,14 @@ def test_chunks_cover_the_items_in_order_and_shrink(n: int, workers: int, smalle
     assert all(s >= smallest for s in sizes[:-1])
     if n >= 2 * workers * 4:
         assert sizes[0] > sizes[-1]  # big first, small last
+
+
+@pytest.mark.parametrize(
+    "name", ["_init_worker", "_run_chunk", "_run_chunk_on_dask_worker", "_end_worker_process", "_initializer_plugin"]
+)
+def test_worker_side_functions_pickle_by_name_under_their_former_name_too(name: str) -> None:
+    import rem2d_mj.parallel
+
+    fn = getattr(rem2d_mj.parallel, name)
+    assert pickle.loads(pickle.dumps(fn)) is fn  # by its module in the package
+    assert pickle.loads(f"crem2d_mj.parallel\n{name}\n.".encode()) is fn  # as pickled when parallel.py was one module
