@@ -64,7 +64,6 @@ from rem2d_mj import Blueprint, Disc, Node, Rectangle
 from rem2d_mj.evaluation import EvalConfig, Prepared, prepare
 from rem2d_mj.fitness import fitness
 from rem2d_mj.mjcf import names
-from rem2d_mj.modules import Disc as DiscModule
 from rem2d_mj.servo import Servo
 from rem2d_mj.simulation import StepHook, Trajectory, has_reset_warning, is_caught, reset_warnings, state_flag
 from rem2d_mj.terrain import generate_terrain
@@ -151,7 +150,7 @@ class Box2DPositionSolver:
             self.anchor_b.append((0.0, -pm.node.module.half_height))
         self.reference = [0.0] + [modules[k].angle - modules[self.parent[k]].angle for k in range(1, n)]
         self.hinge_qpos = Servo.of(model).hinge_qpos
-        self.is_disc = [isinstance(pm.node.module, DiscModule) for pm in modules]
+        self.is_disc = [isinstance(pm.node.module, Disc) for pm in modules]
         self.radius = [pm.node.module.radius if d else POLYGON_RADIUS for pm, d in zip(modules, self.is_disc)]
         self.corners: list[list[tuple[float, float]]] = []  # a box's core corners, counter-clockwise
         self.bound = []  # bounding radius of the core shape
@@ -595,6 +594,65 @@ def transfer(args: argparse.Namespace) -> int:
     return 0
 
 
+DIVERGED_M, DIVERGED_RAD = 0.05, 0.1  # the root's pose error at which a trajectory has left the original's
+
+
+def _track(args: tuple[dict, bool, str, frozenset[str]]) -> list[tuple[float, float, float]]:
+    blueprint, emulate, pairs, parts = args
+    bp = Blueprint.from_dict(blueprint)
+    root = prepare(bp).morphology.modules[0]
+    poses: list[tuple[float, float, float]] = []
+    run_episode(bp, emulate, pairs, parts=parts, on_step=lambda k, d, w: poses.append(
+        (root.x + float(d.qpos[0]), root.z + float(d.qpos[1]), float(d.qpos[2]))))
+    return poses
+
+
+def diverged_at(ours: list[tuple[float, float, float]], original: dict) -> int:
+    """The first control step (1-based) at which the root's pose is 5 cm or 0.1 rad from the
+    original's; the shorter episode's length + 1 if it never is."""
+    n = min(len(ours), len(original["root_x"]))
+    for k in range(n):
+        x, z, a = ours[k]
+        if (math.hypot(x - original["root_x"][k], z - original["root_y"][k]) > DIVERGED_M
+                or abs(a - original["root_angle"][k]) > DIVERGED_RAD):
+            return k + 1
+    return n + 1
+
+
+def trajectories(args: argparse.Namespace) -> int:
+    """How long each elite's root follows the original's, with and without the emulation."""
+    rows = [json.loads(line) for line in open(args.elites)]
+    original = [json.loads(line) for line in open(args.original_trajectories)]
+    assert len(original) == len(rows), "one original trajectory per elite, in order"
+    keep = [i for i, r in enumerate(rows) if r["encoding"] in args.encodings][:: args.every]
+    parts = frozenset(args.parts)
+    steps: dict[str, list[int]] = {}
+    for label, emulate in (("rem2d-mj", False), ("+ Box2D position step", True)):
+        jobs = [(rows[i]["blueprint"], emulate, args.pairs, parts) for i in keep]
+        with multiprocessing.Pool(args.jobs) as pool:
+            poses = pool.map(_track, jobs, chunksize=1)
+        steps[label] = [diverged_at(p, original[i]) for p, i in zip(poses, keep)]
+    print(f"control steps until the root is {DIVERGED_M} m or {DIVERGED_RAD} rad from the original's "
+          f"(median / mean; pairs {args.pairs}, projected: {', '.join(p for p in PARTS if p in parts)})")
+    print(f"{'encoding':9} {'n':>4}  " + "  ".join(f"{label:>24}" for label in steps) + "  emulation later / earlier")
+    for name in [*args.encodings, "all"]:
+        sel = [j for j, i in enumerate(keep) if name in ("all", rows[i]["encoding"])]
+        if not sel:
+            continue
+        cells = []
+        for label in steps:
+            v = np.array([steps[label][j] for j in sel])
+            cells.append(f"{np.median(v):>14.0f} / {v.mean():>7.1f}")
+        a = np.array([steps["rem2d-mj"][j] for j in sel])
+        b = np.array([steps["+ Box2D position step"][j] for j in sel])
+        print(f"{name:9} {len(sel):>4}  " + "  ".join(cells) + f"  {int((b > a).sum()):>10} / {int((b < a).sum())}")
+    if args.out:
+        Path(args.out).write_text(json.dumps({"pairs": args.pairs, "parts": sorted(parts), "elites": [
+            {"encoding": rows[i]["encoding"], "seed": rows[i].get("seed"), "generation": rows[i].get("generation"),
+             **{label: steps[label][j] for label in steps}} for j, i in enumerate(keep)]}, indent=1))
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -609,7 +667,19 @@ def main(argv: list[str] | None = None) -> int:
     tr.add_argument("--parts", nargs="+", choices=PARTS, default=list(PARTS), help="what the position solver projects")
     tr.add_argument("--no-baseline", action="store_true", help="skip the run without the emulation")
     tr.add_argument("--out")
+    tj = sub.add_parser("trajectories", help="how long the root follows the original's, with and without")
+    tj.add_argument("--elites", default="tests/data/original_elites.jsonl")
+    tj.add_argument("--original-trajectories", required=True,
+                    help="original_driver.py evaluate --trajectory's output for the elites' blueprints, in order")
+    tj.add_argument("--encodings", nargs="+", default=["direct", "lsystem", "cppn", "ce"])
+    tj.add_argument("--every", type=int, default=1)
+    tj.add_argument("--jobs", type=int, default=1)
+    tj.add_argument("--pairs", choices=("mujoco", "skin"), default="mujoco")
+    tj.add_argument("--parts", nargs="+", choices=PARTS, default=list(PARTS))
+    tj.add_argument("--out")
     args = parser.parse_args(argv)
+    if args.command == "trajectories":
+        return trajectories(args)
     if args.command == "drop":
         return drop_test(args.pairs)
     return transfer(args)

@@ -81,7 +81,13 @@ class Box2DPositionStep:
         mujoco.mj_comPos(model, scratch)
         mujoco.mj_comVel(model, scratch)
         centre = np.array([[scratch.xpos[b][0], scratch.xpos[b][2]] for b in self.body])
-        angle = np.array([math.atan2(scratch.xmat[b][6], scratch.xmat[b][0]) for b in self.body])
+        # unwrapped angles down the tree (atan2 of the frames wraps at +-pi, and a hinge angle read
+        # back from wrapped angles jumps by 2 pi: on whole evaluations that threw creatures off)
+        angle = np.empty(len(self.body))
+        angle[0] = qpos_before[2]  # the root is built at angle 0
+        for k in range(1, len(self.body)):
+            a = self.parent[k]
+            angle[k] = angle[a] + self.build_angle[k] - self.build_angle[a] + qpos_before[self.hinge_qpos[k - 1]]
         for k, b in enumerate(self.body):  # each body on its own chord
             mujoco.mj_objectVelocity(model, scratch, mujoco.mjtObj.mjOBJ_BODY, b, self.velocity, 0)
             centre[k] += h * self.velocity[[3, 5]]
