@@ -39,16 +39,24 @@ beyond a disc's radius), as Box2D's manifolds would hold them.
 A slow Python prototype: only the study's numbers go anywhere (docs/fidelity.md). Open-loop
 creatures only (the original's elites are).
 
+Subcommands: ``drop`` (the lone-module drop test with the emulation on), ``transfer`` (the shipped
+elites' transfer table without and with it; ``--parts`` and ``--pairs``/``--readback`` for the
+ablations), ``trajectories`` (control steps until the root is 5 cm or 0.1 rad from the original's,
+given ``original_driver.py evaluate --trajectory``'s output for the same blueprints). The results
+are in docs/fidelity.md.
+
 Usage::
 
     python scripts/box2d_position_episode.py drop
     python scripts/box2d_position_episode.py transfer --elites tests/data/original_elites.jsonl \
-        --encodings lsystem direct [--every 2] [--jobs 2] [--out runs/b2d/transfer.json]
+        --encodings lsystem direct [--every 2] [--jobs 2] [--parts joints limits] [--out runs/b2d/t.json]
+    python scripts/box2d_position_episode.py trajectories --original-trajectories runs/b2d/original_traj.jsonl
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import math
 import multiprocessing
@@ -125,12 +133,19 @@ class Box2DPositionSolver:
         prepared: the compiled creature (open loop).
         pairs: ``"mujoco"`` to take the touching (module, run) pairs from the step's MuJoCo contact
             list, ``"skin"`` to find every pair within Box2D's skin distance here.
+        parts: what is projected (``PARTS``; limits are projected in the joint loop, so only with joints).
+        readback: ``"root"`` keeps the root's solved pose and the joint angles (children snap onto
+            their anchors); ``"com"`` keeps the angles and moves the jointed creature so that its
+            centre of mass is the solved bodies'.
     """
 
     def __init__(self, prepared: Prepared, pairs: str = "mujoco", parts: frozenset[str] = frozenset(PARTS),
-                 config: EvalConfig = EvalConfig()) -> None:
+                 readback: str = "root", config: EvalConfig | None = None) -> None:
         self.model = model = prepared.model
         self.parts = parts
+        self.readback = readback
+        self.mass = [pm.node.module.mass for pm in prepared.morphology.modules]
+        self.total_mass = sum(self.mass)
         self.modules = modules = prepared.morphology.modules
         self.pairs = pairs
         order = {pm.index: k for k, pm in enumerate(modules)}
@@ -167,10 +182,10 @@ class Box2DPositionSolver:
         self.geom_module = np.full(model.ngeom, -1)
         for g, k in geom_module.items():
             self.geom_module[g] = k
-        terrain = generate_terrain(config.terrain)
+        terrain = generate_terrain((config or EvalConfig()).terrain)
         corners = terrain.corners()
         self.runs = [(float(terrain.x[a]), float(terrain.z[a]), float(terrain.x[b]), float(terrain.z[b]))
-                     for a, b in zip(corners[:-1], corners[1:])]
+                     for a, b in itertools.pairwise(corners)]
         self.geom_run = np.full(model.ngeom, -1)
         for k in range(len(self.runs)):
             self.geom_run[model.geom(f"terrain_{k}").id] = k
@@ -301,7 +316,19 @@ class Box2DPositionSolver:
         an = (angle - h * cvel[:, 1]).tolist()  # planar angles turn about -y
         passes = self._solve(points, limit, cx, cz, an)
         root = self.modules[0]
-        data.qpos[0], data.qpos[1], data.qpos[2] = cx[0] - root.x, cz[0] - root.z, an[0]
+        rx, rz = cx[0], cz[0]
+        if self.readback == "com":  # place the jointed creature on the solved poses' centre of mass
+            kx, kz = [rx] + [0.0] * (self.n - 1), [rz] + [0.0] * (self.n - 1)
+            for k in range(1, self.n):
+                a = self.parent[k]
+                (ax, az), (bx, bz) = self.anchor_a[k], self.anchor_b[k]
+                ca, sa, cb, sb = math.cos(an[a]), math.sin(an[a]), math.cos(an[k]), math.sin(an[k])
+                kx[k] = kx[a] + ca * ax - sa * az - (cb * bx - sb * bz)
+                kz[k] = kz[a] + sa * ax + ca * az - (sb * bx + cb * bz)
+            mass = self.mass
+            rx += sum(m * (x - y) for m, x, y in zip(mass, cx, kx)) / self.total_mass
+            rz += sum(m * (x - y) for m, x, y in zip(mass, cz, kz)) / self.total_mass
+        data.qpos[0], data.qpos[1], data.qpos[2] = rx - root.x, rz - root.z, an[0]
         for k in range(1, self.n):
             data.qpos[self.hinge_qpos[k - 1]] = an[k] - an[self.parent[k]] - self.reference[k]
         st = self.stats
@@ -434,7 +461,8 @@ class Episode:
 
 
 def run_episode(blueprint: Blueprint, emulate: bool, pairs: str = "mujoco", max_steps: int = 10_000,
-                on_step: StepHook | None = None, parts: frozenset[str] = frozenset(PARTS)) -> Episode:
+                on_step: StepHook | None = None, parts: frozenset[str] = frozenset(PARTS),
+                readback: str = "root") -> Episode:
     """Simulate ``blueprint`` as ``rem2d_mj.simulation.simulate`` does (one 0.02 s step per
     control step, the wall of death, the flags), optionally with Box2D's position step after each
     MuJoCo step, and score it with ``rem2d_mj.fitness``."""
@@ -445,7 +473,7 @@ def run_episode(blueprint: Blueprint, emulate: bool, pairs: str = "mujoco", max_
     model = prepared.model
     data = mujoco.MjData(model)
     servo = Servo.of(model)
-    solver = Box2DPositionSolver(prepared, pairs, parts) if emulate else None
+    solver = Box2DPositionSolver(prepared, pairs, parts, readback) if emulate else None
     root_x0 = prepared.morphology.modules[0].x
     warnings = reset_warnings(data)
     xs: list[float] = []
@@ -533,9 +561,9 @@ def drop_test(pairs: str) -> int:
     return 0 if ok else 1
 
 
-def _score(args: tuple[dict, bool, str, frozenset[str]]) -> dict:
-    blueprint, emulate, pairs, parts = args
-    ep = run_episode(Blueprint.from_dict(blueprint), emulate, pairs, parts=parts)
+def _score(args: tuple[dict, bool, str, frozenset[str], str]) -> dict:
+    blueprint, emulate, pairs, parts, readback = args
+    ep = run_episode(Blueprint.from_dict(blueprint), emulate, pairs, parts=parts, readback=readback)
     st = ep.stats
     return {"fitness": ep.fitness, "steps": ep.steps, "flags": list(ep.flags), "seconds": ep.seconds,
             "solver_seconds": st.seconds, "passes": st.passes / max(st.steps, 1), "max_passes": st.max_passes,
@@ -548,16 +576,16 @@ def transfer(args: argparse.Namespace) -> int:
     sys.path.insert(0, str(Path(__file__).parent))
     from transfer_check import Creature, table
 
-    rows = [json.loads(line) for line in open(args.elites)]
+    rows = [json.loads(line) for line in Path(args.elites).read_text().splitlines()]
     rows = [r for r in rows if r["encoding"] in args.encodings]
     rows = rows[:: args.every]
     parts = frozenset(args.parts)
     print(f"{len(rows)} elites ({', '.join(args.encodings)}, every {args.every}), pairs: {args.pairs}, "
-          f"projected: {', '.join(p for p in PARTS if p in parts)}", flush=True)
+          f"projected: {', '.join(p for p in PARTS if p in parts)}, readback: {args.readback}", flush=True)
     results: dict[str, list[dict]] = {}
     modes = [("rem2d-mj", False)] * (not args.no_baseline) + [("rem2d-mj + Box2D position step", True)]
     for label, emulate in modes:
-        jobs = [(r["blueprint"], emulate, args.pairs, parts) for r in rows]
+        jobs = [(r["blueprint"], emulate, args.pairs, parts, args.readback) for r in rows]
         started = time.perf_counter()
         if args.jobs > 1:
             with multiprocessing.Pool(args.jobs) as pool:
@@ -597,12 +625,12 @@ def transfer(args: argparse.Namespace) -> int:
 DIVERGED_M, DIVERGED_RAD = 0.05, 0.1  # the root's pose error at which a trajectory has left the original's
 
 
-def _track(args: tuple[dict, bool, str, frozenset[str]]) -> list[tuple[float, float, float]]:
-    blueprint, emulate, pairs, parts = args
+def _track(args: tuple[dict, bool, str, frozenset[str], str]) -> list[tuple[float, float, float]]:
+    blueprint, emulate, pairs, parts, readback = args
     bp = Blueprint.from_dict(blueprint)
     root = prepare(bp).morphology.modules[0]
     poses: list[tuple[float, float, float]] = []
-    run_episode(bp, emulate, pairs, parts=parts, on_step=lambda k, d, w: poses.append(
+    run_episode(bp, emulate, pairs, parts=parts, readback=readback, on_step=lambda k, d, w: poses.append(
         (root.x + float(d.qpos[0]), root.z + float(d.qpos[1]), float(d.qpos[2]))))
     return poses
 
@@ -621,14 +649,14 @@ def diverged_at(ours: list[tuple[float, float, float]], original: dict) -> int:
 
 def trajectories(args: argparse.Namespace) -> int:
     """How long each elite's root follows the original's, with and without the emulation."""
-    rows = [json.loads(line) for line in open(args.elites)]
-    original = [json.loads(line) for line in open(args.original_trajectories)]
+    rows = [json.loads(line) for line in Path(args.elites).read_text().splitlines()]
+    original = [json.loads(line) for line in Path(args.original_trajectories).read_text().splitlines()]
     assert len(original) == len(rows), "one original trajectory per elite, in order"
     keep = [i for i, r in enumerate(rows) if r["encoding"] in args.encodings][:: args.every]
     parts = frozenset(args.parts)
     steps: dict[str, list[int]] = {}
     for label, emulate in (("rem2d-mj", False), ("+ Box2D position step", True)):
-        jobs = [(rows[i]["blueprint"], emulate, args.pairs, parts) for i in keep]
+        jobs = [(rows[i]["blueprint"], emulate, args.pairs, parts, args.readback) for i in keep]
         with multiprocessing.Pool(args.jobs) as pool:
             poses = pool.map(_track, jobs, chunksize=1)
         steps[label] = [diverged_at(p, original[i]) for p, i in zip(poses, keep)]
@@ -665,6 +693,7 @@ def main(argv: list[str] | None = None) -> int:
     tr.add_argument("--jobs", type=int, default=1)
     tr.add_argument("--pairs", choices=("mujoco", "skin"), default="mujoco")
     tr.add_argument("--parts", nargs="+", choices=PARTS, default=list(PARTS), help="what the position solver projects")
+    tr.add_argument("--readback", choices=("root", "com"), default="root")
     tr.add_argument("--no-baseline", action="store_true", help="skip the run without the emulation")
     tr.add_argument("--out")
     tj = sub.add_parser("trajectories", help="how long the root follows the original's, with and without")
@@ -676,6 +705,7 @@ def main(argv: list[str] | None = None) -> int:
     tj.add_argument("--jobs", type=int, default=1)
     tj.add_argument("--pairs", choices=("mujoco", "skin"), default="mujoco")
     tj.add_argument("--parts", nargs="+", choices=PARTS, default=list(PARTS))
+    tj.add_argument("--readback", choices=("root", "com"), default="root")
     tj.add_argument("--out")
     args = parser.parse_args(argv)
     if args.command == "trajectories":

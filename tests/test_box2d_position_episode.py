@@ -9,7 +9,6 @@ from pathlib import Path
 import pytest
 
 from rem2d_mj import Blueprint, Disc, Node, Rectangle
-
 from tests._scripts import load_script
 
 ELITES = Path(__file__).with_name("data") / "original_elites.jsonl"
