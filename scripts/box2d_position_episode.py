@@ -118,7 +118,7 @@ class StepStats:
     max_passes: int = 0
     unconverged: int = 0  # steps that used every pass
     points: int = 0
-    max_penetration: float = 0.0  # m: deepest contact separation below -LINEAR_SLOP after the solve
+    max_penetration: float = 0.0  # m: deepest contact separation below -LINEAR_SLOP in a step's last pass
     seconds: float = 0.0
 
 
