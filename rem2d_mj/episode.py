@@ -238,13 +238,15 @@ class Episode:
             self.is_truncated = True
         return self.is_over or self.is_truncated
 
-    def fail(self) -> bool:
-        """End the episode on a control step whose physics raised ``mujoco.FatalError``.
+    def fail(self, flag: str = "fatal_error") -> bool:
+        """End the episode on a control step whose physics failed, instead of :meth:`end_step`.
 
-        The step counts as ended, flagged ``fatal_error``; returns ``True``: the episode is over.
+        ``fatal_error`` for a step that raised ``mujoco.FatalError``; a caller that writes the
+        state itself after MuJoCo's checks may find other trouble (``bad_state``). The step counts
+        as ended, and flagged; returns ``True``: the episode is over.
         """
         self.step += 1
-        return self._flag("fatal_error")
+        return self._flag(flag)
 
     def _flag(self, flag: str) -> bool:
         self.flags = (flag,)

@@ -69,11 +69,12 @@ import mujoco
 import numpy as np
 
 from rem2d_mj import Blueprint, Disc, Node, Rectangle
+from rem2d_mj import episode as rules
 from rem2d_mj.evaluation import EvalConfig, Prepared, prepare
 from rem2d_mj.fitness import fitness
 from rem2d_mj.mjcf import names
 from rem2d_mj.servo import Servo
-from rem2d_mj.simulation import StepHook, Trajectory, has_reset_warning, is_caught, reset_warnings, state_flag
+from rem2d_mj.simulation import SimConfig, StepHook, Trajectory
 from rem2d_mj.terrain import generate_terrain
 
 # Box2D 2.3's position-solver constants (b2Settings), from its documented defaults
@@ -165,6 +166,7 @@ class Box2DPositionSolver:
             self.anchor_b.append((0.0, -pm.node.module.half_height))
         self.reference = [0.0] + [modules[k].angle - modules[self.parent[k]].angle for k in range(1, n)]
         self.hinge_qpos = Servo.of(model).hinge_qpos
+        self.root_qpos = list(rules.Root(model, mujoco.MjData(model)).qpos)  # x slide, z slide, hinge
         self.is_disc = [isinstance(pm.node.module, Disc) for pm in modules]
         self.radius = [pm.node.module.radius if d else POLYGON_RADIUS for pm, d in zip(modules, self.is_disc)]
         self.corners: list[list[tuple[float, float]]] = []  # a box's core corners, counter-clockwise
@@ -298,7 +300,7 @@ class Box2DPositionSolver:
         # angle 0) plus each joint's build offset and hinge angle down the tree
         hinge = qpos_before[self.hinge_qpos]
         angle = np.empty(self.n)
-        angle[0] = qpos_before[2]
+        angle[0] = qpos_before[self.root_qpos[2]]
         for k in range(1, self.n):
             angle[k] = angle[self.parent[k]] + self.reference[k] + hinge[k - 1]
         cvel = scratch.cvel[b]
@@ -328,7 +330,7 @@ class Box2DPositionSolver:
             mass = self.mass
             rx += sum(m * (x - y) for m, x, y in zip(mass, cx, kx)) / self.total_mass
             rz += sum(m * (x - y) for m, x, y in zip(mass, cz, kz)) / self.total_mass
-        data.qpos[0], data.qpos[1], data.qpos[2] = rx - root.x, rz - root.z, an[0]
+        data.qpos[self.root_qpos] = rx - root.x, rz - root.z, an[0]
         for k in range(1, self.n):
             data.qpos[self.hinge_qpos[k - 1]] = an[k] - an[self.parent[k]] - self.reference[k]
         st = self.stats
@@ -464,8 +466,8 @@ def run_episode(blueprint: Blueprint, emulate: bool, pairs: str = "mujoco", max_
                 on_step: StepHook | None = None, parts: frozenset[str] = frozenset(PARTS),
                 readback: str = "root") -> Episode:
     """Simulate ``blueprint`` as ``rem2d_mj.simulation.simulate`` does (one 0.02 s step per
-    control step, the wall of death, the flags), optionally with Box2D's position step after each
-    MuJoCo step, and score it with ``rem2d_mj.fitness``."""
+    control step, the episode's rules of ``rem2d_mj.episode``), optionally with Box2D's position
+    step after each MuJoCo step, and score it with ``rem2d_mj.fitness``."""
     started = time.perf_counter()
     prepared = prepare(blueprint)
     if prepared.gains is not None:
@@ -474,16 +476,10 @@ def run_episode(blueprint: Blueprint, emulate: bool, pairs: str = "mujoco", max_
     data = mujoco.MjData(model)
     servo = Servo.of(model)
     solver = Box2DPositionSolver(prepared, pairs, parts, readback) if emulate else None
-    root_x0 = prepared.morphology.modules[0].x
-    warnings = reset_warnings(data)
+    episode = rules.Episode(model, data, SimConfig(max_steps=max_steps))
     xs: list[float] = []
-    flags: list[str] = []
-    caught = False
-    wall = 0.0
-    previous_x = root_x0 + data.qpos[0]
     targets = prepared.targets(1, 128)
     chunk_start = 1
-    step = 0
     for step in range(1, max_steps + 1):
         if step >= chunk_start + len(targets):
             chunk_start = step
@@ -494,32 +490,25 @@ def run_episode(blueprint: Blueprint, emulate: bool, pairs: str = "mujoco", max_
         try:
             mujoco.mj_step(model, data)
         except mujoco.FatalError:
-            flags.append("fatal_error")
+            episode.fail()
             break
         if solver is not None:
             solver.apply(data, before)
-        x = root_x0 + data.qpos[0]
-        flag = state_flag(step, x, previous_x, data.qvel, warnings)
-        if flag is None and not all(map(math.isfinite, data.qpos)):
-            flag = "bad_state"
-        if flag is not None:
-            flags.append(flag)
+        if not all(map(math.isfinite, data.qpos)):  # the emulation writes the state after MuJoCo's checks
+            episode.fail("bad_state")
             break
-        previous_x = x
-        xs.append(x)
-        wall += 0.04
+        ended = episode.end_step()
+        if episode.flags:
+            break
+        xs.append(episode.x)
         if on_step is not None:
-            on_step(step, data, wall)
-        if is_caught(x, wall):
-            caught = True
+            on_step(step, data, episode.wall_x)
+        if ended:
             break
-        if x > 100.0:
-            break
-    if not flags and has_reset_warning(warnings):
-        flags.append("bad_state")
-    n = step if not flags else step - 1
-    trajectory = Trajectory(np.array(xs[:n]), n, caught, tuple(flags))
-    return Episode(fitness(trajectory), n, tuple(flags), time.perf_counter() - started,
+    episode.finish()
+    n, flags = episode.steps, episode.flags
+    trajectory = Trajectory(np.array(xs[:n]), n, episode.caught, flags)
+    return Episode(fitness(trajectory), n, flags, time.perf_counter() - started,
                    solver.stats if solver is not None else StepStats())
 
 
@@ -545,10 +534,11 @@ def drop_test(pairs: str) -> int:
             before = data.qpos.copy()
             mujoco.mj_step(model, data)
             solver.apply(data, before)
-        drift, tilt = float(data.qpos[0]), float(data.qpos[2])
+        qx, qz, qrot = solver.root_qpos
+        drift, tilt = float(data.qpos[qx]), float(data.qpos[qrot])
         root = prepared.morphology.modules[0]
         half = shape.half_height if isinstance(shape, Rectangle) else shape.radius
-        gap = root.z + float(data.qpos[1]) - half - 5.0
+        gap = root.z + float(data.qpos[qz]) - half - 5.0
         fit = ep.fitness
         worst_x, worst_tilt = max(worst_x, abs(drift)), max(worst_tilt, abs(tilt))
         worst_fit = max(worst_fit, abs(fit - 5.0))
@@ -628,10 +618,12 @@ DIVERGED_M, DIVERGED_RAD = 0.05, 0.1  # the root's pose error at which a traject
 def _track(args: tuple[dict, bool, str, frozenset[str], str]) -> list[tuple[float, float, float]]:
     blueprint, emulate, pairs, parts, readback = args
     bp = Blueprint.from_dict(blueprint)
-    root = prepare(bp).morphology.modules[0]
+    prepared = prepare(bp)
+    root = prepared.morphology.modules[0]
+    qx, qz, qrot = rules.Root(prepared.model, mujoco.MjData(prepared.model)).qpos
     poses: list[tuple[float, float, float]] = []
     run_episode(bp, emulate, pairs, parts=parts, readback=readback, on_step=lambda k, d, w: poses.append(
-        (root.x + float(d.qpos[0]), root.z + float(d.qpos[1]), float(d.qpos[2]))))
+        (root.x + float(d.qpos[qx]), root.z + float(d.qpos[qz]), float(d.qpos[qrot]))))
     return poses
 
 

@@ -86,7 +86,7 @@ class Box2DPositionStep:
         # unwrapped angles down the tree (atan2 of the frames wraps at +-pi, and a hinge angle read
         # back from wrapped angles jumps by 2 pi: on whole evaluations that threw creatures off)
         angle = np.empty(len(self.body))
-        angle[0] = qpos_before[2]  # the root is built at angle 0
+        angle[0] = qpos_before[self.root_qpos[2]]  # the root is built at angle 0
         for k in range(1, len(self.body)):
             a = self.parent[k]
             angle[k] = angle[a] + self.build_angle[k] - self.build_angle[a] + qpos_before[self.hinge_qpos[k - 1]]
