@@ -20,6 +20,9 @@ Layout (every file is JSON, JSON Lines or CSV, which pandas reads directly)::
       best.xml                  its creature file (rem2d_mj.creature_file)
       checkpoint.json           everything needed to continue: the population with fitness,
                                 both random states, counters; written last each generation
+      archive.json              MAP-Elites runs: the archive as of the last generation
+      qd_log.csv                MAP-Elites runs: one row per generation: coverage, QD-score,
+                                best and mean elite fitness, cells filled and improved
 
 Every whole-file write is atomic (temporary file + rename). CSV and JSON Lines files are appended;
 ``checkpoint.json`` is the commit point: on resume, rows and lines for generations after the
@@ -66,17 +69,23 @@ from rem2d_mj.inputs import MAX_RUN_FILE_BYTES, check_header, decode, load_json,
 from rem2d_mj.lock import LOCK_FILE, DirectoryLock, check_unlocked
 
 __all__ = [
+    "ARCHIVE_FILE",
+    "ARCHIVE_FORMAT",
     "LOG_FIELDS",
+    "QD_LOG_FIELDS",
+    "QD_LOG_FILE",
     "RUN_FORMAT",
     "TIMING_FIELDS",
     "RunStore",
     "is_run_dir",
     "population_path",
+    "read_archive",
     "read_checkpoint",
     "read_csv",
     "read_elites",
     "read_jsonl",
     "read_population",
+    "read_qd_log",
     "read_run_info",
     "read_text",
     "saved_generations",
@@ -100,6 +109,21 @@ LOG_FIELDS = (
     "modules_mean",
 )
 TIMING_FIELDS = ("generation", "simulated", "cache_hits", "retried", "eval_seconds", "wall_seconds")
+ARCHIVE_FILE = "archive.json"  # MAP-Elites runs only (rem2d_mj.evolution.map_elites)
+ARCHIVE_FORMAT = "rem2d-mj/archive"
+ARCHIVE_VERSION = 1
+QD_LOG_FILE = "qd_log.csv"  # MAP-Elites runs only
+QD_LOG_FIELDS = (
+    "generation",
+    "evaluations",
+    "filled",
+    "coverage",
+    "qd_score",
+    "best_fitness",
+    "elite_fitness_mean",
+    "new_cells",
+    "improved",
+)
 # Every file a run directory holds, in the order --overwrite deletes them: run.json and then
 # config.toml last, so an interrupted clear leaves a run or an interrupted creation
 RUN_FILES = (
@@ -110,8 +134,8 @@ RUN_FILES = (
     "best.json",
     "best_blueprint.json",
     "best.xml",
-    "archive.json",
-    "qd_log.csv",
+    ARCHIVE_FILE,
+    QD_LOG_FILE,
     "run.json",
     "config.toml",
 )
@@ -244,6 +268,27 @@ def read_population(run_dir: str | os.PathLike[str], generation: int) -> list[di
     return read_jsonl(population_path(run_dir, generation))
 
 
+def read_qd_log(run_dir: str | os.PathLike[str]) -> list[dict[str, Any]]:
+    """A MAP-Elites run's ``qd_log.csv`` rows (none for an EA run); a torn last line is skipped."""
+    return read_csv(Path(run_dir) / QD_LOG_FILE)
+
+
+def read_archive(run_dir: str | os.PathLike[str]) -> dict[str, Any] | None:
+    """A MAP-Elites run's ``archive.json``, or ``None`` if it has none (an EA run, or no generation yet).
+
+    Raises:
+        StoreError: the file is unreadable or not an archive of this version.
+    """
+    path = Path(run_dir) / ARCHIVE_FILE
+    if not os.path.lexists(path):
+        return None
+    doc = load_json(path, error=StoreError, limit=MAX_RUN_FILE_BYTES)
+    if not isinstance(doc, dict):
+        raise StoreError(f"{path}: expected a JSON object")
+    check_header(str(path), doc, fmt=ARCHIVE_FORMAT, version=ARCHIVE_VERSION, error=StoreError)
+    return doc
+
+
 class RunStore:
     """Writes one run directory (see the module docstring for the layout), holding its lock.
 
@@ -367,8 +412,15 @@ class RunStore:
         write_json_atomic(self.path / "checkpoint.json", state)
 
     def truncate_after(self, generation: int) -> None:
-        """Drop every log row, elite and population file of generations after ``generation``."""
-        for name, fields in (("log.csv", LOG_FIELDS), ("timing.csv", TIMING_FIELDS)):
+        """Drop every log row, elite and population file of generations after ``generation``.
+
+        ``qd_log.csv`` is cut too where the run has one (MAP-Elites); ``archive.json`` is whole,
+        so the optimiser rewrites it (:meth:`write_archive`) as of ``generation``.
+        """
+        tables = [("log.csv", LOG_FIELDS), ("timing.csv", TIMING_FIELDS)]
+        if os.path.lexists(self.path / QD_LOG_FILE):
+            tables.append((QD_LOG_FILE, QD_LOG_FIELDS))
+        for name, fields in tables:
             rows = [r for r in read_csv(self.path / name) if r["generation"] <= generation]
             with atomic_path(self.path / name) as tmp:
                 with open(tmp, "w", newline="", encoding="utf-8") as fh:
@@ -405,6 +457,22 @@ class RunStore:
         """Append one generation's statistics and timing rows."""
         self._append_csv("log.csv", LOG_FIELDS, row)
         self._append_csv("timing.csv", TIMING_FIELDS, timing)
+
+    def append_qd_log(self, row: dict[str, Any]) -> None:
+        """Append one generation's MAP-Elites row (:data:`QD_LOG_FIELDS`) to ``qd_log.csv``."""
+        self._append_csv(QD_LOG_FILE, QD_LOG_FIELDS, row)
+
+    def write_archive(self, document: dict[str, Any]) -> None:
+        """Replace ``archive.json`` (atomically) with ``document`` under the archive header."""
+        header = {"format": ARCHIVE_FORMAT, "version": ARCHIVE_VERSION}
+        write_json_atomic(self.path / ARCHIVE_FILE, {**header, **document})
+
+    def remove_archive(self) -> None:
+        """Delete ``archive.json`` (a MAP-Elites run resumed from before its first generation)."""
+        try:
+            (self.path / ARCHIVE_FILE).unlink(missing_ok=True)
+        except OSError as exc:
+            raise output_error(self.path / ARCHIVE_FILE, exc) from None
 
     def append_elite(self, record: dict[str, Any]) -> None:
         """Append one generation's best individual."""

@@ -1,6 +1,6 @@
 """MAP-Elites runs: the archive as a heat map, and coverage, QD-score and best fitness over generations.
 
-Reads the two files a MAP-Elites run adds to its run directory
+Reads, through the store's readers, the two files a MAP-Elites run adds to its run directory
 (:mod:`rem2d_mj.evolution.map_elites`, docs/map-elites.md):
 
 * ``archive.json``: the archive after the last committed generation; every filled cell with its
@@ -38,14 +38,11 @@ from rem2d_mj.analysis._plotting import (
 )
 from rem2d_mj.analysis.runs import NotEnoughData
 from rem2d_mj.errors import StoreError
-from rem2d_mj.inputs import MAX_RUN_FILE_BYTES, load_json
-from rem2d_mj.store import read_csv, read_run_info
+from rem2d_mj.store import ARCHIVE_FILE, QD_LOG_FILE, read_qd_log, read_run_info
+from rem2d_mj.store import read_archive as read_archive_file
 
 __all__ = ["archive_grid", "plot_archive", "plot_qd_progress", "read_archive"]
 
-ARCHIVE_FILE = "archive.json"  # written by rem2d_mj.evolution.map_elites
-ARCHIVE_FORMAT = "rem2d-mj/archive"
-QD_LOG_FILE = "qd_log.csv"
 AXIS_LABELS = {
     "x_sum": "x sum (layout units)",
     "y_sum": "y sum (layout units)",
@@ -70,12 +67,11 @@ def read_archive(run_dir: str | os.PathLike[str]) -> dict[str, Any]:
         NotEnoughData: the run has no archive (not a MAP-Elites run, or no generation yet).
         StoreError: the file is unreadable or not an archive.
     """
-    path = Path(run_dir) / ARCHIVE_FILE
-    if not path.exists():
-        raise NotEnoughData(f"{run_dir}: no {ARCHIVE_FILE} (not a MAP-Elites run, or no generation committed)")
-    doc = load_json(path, error=StoreError, limit=MAX_RUN_FILE_BYTES)
-    if not isinstance(doc, dict) or doc.get("format") != ARCHIVE_FORMAT:
-        raise StoreError(f"{path}: not a rem2d-mj archive file")
+    doc = read_archive_file(run_dir)
+    if doc is None:
+        raise NotEnoughData(
+            f"{run_dir}: no {ARCHIVE_FILE} (not a MAP-Elites run, or no generation committed)"
+        )
     return doc
 
 
@@ -189,7 +185,7 @@ def plot_qd_progress(
     """
     logs: dict[str, dict[str, list[list[dict[str, Any]]]]] = {}
     for run_dir in map(Path, run_dirs):
-        rows = read_csv(run_dir / QD_LOG_FILE)
+        rows = read_qd_log(run_dir)
         if rows:
             encoding, descriptors = _settings(run_dir)
             logs.setdefault(encoding, {}).setdefault(descriptors, []).append(rows)
