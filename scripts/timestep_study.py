@@ -30,7 +30,7 @@ from rem2d_mj import Blueprint, EvalConfig, SimConfig, generate_terrain, get_enc
 from rem2d_mj.config import RunConfig
 from rem2d_mj.encodings import ENCODING_NAMES, MutationRates
 from rem2d_mj.evaluation import prepare, run
-from rem2d_mj.evolution.loop import evolve
+from rem2d_mj.evolution import evolve
 from rem2d_mj.evolution.presets import TABLE1
 from rem2d_mj.store import read_population, saved_generations
 

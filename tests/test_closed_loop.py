@@ -21,7 +21,7 @@ from rem2d_mj.encodings import ENCODING_NAMES, MutationRates, get_encoding
 from rem2d_mj.encodings.templates import mutate_controller, random_controller
 from rem2d_mj.errors import BlueprintError, ConfigError, RenderError
 from rem2d_mj.evaluation import EvalConfig, Evaluator, evaluate, prepare
-from rem2d_mj.evolution.loop import evolve
+from rem2d_mj.evolution import evolve
 from rem2d_mj.modules import Disc, Rectangle, Site
 from rem2d_mj.simulation import SimConfig, simulate
 from rem2d_mj.store import read_run_info

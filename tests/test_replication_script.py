@@ -13,7 +13,7 @@ from tests._scripts import load_script
 
 from rem2d_mj.config import RunConfig
 from rem2d_mj.encodings import ENCODING_NAMES
-from rem2d_mj.evolution.loop import evolve
+from rem2d_mj.evolution import evolve
 
 VERDICTS = {"reproduced", "not reproduced", "partly", "not testable"}
 

@@ -31,8 +31,8 @@ from rem2d_mj.blueprint import Blueprint, Node
 from rem2d_mj.cli import main
 from rem2d_mj.config import RunConfig
 from rem2d_mj.errors import StoreError
-from rem2d_mj.evolution import loop
-from rem2d_mj.evolution.loop import EvaluationError, evolve, resume
+from rem2d_mj.evolution import EvaluationError, evolve, resume
+from rem2d_mj.evolution import run as run_module
 from rem2d_mj.modules import Disc, Rectangle, Site
 from rem2d_mj.parallel import (
     MAX_WORKERS_PER_CORE,
@@ -371,7 +371,7 @@ def test_far_too_many_workers_are_capped(caplog: pytest.LogCaptureFixture) -> No
 # -- bugs fail loudly --------------------------------------------------------------------------
 def _buggy_on(calls: set[int]) -> Callable[[Any], Any]:
     """``evaluate_task`` that raises ``TypeError`` on the given (0-based) calls (a retry is a call)."""
-    real, count = loop.evaluate_task, [0]
+    real, count = run_module.evaluate_task, [0]
 
     def evaluate_task(task: Any) -> Any:
         count[0] += 1
@@ -387,7 +387,7 @@ def test_a_raising_evaluation_stops_the_run_with_its_traceback(
 ) -> None:
     run = tmp_path / "run"
     # call 9 is in generation 2 (4 per generation, fewer with cache hits); 10 is its retry
-    monkeypatch.setattr(loop, "evaluate_task", _buggy_on({9, 10}))
+    monkeypatch.setattr(run_module, "evaluate_task", _buggy_on({9, 10}))
     with pytest.raises(EvaluationError) as raised:
         evolve(small(), run)
     message = str(raised.value)
@@ -403,10 +403,10 @@ def test_a_raising_evaluation_stops_the_run_with_its_traceback(
 def test_tolerated_errors_score_the_failure_fitness_until_the_limit(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    monkeypatch.setattr(loop, "evaluate_task", _buggy_on({3, 4, 9, 10}))  # two evaluations and their retries
+    monkeypatch.setattr(run_module, "evaluate_task", _buggy_on({3, 4, 9, 10}))  # two evaluations and their retries
     evolve(small().replace(evaluation={"tolerate_errors": 2}), tmp_path / "two")
     assert read_checkpoint(tmp_path / "two")["evaluation_errors"] == 2
-    monkeypatch.setattr(loop, "evaluate_task", _buggy_on({3, 4, 9, 10}))
+    monkeypatch.setattr(run_module, "evaluate_task", _buggy_on({3, 4, 9, 10}))
     with pytest.raises(EvaluationError, match=r"2 in this run, \[evaluation\] tolerate_errors = 1"):
         evolve(small().replace(evaluation={"tolerate_errors": 1}), tmp_path / "one")
 
@@ -414,7 +414,7 @@ def test_tolerated_errors_score_the_failure_fitness_until_the_limit(
 def test_the_traceback_comes_back_from_a_worker_process(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     from tests._fault_helpers import buggy_evaluate_task
 
-    monkeypatch.setattr(loop, "evaluate_task", buggy_evaluate_task)
+    monkeypatch.setattr(run_module, "evaluate_task", buggy_evaluate_task)
     config = small().replace(evaluation={"backend": "process", "workers": 1, "retries": 0})
     with pytest.raises(EvaluationError, match=r"KeyError: 'fitness of \d+ modules'") as raised:
         evolve(config, tmp_path / "run")

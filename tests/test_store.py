@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from rem2d_mj.config import RunConfig
-from rem2d_mj.evolution.loop import evolve
+from rem2d_mj.evolution import evolve
 from rem2d_mj.store import read_csv, read_elites, read_jsonl, read_population
 
 RUN_FORMAT_DOC = Path(__file__).parents[1] / "docs" / "run-format.md"

@@ -107,7 +107,7 @@ def _finish(summary: Any, video: Path | None, config: RunConfig) -> None:
 
 
 def _cmd_evolve(args: argparse.Namespace) -> int:
-    from rem2d_mj.evolution.loop import evolve
+    from rem2d_mj.evolution.driver import evolve
 
     config = _config(args)
     _check_video(args.video)
@@ -122,7 +122,7 @@ def _cmd_evolve(args: argparse.Namespace) -> int:
 
 
 def _cmd_resume(args: argparse.Namespace) -> int:
-    from rem2d_mj.evolution.loop import resume, stored_config
+    from rem2d_mj.evolution.driver import resume, stored_config
     from rem2d_mj.store import read_checkpoint
 
     _check_video(args.video)
@@ -148,7 +148,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
     config = _config(args)
     rates = tuple(args.rates) if args.rates else None
-    cells = run_sweep(config, args.output, rates=rates, seeds=args.seeds, quiet=bool(args.quiet))
+    cells = run_sweep(config, args.output, rates=rates, seeds=args.seeds)
     print(json.dumps({"sweep_dir": str(args.output), "runs": len(cells)}))
     return 0
 

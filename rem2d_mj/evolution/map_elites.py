@@ -25,80 +25,58 @@ cell's elite when strictly fitter; of several offspring entering one cell in the
 the first of the fittest wins. A failed evaluation (an error or numerical trouble) never enters
 the archive. Insertion and storage are pyribs' ``GridArchive``.
 
-Per generation ``qd_log.csv`` records the coverage (filled cells / cells), the QD-score (the sum
-of the elites' fitness minus :data:`QD_SCORE_OFFSET`; fitness is never below the failure
+:class:`MapElites` is a strategy of the run skeleton (:mod:`rem2d_mj.evolution.run`), which
+evaluates, caches, checkpoints and writes the run directory. Per generation ``qd_log.csv``
+(:data:`rem2d_mj.store.QD_LOG_FIELDS`) records the coverage (filled cells / cells), the QD-score
+(the sum of the elites' fitness minus :data:`QD_SCORE_OFFSET`; fitness is never below the failure
 fitness 0, so the offset is 0 and the QD-score is the plain sum), the best and mean elite fitness,
 the evaluations and how many cells were filled or improved; ``archive.json`` holds every elite
-(cell index, descriptor, fitness, genome, blueprint). The EA's files are written as well, with the
-generation's evaluated offspring as its "population", so fitness curves, elites, population files
-and the best creature read as for any run.
+(cell index, descriptor, fitness, genome, blueprint). Both are written through the
+:class:`~rem2d_mj.store.RunStore`. The EA's files are written as well, with the generation's
+evaluated offspring as its "population", so fitness curves, elites, population files and the best
+creature read as for any run.
 
 Randomness: parents, mutations and the random genomes drawn after generation 0 come from the
 run's variation generator (numpy, saved in each checkpoint); the initial population from the
-loop's initial-population generator. Parents are drawn from the elites in cell-index order, never
+skeleton's initial-population generator. Parents are drawn from the elites in cell-index order, never
 through pyribs' own sampling, and the archive is rebuilt from the checkpoint's elites on resume,
 so a resumed run is bit-identical to an uninterrupted one.
 """
 
 from __future__ import annotations
 
-import csv
 import math
-import os
 from collections.abc import Sequence
 from dataclasses import dataclass
-from pathlib import Path
 from types import ModuleType
 from typing import Any
 
 import numpy as np
 
-from rem2d_mj.atomic import atomic_path, write_json_atomic
 from rem2d_mj.blueprint import Blueprint, Limits
 from rem2d_mj.config import QDConfig, RunConfig
 from rem2d_mj.diversity import morphological_coordinates
-from rem2d_mj.errors import ConfigError, StoreError
-from rem2d_mj.evolution.loop import CHECKPOINT_FORMAT, ProgressFn, _Run, dump_individual, load_individual
-from rem2d_mj.evolution.toolbox import Individual
+from rem2d_mj.errors import ConfigError
+from rem2d_mj.evolution.strategy import RunContext, seed_child, variation_rng
+from rem2d_mj.evolution.toolbox import Individual, dump_individual, load_individual
 from rem2d_mj.fitness import FAILURE_FITNESS
-from rem2d_mj.parallel import Backend
-from rem2d_mj.store import RunStore, read_csv
 
 __all__ = [
-    "ARCHIVE_FILE",
-    "ARCHIVE_FORMAT",
-    "QD_LOG_FIELDS",
-    "QD_LOG_FILE",
     "Archive",
     "DescriptorSpace",
     "Elite",
-    "MapElitesRun",
+    "MapElites",
     "archive_stats",
     "describe",
     "descriptor_space",
     "require_pyribs",
 ]
 
-ARCHIVE_FILE = "archive.json"
-ARCHIVE_FORMAT = "rem2d-mj/archive"
-ARCHIVE_VERSION = 1
-QD_LOG_FILE = "qd_log.csv"
-QD_LOG_FIELDS = (
-    "generation",
-    "evaluations",
-    "filled",
-    "coverage",
-    "qd_score",
-    "best_fitness",
-    "elite_fitness_mean",
-    "new_cells",
-    "improved",
-)
 DESCRIPTOR_NAMES = {"morphology": ("x_sum", "y_sum"), "size": ("modules", "leaves")}
 MORPHOLOGY_RESOLUTION = (20, 20)  # cells along x sum, y sum
 MORPHOLOGY_BOUNDS = ((-105.0, 105.0), (-100.0, 110.0))  # layout units (tree edges); see the docstring
 QD_SCORE_OFFSET = FAILURE_FITNESS  # the lowest fitness there is (0 m): the QD-score is the plain sum
-_ARCHIVE_CHILD = 3  # the archive's SeedSequence child; the loop uses children 0, 1 and 2
+_ARCHIVE_CHILD = 3  # the archive's SeedSequence child; the skeleton and the EA use 0, 1 and 2
 _PYRIBS_MISSING = (
     "config [qd] algorithm: 'map-elites' needs pyribs, which is not installed; pip install 'rem2d-mj[qd]'"
 )
@@ -282,82 +260,58 @@ def archive_stats(elites: Sequence[Elite], space: DescriptorSpace) -> dict[str, 
     }
 
 
-def _write_rows(path: Path, rows: Sequence[dict[str, Any]], *, fresh: bool) -> None:
-    """Append ``rows`` to the CSV file ``path`` (durably), or, if ``fresh``, replace it atomically."""
-    if fresh:
-        with atomic_path(path) as tmp, open(tmp, "w", newline="", encoding="utf-8") as fh:
-            writer = csv.DictWriter(fh, fieldnames=QD_LOG_FIELDS)
-            writer.writeheader()
-            writer.writerows({k: row[k] for k in QD_LOG_FIELDS} for row in rows)
-        return
-    with open(path, "a", newline="", encoding="utf-8") as fh:
-        writer = csv.DictWriter(fh, fieldnames=QD_LOG_FIELDS)
-        writer.writerows({k: row[k] for k in QD_LOG_FIELDS} for row in rows)
-        fh.flush()
-        os.fsync(fh.fileno())
-
-
-class MapElitesRun(_Run):
-    """One MAP-Elites run's state between generations.
-
-    The EA's run with another variation step: parents come from the archive, not a tournament.
+class MapElites:
+    """MAP-Elites as a strategy of the run skeleton: parents come from the archive, not a tournament.
 
     Args:
         config: the run's configuration (``[qd] algorithm = "map-elites"``).
-        store: the run directory.
-        backend: where evaluations run.
-        progress: called with each generation's log row (the EA's keys and :data:`QD_LOG_FIELDS`).
 
     Raises:
         ConfigError: pyribs is not installed.
     """
 
-    def __init__(
-        self, config: RunConfig, store: RunStore, backend: Backend, progress: ProgressFn | None
-    ) -> None:
-        super().__init__(config, store, backend, progress)
+    algorithm = "map-elites"
+
+    def __init__(self, config: RunConfig) -> None:
+        self.config = config
         self.space = descriptor_space(config.qd, config.limits)
+        self.var_rng = variation_rng(config)
         self.archive = self._new_archive()
+        self._population: list[Individual] = []
         self.new_cells = 0
         self.improved = 0
 
+    @property
+    def population(self) -> Sequence[Individual]:
+        """The generation's evaluated individuals: what the EA's files record for this run."""
+        return self._population
+
     def _new_archive(self) -> Archive:
-        seq = np.random.SeedSequence(self.config.seed).spawn(_ARCHIVE_CHILD + 1)[_ARCHIVE_CHILD]
-        return Archive(self.space, seed=int(seq.generate_state(1)[0]))
+        seed = seed_child(self.config.seed, _ARCHIVE_CHILD).generate_state(1)[0]
+        return Archive(self.space, seed=int(seed))
 
-    def _insert(self, individuals: Sequence[Individual]) -> None:
-        self.new_cells, self.improved = self.archive.add(individuals, [self.generation] * len(individuals))
-
-    # -- one generation ---------------------------------------------------------------------
-    def initial(self) -> dict[str, Any]:
-        """Generation 0: evaluate a random population and insert it."""
-        timing = super().initial()
-        self._insert(self.population)
-        return timing
-
-    def step(self) -> dict[str, Any]:
-        """A later generation: mutate parents drawn from the archive, evaluate, insert."""
+    def ask(self, run: RunContext) -> list[Individual]:
+        """Mutants of parents drawn uniformly from the archive (random genomes while it is empty)."""
         elites = self.archive.elites()
         n = self.config.ea.population
         if elites:
             picks = self.var_rng.integers(len(elites), size=n)
-            self.population = [self.toolbox.mutate(elites[i].individual, rng=self.var_rng) for i in picks]
-        else:  # every evaluation so far failed: draw random genomes again
-            self.population = [self.toolbox.individual(self.var_rng) for _ in range(n)]
-        timing = self.evaluate(self.population)
-        for ind in self.population:
-            if ind.value > self.best_so_far:
-                self._new_best(ind)
-        self._insert(self.population)
-        return timing
+            return [run.toolbox.mutate(elites[i].individual, rng=self.var_rng) for i in picks]
+        # every evaluation so far failed: draw random genomes again
+        return [run.toolbox.individual(self.var_rng) for _ in range(n)]
 
-    def _archive_document(self, elites: Sequence[Elite], stats: dict[str, float | int]) -> dict[str, Any]:
+    def tell(self, run: RunContext, evaluated: Sequence[Individual]) -> None:
+        """Offer the evaluated individuals to the archive."""
+        self._population = list(evaluated)
+        self.new_cells, self.improved = self.archive.add(evaluated, [run.generation] * len(evaluated))
+
+    def _archive_document(
+        self, run: RunContext, elites: Sequence[Elite], stats: dict[str, float | int]
+    ) -> dict[str, Any]:
         return {
-            "format": ARCHIVE_FORMAT,
-            "version": ARCHIVE_VERSION,
-            "generation": self.generation,
-            "evaluations": self.evaluations,
-            "encoding": self.encoding.name,
+            "generation": run.generation,
+            "evaluations": run.evaluations,
+            "encoding": run.encoding.name,
             **self.space.to_dict(),
             **stats,
             "cells": [
@@ -367,68 +321,48 @@ class MapElitesRun(_Run):
                     "descriptor": list(e.descriptor),
                     "fitness": e.fitness,
                     "generation": e.generation,
-                    "genome": self.encoding.to_json(e.individual.genome),
+                    "genome": run.encoding.to_json(e.individual.genome),
                     "blueprint": e.individual.blueprint.to_dict(),
                 }
                 for e in elites
             ],
         }
 
-    def _write_archive(self) -> dict[str, float | int]:
+    def _write_archive(self, run: RunContext) -> dict[str, float | int]:
         elites = self.archive.elites()
         stats = archive_stats(elites, self.space)
-        write_json_atomic(self.store.path / ARCHIVE_FILE, self._archive_document(elites, stats))
+        run.store.write_archive(self._archive_document(run, elites, stats))
         return stats
 
-    def commit(self, timing: dict[str, Any], wall: float) -> dict[str, Any]:
-        """Write the generation: archive files, the EA's files, then the checkpoint; returns the log row."""
-        stats = self._write_archive()
-        qd_row = {"generation": self.generation, "evaluations": self.evaluations, **stats,
+    def write(self, run: RunContext) -> dict[str, Any]:
+        """Write ``archive.json`` and append the ``qd_log.csv`` row, which it returns."""
+        stats = self._write_archive(run)
+        qd_row = {"generation": run.generation, "evaluations": run.evaluations, **stats,
                   "new_cells": self.new_cells, "improved": self.improved}
-        _write_rows(self.store.path / QD_LOG_FILE, [qd_row], fresh=self.generation == 0)
-        row = super().commit(timing, wall)  # the EA's files, then the checkpoint: the commit point
-        return {**row, **qd_row}
+        run.store.append_qd_log(qd_row)
+        return qd_row
 
-    # -- checkpoints ------------------------------------------------------------------------
-    def checkpoint(self) -> dict[str, Any]:
-        """Everything needed to continue: counters, the variation generator's state, every elite."""
+    def state(self, run: RunContext) -> dict[str, Any]:
+        """The variation generator's state and every elite (with the generation it entered)."""
         return {
-            "format": CHECKPOINT_FORMAT,
-            "version": 1,
-            "algorithm": "map-elites",
-            "generation": self.generation,
-            "evaluations": self.evaluations,
-            "evaluation_errors": self.evaluation_errors,
-            "finished": self.generation >= self.config.ea.n_generations - 1,
-            "encoding": self.encoding.name,
-            "best_so_far": self.best_so_far,
             "numpy_rng": self.var_rng.bit_generator.state,
             "archive": [
-                {"generation": e.generation, **dump_individual(self.encoding, e.individual)}
+                {"generation": e.generation, **dump_individual(run.encoding, e.individual)}
                 for e in self.archive.elites()
             ],
         }
 
-    def restore(self, state: dict[str, Any]) -> None:
-        """Continue from :meth:`checkpoint`'s ``state`` (the archive is rebuilt from its elites)."""
-        if state.get("format") != CHECKPOINT_FORMAT or state.get("algorithm") != "map-elites":
-            raise StoreError(f"{self.store.path}/checkpoint.json: not a rem2d-mj MAP-Elites checkpoint")
-        self.generation = int(state["generation"])
-        self.evaluations = int(state["evaluations"])
-        self.evaluation_errors = int(state.get("evaluation_errors", 0))
-        self.best_so_far = float(state["best_so_far"])
+    def restore(self, run: RunContext, state: dict[str, Any]) -> None:
+        """Continue from :meth:`state`'s ``state`` (the archive is rebuilt from its elites)."""
         self.var_rng.bit_generator.state = state["numpy_rng"]
         items = state["archive"]
         self.archive = self._new_archive()
-        self.archive.add([load_individual(self.encoding, item) for item in items],
+        self.archive.add([load_individual(run.encoding, item) for item in items],
                          [int(item["generation"]) for item in items])
 
-    def truncate(self) -> None:
-        """Also drop later ``qd_log.csv`` rows and write ``archive.json`` as of the checkpoint."""
-        super().truncate()
-        path = self.store.path / QD_LOG_FILE
-        _write_rows(path, [r for r in read_csv(path) if r["generation"] <= self.generation], fresh=True)
-        if self.generation < 0:
-            (self.store.path / ARCHIVE_FILE).unlink(missing_ok=True)
+    def truncate(self, run: RunContext) -> None:
+        """Write ``archive.json`` as of the checkpoint (the store cuts ``qd_log.csv``)."""
+        if run.generation < 0:
+            run.store.remove_archive()
         else:
-            self._write_archive()
+            self._write_archive(run)

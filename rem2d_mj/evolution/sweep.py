@@ -4,7 +4,8 @@ Each cell is a normal run directory ``SWEEP_DIR/c{controller}_m{morphology}/seed
 ``sweep.json`` manifest lists them. Re-running the same sweep skips finished cells and resumes
 interrupted ones, so a sweep survives being killed like a single run does. A sweep holds the
 lock of its directory (and each cell's run the lock of the cell) while it runs, and all cells
-share one evaluation backend, started before anything is written.
+share one evaluation backend: the caller's, or one the sweep starts before anything is written
+and closes at the end.
 """
 
 from __future__ import annotations
@@ -16,10 +17,10 @@ from typing import Any
 from rem2d_mj.atomic import check_writable, write_json_atomic
 from rem2d_mj.config import RunConfig
 from rem2d_mj.errors import ConfigError
-from rem2d_mj.evolution.loop import evaluation_backend, evolve, resume
+from rem2d_mj.evolution.driver import evaluation_backend, evolve_or_resume
 from rem2d_mj.evolution.presets import SWEEP_EVALUATIONS, SWEEP_RATES, SWEEP_SEEDS
 from rem2d_mj.lock import DirectoryLock, check_unlocked
-from rem2d_mj.store import is_run_dir, read_checkpoint
+from rem2d_mj.parallel import Backend
 
 __all__ = ["cell_dir", "run_sweep", "sweep_cells"]
 
@@ -53,9 +54,18 @@ def run_sweep(
     *,
     rates: tuple[float, ...] | None = None,
     seeds: int = SWEEP_SEEDS,
-    quiet: bool = True,
+    backend: Backend | None = None,
 ) -> list[dict[str, Any]]:
-    """Run (or continue) every cell of the sweep; returns the manifest entries."""
+    """Run (or continue) every cell of the sweep; returns the manifest entries.
+
+    Args:
+        config: every cell's configuration but its rates and seed.
+        sweep_dir: the sweep directory.
+        rates: the rate values of both axes (default: the paper's eight).
+        seeds: runs per grid cell.
+        backend: an open evaluation backend for every cell; default: one of ``config``'s,
+            started once for the whole sweep.
+    """
     cells = sweep_cells(config, rates or SWEEP_RATES, seeds)
     manifest = [
         {"controller_rate": c, "morphology_rate": m, "seed_index": k, "seed": cfg.seed,
@@ -64,16 +74,9 @@ def run_sweep(
     ]
     check_unlocked(sweep_dir)  # before starting a backend
     check_writable(sweep_dir, folder=True)
-    with evaluation_backend(config, None) as backend, DirectoryLock(sweep_dir):
+    with evaluation_backend(config, backend) as shared, DirectoryLock(sweep_dir):
         write_json_atomic(Path(sweep_dir) / "sweep.json", {"format": "rem2d-mj/sweep", "version": 1,
                                                            "encoding": config.encoding, "cells": manifest})
         for (_, _, _, cfg), entry in zip(cells, manifest, strict=True):
-            run_dir = Path(sweep_dir) / entry["run_dir"]
-            if is_run_dir(run_dir):
-                state = read_checkpoint(run_dir)
-                if state is not None and state.get("finished"):
-                    continue
-                resume(run_dir, backend=backend)
-            else:
-                evolve(cfg, run_dir, backend=backend)
+            evolve_or_resume(cfg, Path(sweep_dir) / entry["run_dir"], backend=shared)
     return manifest

@@ -3,7 +3,8 @@
 Individuals are plain objects holding an encoding's genome and a DEAP ``Fitness`` with weights
 ``(1.0,)`` (maximise). No ``deap.creator`` classes are made at import. ``select`` is DEAP's
 tournament selection (aspirants drawn with replacement, the fittest wins); ``mutate`` calls the
-encoding with the run's rates and the run's numpy generator.
+encoding with the run's rates and the run's numpy generator. :func:`dump_individual` and
+:func:`load_individual` are an evaluated individual's checkpoint form.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from rem2d_mj.blueprint import Blueprint
 from rem2d_mj.encodings import Encoding, MutationRates
 from rem2d_mj.evaluation import EvaluationResult
 
-__all__ = ["FitnessMax", "Individual", "make_toolbox"]
+__all__ = ["FitnessMax", "Individual", "dump_individual", "load_individual", "make_toolbox"]
 
 
 class FitnessMax(base.Fitness):
@@ -61,3 +62,28 @@ def make_toolbox(encoding: Encoding, rates: MutationRates, tournament_size: int)
     toolbox.register("mutate", _mutant, encoding, rates=rates)
     toolbox.register("select", tools.selTournament, tournsize=tournament_size, fit_attr="fitness")
     return toolbox
+
+
+def dump_individual(encoding: Encoding, ind: Individual) -> dict[str, Any]:
+    """An evaluated individual as checkpoint JSON (its blueprint is developed again on load)."""
+    return {
+        "genome": encoding.to_json(ind.genome),
+        "fitness": ind.value,
+        "result": ind.result.to_dict() if ind.result else None,
+        "error": ind.error,
+    }
+
+
+def load_individual(encoding: Encoding, item: dict[str, Any]) -> Individual:
+    """The individual :func:`dump_individual` wrote, fitness and evaluation result included."""
+    genome = encoding.from_json(item["genome"])
+    ind = Individual(genome, encoding.develop(genome))
+    result = item["result"]
+    ind.result = None if result is None else EvaluationResult(
+        fitness=result["fitness"], steps=result["steps"], final_x=result["final_x"],
+        caught=result["caught"], flags=tuple(result["flags"]), expressed=tuple(result["expressed"]),
+        culled=tuple(result["culled"]),
+    )
+    ind.error = item["error"]
+    ind.fitness.values = (float(item["fitness"]),)
+    return ind

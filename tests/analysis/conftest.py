@@ -14,7 +14,7 @@ import pytest
 from rem2d_mj.analysis.report import Report, make_report
 from rem2d_mj.analysis.runs import RunSet, collect_runs
 from rem2d_mj.config import RunConfig
-from rem2d_mj.evolution.loop import evolve
+from rem2d_mj.evolution import evolve
 from rem2d_mj.evolution.sweep import run_sweep
 
 ENCODINGS = ("direct", "lsystem", "cppn", "ce")

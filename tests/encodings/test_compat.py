@@ -150,7 +150,7 @@ def test_ce_weights_double_too() -> None:
 
 
 def test_the_original_profile_runs_and_is_deterministic(tmp_path) -> None:
-    from rem2d_mj.evolution.loop import evolve
+    from rem2d_mj.evolution import evolve
 
     config = RunConfig(encoding="lsystem", seed=3).replace(
         ea={"population": 6, "generations": 2, "compat": "original"}, evaluation={"backend": "serial"}

@@ -16,7 +16,7 @@ from rem2d_mj.cli import main
 from rem2d_mj.config import RunConfig
 from rem2d_mj.encodings import ENCODING_NAMES
 from rem2d_mj.errors import StoreError
-from rem2d_mj.evolution.loop import evolve, resolve_rates, resume
+from rem2d_mj.evolution import evolve, resolve_rates, resume
 from rem2d_mj.store import read_csv, read_elites, read_population, saved_generations
 
 

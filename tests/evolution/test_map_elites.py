@@ -17,17 +17,22 @@ from rem2d_mj.config import QDConfig, RunConfig, load_config
 from rem2d_mj.encodings import get_encoding
 from rem2d_mj.errors import ConfigError
 from rem2d_mj.evaluation import EvaluationResult
-from rem2d_mj.evolution.loop import evolve, resume
+from rem2d_mj.evolution import evolve, resume
 from rem2d_mj.evolution.map_elites import (
-    ARCHIVE_FORMAT,
     MORPHOLOGY_BOUNDS,
-    QD_LOG_FIELDS,
     Archive,
     describe,
     descriptor_space,
 )
 from rem2d_mj.evolution.toolbox import Individual
-from rem2d_mj.store import read_csv, read_elites, read_population, saved_generations
+from rem2d_mj.store import (
+    ARCHIVE_FORMAT,
+    QD_LOG_FIELDS,
+    read_csv,
+    read_elites,
+    read_population,
+    saved_generations,
+)
 
 needs_ribs = pytest.mark.skipif(importlib.util.find_spec("ribs") is None,
                                 reason="pyribs not installed: pip install 'rem2d-mj[qd]'")
