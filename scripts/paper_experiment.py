@@ -2,7 +2,8 @@
 
 Prints an estimate of its cost before it starts (measured on this machine), then runs every
 (encoding, seed) as a normal run directory OUT/<encoding>/seed<k>; finished runs are skipped and
-interrupted ones resumed, so the script can be killed and started again. Make the figures with
+interrupted ones resumed (``rem2d_mj.evolution.evolve_or_resume``), so the script can be killed and
+started again. One evaluation backend serves every run. Make the figures with
 ``rem2d-mj report OUT/* -o OUT/report``.
 
 Usage:
@@ -23,8 +24,8 @@ import numpy as np
 
 from rem2d_mj import ENCODING_NAMES, RunConfig, get_encoding
 from rem2d_mj.evaluation import Evaluator
-from rem2d_mj.evolution import evolve, resume
-from rem2d_mj.store import is_run_dir, read_checkpoint
+from rem2d_mj.evolution import evolve_or_resume
+from rem2d_mj.evolution.driver import evaluation_backend
 
 # Evolved creatures outrun the wall for longer than random ones; in the original's runs the mean
 # evaluation length grew from ~125 to ~250 steps within 30 generations. The estimate brackets the
@@ -43,6 +44,15 @@ def measured_seconds_per_evaluation(n: int = 40) -> float:
     for bp in blueprints:
         ev(bp)
     return (time.perf_counter() - t0) / len(blueprints)
+
+
+def _config(args: argparse.Namespace, workers: int, encoding: str, seed: int) -> RunConfig:
+    """One run's configuration: Table 1 settings at the script's budget."""
+    return RunConfig(encoding=encoding, seed=seed).replace(
+        ea={"population": args.population, "evaluations": args.evaluations},
+        evaluation={"backend": args.backend, "workers": workers, "scheduler": args.scheduler},
+        store={"save_every": 20},
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -72,21 +82,14 @@ def main(argv: list[str] | None = None) -> int:
     }, indent=1), flush=True)
     if args.dry_run:
         return 0
-    for name in args.encodings:
-        for k in range(args.seeds):
-            run_dir = args.output / name / f"seed{k}"
-            if is_run_dir(run_dir):
-                state = read_checkpoint(run_dir)
-                if state is None or not state.get("finished"):
-                    resume(run_dir)
-                continue
-            cfg = RunConfig(encoding=name, seed=k).replace(
-                ea={"population": args.population, "evaluations": args.evaluations},
-                evaluation={"backend": args.backend, "workers": workers, "scheduler": args.scheduler},
-                store={"save_every": 20},
-            )
-            summary = evolve(cfg, run_dir)
-            print(json.dumps({"run": str(run_dir), "best": summary.best_fitness}), flush=True)
+    # every run's [evaluation] is the same: the first run's backend serves them all
+    with evaluation_backend(_config(args, workers, args.encodings[0], 0), None) as backend:
+        for name in args.encodings:
+            for k in range(args.seeds):
+                run_dir = args.output / name / f"seed{k}"
+                done, summary = evolve_or_resume(_config(args, workers, name, k), run_dir, backend=backend)
+                best = None if summary is None else summary.best_fitness
+                print(json.dumps({"run": str(run_dir), "done": str(done), "best": best}), flush=True)
     return 0
 
 

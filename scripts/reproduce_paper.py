@@ -21,7 +21,9 @@ reached), so the estimate gives a range from that speed to ``EVOLVED_SLOWDOWN`` 
 
 Everything goes under ``--out``: ``runs/<encoding>/seed<k>`` (run directories), ``sweeps/<encoding>``
 (sweep directories) and ``report/`` (``index.html`` and the figures). Finished runs are skipped
-and interrupted ones resumed, so the script can be killed and started again at any time.
+and interrupted ones resumed (``rem2d_mj.evolution.evolve_or_resume``), so the script can be killed
+and started again at any time. One evaluation backend (a process pool or a Dask cluster) serves
+every run and every sweep cell.
 
 Usage::
 
@@ -48,7 +50,7 @@ from rem2d_mj.config import BACKENDS, RunConfig
 from rem2d_mj.encodings import ENCODING_NAMES, get_encoding
 from rem2d_mj.errors import Rem2dError
 from rem2d_mj.evaluation import evaluate
-from rem2d_mj.evolution.loop import evolve, resume
+from rem2d_mj.evolution import evolve_or_resume, run_sweep
 from rem2d_mj.evolution.presets import (
     PAPER_EVALUATIONS,
     PAPER_POPULATION,
@@ -57,9 +59,7 @@ from rem2d_mj.evolution.presets import (
     SWEEP_RATES,
     SWEEP_SEEDS,
 )
-from rem2d_mj.evolution.sweep import run_sweep
-from rem2d_mj.parallel import Backend, make_backend
-from rem2d_mj.store import is_run_dir, read_checkpoint
+from rem2d_mj.parallel import make_backend
 
 EVOLVED_SLOWDOWN = 8.0  # random creatures survive ~125 control steps; evolved ones several times more
 MEASURE_PER_ENCODING = 6  # random creatures simulated per encoding to measure the speed
@@ -168,18 +168,6 @@ def _estimate(scale: Scale, args: argparse.Namespace) -> dict[str, object]:
     }
 
 
-def _run(config: RunConfig, run_dir: Path, backend: Backend) -> str:
-    """Run, resume or skip one run; returns what was done."""
-    if is_run_dir(run_dir):
-        state = read_checkpoint(run_dir)
-        if state is not None and state.get("finished"):
-            return "finished already"
-        resume(run_dir, backend=backend)
-        return "resumed"
-    evolve(config, run_dir, backend=backend)
-    return "done"
-
-
 def main(argv: list[str] | None = None) -> int:
     """Run the reproduction; returns the exit status."""
     parser = argparse.ArgumentParser(
@@ -232,15 +220,19 @@ def main(argv: list[str] | None = None) -> int:
                 for seed in range(scale.seeds):
                     run_dir = args.out / "runs" / encoding / f"seed{seed}"
                     config = _config(encoding, seed, scale.population, scale.generations, args)
-                    what = _run(config, run_dir, backend)
-                    print(f"{run_dir}: {what} ({time.perf_counter() - started:.0f} s)", flush=True)
-        # run_sweep writes the manifest first (so a report made meanwhile sees the cells as sweep
-        # cells), then runs, resumes or skips each cell with a backend of its own
-        for encoding in () if args.skip_sweep else [e for e in scale.sweep_encodings if e in args.encodings]:
-            sweep_dir = args.out / "sweeps" / encoding
-            config = _config(encoding, 0, scale.sweep_population, scale.sweep_generations, args)
-            cells = run_sweep(config, sweep_dir, rates=scale.sweep_rates, seeds=scale.sweep_seeds)
-            print(f"{sweep_dir}: {len(cells)} cells done ({time.perf_counter() - started:.0f} s)", flush=True)
+                    done, _ = evolve_or_resume(config, run_dir, backend=backend)
+                    print(f"{run_dir}: {done} ({time.perf_counter() - started:.0f} s)", flush=True)
+            # run_sweep writes the manifest first (so a report made meanwhile sees the cells as
+            # sweep cells), then runs, resumes or skips each cell on the same backend
+            swept = [] if args.skip_sweep else [e for e in scale.sweep_encodings if e in args.encodings]
+            for encoding in swept:
+                sweep_dir = args.out / "sweeps" / encoding
+                config = _config(encoding, 0, scale.sweep_population, scale.sweep_generations, args)
+                cells = run_sweep(
+                    config, sweep_dir, rates=scale.sweep_rates, seeds=scale.sweep_seeds, backend=backend
+                )
+                seconds = time.perf_counter() - started
+                print(f"{sweep_dir}: {len(cells)} cells done ({seconds:.0f} s)", flush=True)
         if args.skip_report:
             print(json.dumps({"seconds": round(time.perf_counter() - started)}))
             return 0
