@@ -1,4 +1,4 @@
-"""Run files: every reader skips a torn last line, the documented pandas recipes keep every digit, the format lists every file."""
+"""Run files: readers skip a torn last line, the pandas recipes keep every digit, the format lists every file."""
 
 from __future__ import annotations
 
