@@ -117,10 +117,11 @@ LAYERS: tuple[Layer, ...] = (
         uses=("core", "files", "course", "blueprint", "genome", "simulation", "evaluation", "presets"),
         peers=True,
     ),
-    # evolution.strategy and evolution.run, the run skeleton of branch `skeleton`, belong here
+    # the run skeleton (evolution.run) and the protocol its strategies keep (evolution.strategy)
     Layer(
         "skeleton",
-        ("evolution._progress", "evolution._worker", "evolution.toolbox"),
+        ("evolution._progress", "evolution._worker", "evolution.toolbox", "evolution.strategy",
+         "evolution.run"),
         uses=("core", "files", "blueprint", "genome", "body", "evaluation", "fitness", "backends", "store",
               "presets", "configuration"),
         peers=True,
@@ -132,10 +133,10 @@ LAYERS: tuple[Layer, ...] = (
         uses=("core", "files", "blueprint", "genome", "body", "evaluation", "fitness", "backends", "store",
               "presets", "configuration", "skeleton"),
     ),
-    # evolution.driver of branch `skeleton` (starting, resuming and finishing runs) belongs here
+    # starting, resuming and finishing runs (evolution.driver picks the optimiser), sweeps, the CLI
     Layer(
         "runs",
-        ("evolution.sweep", "evolution", "evolution.cli"),
+        ("evolution.driver", "evolution.sweep", "evolution", "evolution.cli"),
         uses=("core", "files", "blueprint", "genome", "evaluation", "backends", "store", "presets",
               "configuration", "skeleton", "optimisers"),
         peers=True,
@@ -176,15 +177,9 @@ LAYERS: tuple[Layer, ...] = (
     ),
 )
 
-# Temporary, to be deleted when branch `skeleton` merges (issue 15): the EA and MAP-Elites import
-# each other today, MAP-Elites subclassing the EA's private run (``loop._Run``). The skeleton
-# branch moves the run skeleton to evolution/run.py, which both optimisers plug into.
-KNOWN_EXCEPTIONS: frozenset[tuple[str, str]] = frozenset(
-    {
-        ("rem2d_mj.evolution.loop", "rem2d_mj.evolution.map_elites"),
-        ("rem2d_mj.evolution.map_elites", "rem2d_mj.evolution.loop"),
-    }
-)
+# Imports allowed against the layers for the time being, each with the issue that removes it; none
+# today (the EA and MAP-Elites imported each other until both became strategies of evolution/run.py)
+KNOWN_EXCEPTIONS: frozenset[tuple[str, str]] = frozenset()
 
 
 def _full(relative: str) -> str:
