@@ -31,7 +31,7 @@ from rem2d_mj.config import RunConfig
 from rem2d_mj.encodings import ENCODING_NAMES, MutationRates
 from rem2d_mj.episode import Root
 from rem2d_mj.evaluation import prepare, run
-from rem2d_mj.evolution.loop import evolve
+from rem2d_mj.evolution import evolve
 from rem2d_mj.evolution.presets import TABLE1
 from rem2d_mj.store import read_population, saved_generations
 
