@@ -128,11 +128,10 @@ class Root:
                 raise ValueError(f"model: no joint {name!r}; a creature's root has the joints {', '.join(ROOT_JOINTS)}")
             ids.append(joint)
         self._data = data
-        self.qpos = tuple(int(a) for a in model.jnt_qposadr[ids])
-        self.dof = tuple(int(a) for a in model.jnt_dofadr[ids])
+        self.qpos: tuple[int, ...] = tuple(model.jnt_qposadr[ids].tolist())
+        self.dof: tuple[int, ...] = tuple(model.jnt_dofadr[ids].tolist())
         self.body = int(model.jnt_bodyid[ids[0]])
-        self.x0 = float(model.body_pos[self.body, 0])
-        self.z0 = float(model.body_pos[self.body, 2])
+        self.x0, _, self.z0 = model.body_pos[self.body].tolist()
 
     def x(self) -> float:
         """The root's x (m)."""
