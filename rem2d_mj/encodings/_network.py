@@ -26,6 +26,22 @@ Growth stops at ``max_modules`` nodes (in creation order) and never goes below `
 levels. The inputs only take ``(max_depth - 1) x 8 x 3`` distinct values, so the network is
 evaluated once, on all of them, per development; the growth itself is then table look-ups.
 
+Two compatibility switches (:mod:`rem2d_mj.encodings.compat`) restore the original's growth:
+
+* ``network_outputs`` (G2-G6): the network has the original's 9 read outputs. ``o0 > 0.5``
+  expresses; ``o1`` clipped to ``[-1, 1]`` gives the template ``int((o1 / 2 + 0.5) * 7)`` (template 7
+  only at saturation); the child's module is the template's, then the original's ``setMorph(o2,
+  o3, o4)`` on the raw outputs: a rectangle becomes a square of side ``0.25 o2 + 0.25`` and a
+  disc gets radius ``o2 + 1.5`` (both clamped to their ranges, so 0.5 unless ``o2 > 1``;
+  ``o3`` is ignored), the side-site angle ``(o4 + 1) / 2 * pi`` (rectangle) or ``pi / 4 + (o4 + 1) / 2
+  * 7 pi / 4`` (disc), clamped; the joint's amplitude ``(o5 + 1) / 2``, phase ``o6``, offset
+  ``pi o7`` clamped to half the *template's* side-site angle, frequency ``5 o8`` rad/s.
+* ``network_growth`` (G1, G7, G10): the root is queried with the template input 1.0 (the
+  original's module reference -1) and a template ``t`` with ``1 - 2 (t + 1) / 8``; growth goes on
+  until the tree has more than ``max(40, max_modules)`` nodes (the original's ``max_size``,
+  checked before each parent is expanded) and the tree is then cut to ``max_modules`` nodes in
+  depth-first order (the original cut at 21 with its ``MAX_MODULES = 20``; here at the limit).
+
 The module also holds the JSON helpers both encodings use to parse their genomes.
 """
 
@@ -33,6 +49,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Collection, Mapping
+from dataclasses import replace
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -40,19 +57,32 @@ from numpy.typing import NDArray
 
 from rem2d_mj.blueprint import Blueprint, Limits, Node, preorder
 from rem2d_mj.controller import SineController
+from rem2d_mj.encodings.compat import Compat
 from rem2d_mj.encodings.templates import N_TEMPLATES, Template, max_offset, template_from_dict, template_kind
 from rem2d_mj.errors import BlueprintError, GenomeError, Rem2dError, suggest
-from rem2d_mj.modules import SITES, Disc, Module, Site
+from rem2d_mj.modules import (
+    DISC_ANGLE_RANGE,
+    DISC_RADIUS_RANGE,
+    RECT_ANGLE_RANGE,
+    RECT_SIZE_RANGE,
+    SITES,
+    Disc,
+    Module,
+    Rectangle,
+    Site,
+)
 
 __all__ = [
     "EXPRESS_THRESHOLD",
     "N_INPUTS",
+    "N_ORIGINAL_OUTPUTS",
     "N_OUTPUTS",
     "NetworkFunction",
     "check_inputs",
     "develop_tree",
     "expect_list",
     "expect_mapping",
+    "n_outputs",
     "parse_bool",
     "parse_choice",
     "parse_int",
@@ -64,15 +94,23 @@ __all__ = [
 
 N_INPUTS = 3  # depth, parent template, site sign
 N_OUTPUTS = 6  # express, template, amplitude, phase, frequency, offset
+N_ORIGINAL_OUTPUTS = 9  # compat network_outputs: express, template, 3 setMorph, amplitude, phase, offset, frequency
+ORIGINAL_MAX_SIZE = 40  # compat network_growth: the original grew until more nodes than its max_size
 EXPRESS_THRESHOLD = 0.5  # o0 above this attaches a child (the original's value)
 FREQUENCY_SCALE = 5.0  # rad/s per unit output (the original's 0.1 rad per 0.02 s step)
 TEMPLATE_KEYS = frozenset({"module", "controller"})
 
 NetworkFunction = Callable[[NDArray[np.float64]], NDArray[np.float64]]
-"""A generator network: inputs of shape (n, 3) to raw outputs of shape (n, 6)."""
+"""A generator network: inputs of shape (n, 3) to raw outputs of shape (n, 6), or (n, 9 or more)
+under the compatibility switch ``network_outputs``."""
 
 
-def query_grid(max_depth: int) -> NDArray[np.float64]:
+def n_outputs(compat: Compat) -> int:
+    """How many outputs a generator network has to give: 6, or the original's 9 (``network_outputs``)."""
+    return N_ORIGINAL_OUTPUTS if compat.network_outputs else N_OUTPUTS
+
+
+def query_grid(max_depth: int, *, original_inputs: bool = False) -> NDArray[np.float64]:
     """Every input a development can query, shape ``(max_depth - 1, 8, 3, 3)``.
 
     Entry ``[d, t, s]`` holds the inputs for a parent at depth index ``d`` (root 0) made from
@@ -80,12 +118,17 @@ def query_grid(max_depth: int) -> NDArray[np.float64]:
 
     Args:
         max_depth: the depth limit in levels (root = 1); parents at the last level are never queried.
+        original_inputs: the original's template input ``1 - 2 (t + 1) / 8`` (compat
+            ``network_growth``), with a ninth row ``t = 8`` for the root, queried with 1.0.
     """
     levels = max(max_depth - 1, 0)
     depth = 1.0 - 2.0 * np.arange(levels, dtype=np.float64) / max(max_depth - 1, 1)
-    template = -1.0 + 2.0 * np.arange(N_TEMPLATES, dtype=np.float64) / (N_TEMPLATES - 1)
+    if original_inputs:
+        template = np.append(1.0 - 2.0 * (np.arange(N_TEMPLATES, dtype=np.float64) + 1.0) / N_TEMPLATES, 1.0)
+    else:
+        template = -1.0 + 2.0 * np.arange(N_TEMPLATES, dtype=np.float64) / (N_TEMPLATES - 1)
     sign = np.array([site.sign for site in SITES], dtype=np.float64)
-    grid = np.empty((levels, N_TEMPLATES, len(SITES), N_INPUTS), dtype=np.float64)
+    grid = np.empty((levels, len(template), len(SITES), N_INPUTS), dtype=np.float64)
     grid[..., 0] = depth[:, None, None]
     grid[..., 1] = template[None, :, None]
     grid[..., 2] = sign[None, None, :]
@@ -120,6 +163,10 @@ class _Choices:
         self.frequency = (FREQUENCY_SCALE * clipped[..., 3]).tolist()
         self.offset = np.clip(math.pi * clipped[..., 4], -bounds, bounds).tolist()
 
+    def module(self, d: int, t: int, s: int, template: Template) -> Module:
+        """The child's module: an exact copy of its template's."""
+        return template.module
+
     def controller(self, d: int, t: int, s: int) -> SineController:
         return SineController(
             amplitude=self.amplitude[d][t][s],
@@ -129,35 +176,90 @@ class _Choices:
         )
 
 
+class _OriginalChoices(_Choices):
+    """The original's 9-output layout and ``setMorph`` (compat ``network_outputs``, G2-G6)."""
+
+    def __init__(self, outputs: NDArray[np.float64], templates: tuple[Template, ...]) -> None:
+        out = np.where(np.isnan(outputs), 0.0, outputs)
+        self.express = (out[..., 0] > EXPRESS_THRESHOLD).tolist()
+        clipped = np.clip(out[..., :N_ORIGINAL_OUTPUTS], -1.0, 1.0)
+        index = np.floor((clipped[..., 1] / 2.0 + 0.5) * (N_TEMPLATES - 1))
+        template = np.clip(index, 0, N_TEMPLATES - 1).astype(np.int64)
+        # the offset is clamped by the template's angle, before setMorph changes the child's (G6)
+        bounds = np.array([min(max_offset(t.module), math.pi) for t in templates])[template]
+        self.template = template.tolist()
+        self.size = out[..., 2].tolist()  # setMorph reads raw outputs and clamps what it sets
+        self.angle = out[..., 4].tolist()
+        self.amplitude = ((clipped[..., 5] + 1.0) / 2.0).tolist()
+        self.phase = clipped[..., 6].tolist()
+        self.offset = np.clip(math.pi * clipped[..., 7], -bounds, bounds).tolist()
+        self.frequency = (FREQUENCY_SCALE * clipped[..., 8]).tolist()
+
+    def module(self, d: int, t: int, s: int, template: Template) -> Module:
+        """The template's module after the original's ``setMorph(o2, o3, o4)``."""
+        return set_morph(template.module, self.size[d][t][s], self.angle[d][t][s])
+
+
+def set_morph(module: Module, v1: float, v3: float) -> Module:
+    """The original's ``setMorph(v1, v2, v3)`` (v2 is ignored): see the module docstring.
+
+    Args:
+        module: the template's module; its kind is kept.
+        v1: the size output (raw; infinite values are clamped like any other).
+        v3: the side-site angle output (raw).
+    """
+    with np.errstate(invalid="ignore"):
+        if isinstance(module, Rectangle):
+            side = float(np.clip(0.25 * v1 + 0.25, *RECT_SIZE_RANGE))
+            angle = float(np.clip((v3 + 1.0) / 2.0 * math.pi, *RECT_ANGLE_RANGE))
+            return replace(module, width=side, height=side, angle=angle)
+        low = DISC_ANGLE_RANGE[0]
+        radius = float(np.clip(v1 + 1.5, *DISC_RADIUS_RANGE))
+        angle = float(np.clip(low + (v3 + 1.0) / 2.0 * (2.0 * math.pi - low), *DISC_ANGLE_RANGE))
+        return replace(module, radius=radius, angle=angle)
+
+
 def develop_tree(
-    network: NetworkFunction, templates: tuple[Template, ...], limits: Limits, *, disc_leaves: bool = False
+    network: NetworkFunction,
+    templates: tuple[Template, ...],
+    limits: Limits,
+    *,
+    compat: Compat = Compat(),
 ) -> Blueprint:
     """Grow the blueprint a generator network encodes (see the module docstring).
 
     Args:
-        network: the generator network, inputs (n, 3) to outputs (n, 6).
+        network: the generator network, inputs (n, 3) to outputs (n, 6), or (n, 9) and more with
+            ``compat.network_outputs``.
         templates: the genome's 8 template modules; template 0 is the root.
         limits: depth and size limits; growth stops at them.
-        disc_leaves: discs grow no children (compat switch ``disc_leaves``, the original's growth).
+        compat: the switches read here: ``disc_leaves`` (discs grow no children),
+            ``network_outputs`` and ``network_growth`` (the original's growth).
     """
     root = _Grown(templates[0].module, templates[0].controller, None, None, 0)
     levels = limits.max_depth - 1
     if levels < 1 or limits.max_modules < 2:
         return _preorder([root], [[]], limits)
-    grid = query_grid(limits.max_depth)
-    outputs = np.asarray(network(grid.reshape(-1, N_INPUTS)), dtype=np.float64)
-    choices = _Choices(outputs.reshape(grid.shape[:-1] + (N_OUTPUTS,)), templates)
+    original = compat.network_growth
+    grid = query_grid(limits.max_depth, original_inputs=original)
+    raw = np.asarray(network(grid.reshape(-1, N_INPUTS)), dtype=np.float64)
+    outputs = raw.reshape(grid.shape[:-1] + (raw.shape[-1],))
+    choices = (_OriginalChoices if compat.network_outputs else _Choices)(outputs, templates)
+    cap = max(ORIGINAL_MAX_SIZE, limits.max_modules) if original else limits.max_modules
     grown = [root]
+    rows = [N_TEMPLATES if original else 0]  # the grid row each node is queried with
     children: list[list[int]] = [[]]
     frontier = [0]
     for depth in range(levels):
         next_frontier = []
         for parent in frontier:
-            t = grown[parent].template
-            if disc_leaves and isinstance(grown[parent].module, Disc):
+            t = rows[parent]
+            if compat.disc_leaves and isinstance(grown[parent].module, Disc):
                 continue
+            if original and len(grown) > cap:  # the original checks its size before each parent
+                return _preorder(grown, children, limits)
             for s, site in enumerate(SITES):
-                if len(grown) >= limits.max_modules:
+                if len(grown) >= cap and not original:
                     return _preorder(grown, children, limits)
                 if not choices.express[depth][t][s]:
                     continue
@@ -166,7 +268,9 @@ def develop_tree(
                 controller = choices.controller(depth, t, s)
                 if template.controller.has_feedback:  # closed loop: the gains are the template's
                     controller = controller.with_gains(template.controller.gains)
-                grown.append(_Grown(template.module, controller, parent, site, child_t))
+                module = choices.module(depth, t, s, template)
+                grown.append(_Grown(module, controller, parent, site, child_t))
+                rows.append(child_t)
                 children.append([])
                 children[parent].append(len(grown) - 1)
                 next_frontier.append(len(grown) - 1)
@@ -185,8 +289,12 @@ class _Grown(NamedTuple):
 
 
 def _preorder(grown: list[_Grown], children: list[list[int]], limits: Limits) -> Blueprint:
-    """Renumber breadth-first nodes depth first (children in site order), as blueprints require."""
-    order = preorder(children)
+    """Renumber breadth-first nodes depth first (children in site order), as blueprints require.
+
+    A tree grown past ``limits.max_modules`` (compat ``network_growth``) keeps its first
+    ``max_modules`` nodes in that order, as the original cut its node list.
+    """
+    order = preorder(children)[: limits.max_modules]
     new_index = {old: new for new, old in enumerate(order)}
     nodes = []
     for old in order:

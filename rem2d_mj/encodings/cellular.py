@@ -36,6 +36,29 @@ Mutation, per scheme: with the morphological rate M its product list is replaced
 products, otherwise with rate M one product's symbol changes; with rate M the division type flips;
 each product's weight is perturbed by ``N(0, sigma)`` (clipped to ``[-1, 1]``) and its activation
 changes, each with the controller rate C. Then every template is mutated.
+
+Compatibility switches (:mod:`rem2d_mj.encodings.compat`):
+
+* ``ce_network`` (CE1-CE8, CE13, CE14) develops and queries the network as the original did. An
+  input cell and an output cell (both with scheme 0's first activation) and one working cell
+  (symbol 0, layer 1). Each of the 10 passes rewrites the working cells that existed when it
+  began, in list order, until more than 50 exist: one product changes the symbol and sets the
+  outgoing weights, not the activation; a sequential division inserts the new cell (layer + 1)
+  after the old one and moves to it only every other outgoing link (the 1st, 3rd, ...: the
+  original edited the list it iterated); a parallel division inserts a sibling at the same layer
+  and gives every cell that feeds the old one a new link to it with the weight of that cell's
+  *first* link. Query: activities 0; the input cell's ``k``-th link of ``n`` carries input
+  ``int(3 k / n)`` (depth, template, site), and the one scalar ``sum_k act_in(x_k)`` is added to
+  every cell it links to, once; then full sweeps over the cells by layer (list order within a
+  layer), each cell clamping its activity to ``[-1, 1]`` and sending ``sum_l act(a w_l)``, the same
+  value, along every link (adding it to the target's activity, or appending it to the outputs),
+  until enough values exist; the first 6 (9 with ``network_outputs``) are the outputs.
+* ``ce_mutation`` (CE9, CE10, CE15): with rate M a scheme's products are replaced by 1-2 new
+  ones with weights ``U(0, 1)`` and the old activations at their positions (a position the old
+  list lacked gets a random one; the original kept spare activations hidden, so a scheme that
+  drops to one product and later gets two back draws its second afresh here); then each weight
+  is perturbed with rate C. Activations, symbols and division types never mutate otherwise. A
+  new genome's schemes get one such mutation at rates 0.5 (the original's construction).
 """
 
 from __future__ import annotations
@@ -58,6 +81,7 @@ from rem2d_mj.encodings._network import (
     develop_tree,
     expect_list,
     expect_mapping,
+    n_outputs,
     parse_choice,
     parse_int,
     parse_number,
@@ -88,6 +112,8 @@ N_SCHEMES = 10  # rewrite rules; a product's symbol names one of them
 MAX_PRODUCTS = 2
 N_ITERATIONS = 10  # rewriting passes over the cells
 MAX_CELLS = 50  # development stops as soon as the network has this many cells
+ORIGINAL_WEIGHTS = (0.0, 1.0)  # compat ce_mutation: the original's replacement weights
+CONSTRUCTION_RATES = MutationRates(0.5, 0.5, 0.5)  # compat ce_mutation: the original's first mutation
 WEIGHT_RANGE = (-1.0, 1.0)  # product weights: new ones uniform, mutated ones clipped
 INPUT_ORDER = (2, 0, 1)  # the input node's links carry site sign, depth, parent template, in turn
 JSON_KEYS = frozenset({"encoding", "version", "schemes", "templates"})
@@ -225,9 +251,14 @@ class _Growth:
 
 
 class _CellNetwork:
-    """A developed network, compiled for evaluation on arrays (cells in topological order)."""
+    """A developed network, compiled for evaluation on arrays (cells in topological order).
 
-    def __init__(self, genome: CellularGenome) -> None:
+    Args:
+        genome: the genome.
+        n_out: how many outputs the values are dealt to (6, or 9 with ``network_outputs``).
+    """
+
+    def __init__(self, genome: CellularGenome, n_out: int = N_OUTPUTS) -> None:
         growth = _Growth(genome.schemes).run()
         cells = growth.cells
         order = _topological_order(cells)
@@ -246,7 +277,8 @@ class _CellNetwork:
             for c in order
         )
         self.outputs = tuple((position[link.source], link.weight) for link in growth.output_links)
-        self.n_passes = math.ceil(N_OUTPUTS / min(len(self.outputs), N_OUTPUTS))
+        self.n_out = n_out
+        self.n_passes = math.ceil(n_out / min(len(self.outputs), n_out))
 
     def __call__(self, inputs: NDArray[np.float64]) -> NDArray[np.float64]:
         x = inputs.T
@@ -266,14 +298,135 @@ class _CellNetwork:
                 for p in range(self.n_passes)
                 for source, weight in self.outputs
             ]
-        out = np.zeros((len(inputs), N_OUTPUTS))
-        for i, value in enumerate(arriving[: max(N_OUTPUTS, len(self.outputs))]):
-            out[:, i % N_OUTPUTS] += value
+        out = np.zeros((len(inputs), self.n_out))
+        for i, value in enumerate(arriving[: max(self.n_out, len(self.outputs))]):
+            out[:, i % self.n_out] += value
         return out
 
     def _signal(self, activity: list[NDArray[np.float64]], source: int, weight: float) -> NDArray[np.float64]:
         """What a link carries: its source cell's activation of activity times link weight."""
         return activate(self.activations[source], activity[source] * weight)
+
+
+class _OLink:
+    """A link of the original's network: its target cell (``None``: the output cell) and weight."""
+
+    __slots__ = ("target", "weight")
+
+    def __init__(self, target: _OCell | None, weight: float) -> None:
+        self.target = target
+        self.weight = weight
+
+
+class _OCell:
+    """A working cell of the original's network: symbol, activation, layer and outgoing links."""
+
+    __slots__ = ("symbol", "activation", "layer", "links")
+
+    def __init__(self, symbol: int, activation: str, layer: int, links: list[_OLink]) -> None:
+        self.symbol = symbol
+        self.activation = activation
+        self.layer = layer
+        self.links = links
+
+
+class _OriginalCellNetwork:
+    """The original's network, developed and queried as it did (compat ``ce_network``).
+
+    See the module docstring. Only the working cells count towards the cell limit and are
+    rewritten; the input cell sends its scalar once per query, before the sweeps.
+
+    Args:
+        genome: the genome.
+        n_out: how many values a query collects (6, or 9 with ``network_outputs``).
+    """
+
+    def __init__(self, genome: CellularGenome, n_out: int = N_OUTPUTS) -> None:
+        schemes = genome.schemes
+        self.input_activation = schemes[0].products[0].activation
+        first = _OCell(0, self.input_activation, 1, [_OLink(None, 1.0)])
+        self.input_links = [_OLink(first, 1.0)]
+        cells = [first]
+        for _ in range(N_ITERATIONS):
+            for cell in list(cells):  # the cells that existed when the pass began
+                self._rewrite(cell, cells, schemes)
+                if len(cells) > MAX_CELLS:
+                    break
+            if len(cells) > MAX_CELLS:
+                break
+        self.n_cells = len(cells)
+        self.n_out = n_out
+        order = sorted(range(len(cells)), key=lambda i: cells[i].layer)  # stable: list order in a layer
+        index = {id(cells[i]): k for k, i in enumerate(order)}
+        # per cell, in sweep order: activation, link weights, targets (sweep index; -1 the output)
+        self.cells = tuple(
+            (
+                cells[i].activation,
+                np.array([link.weight for link in cells[i].links]),
+                tuple(-1 if link.target is None else index[id(link.target)] for link in cells[i].links),
+            )
+            for i in order
+        )
+        self.fed = tuple(index[id(link.target)] for link in self.input_links if link.target is not None)
+        per_sweep = sum(targets.count(-1) for _, _, targets in self.cells)
+        self.n_sweeps = math.ceil(n_out / per_sweep) if per_sweep else 0
+
+    def _rewrite(self, cell: _OCell, cells: list[_OCell], schemes: tuple[Scheme, ...]) -> None:
+        scheme = schemes[cell.symbol]
+        first = scheme.products[0]
+        if len(scheme.products) == 1:  # the activation stays (CE8)
+            cell.symbol = first.symbol
+            for link in cell.links:
+                link.weight = first.weight
+            return
+        second = scheme.products[1]
+        if scheme.division is Division.SEQUENTIAL:
+            # only every other link moves (CE6); the old cell keeps the rest and gains the bridge
+            moved, kept = cell.links[0::2], cell.links[1::2]
+            new = _OCell(second.symbol, second.activation, cell.layer + 1, moved)
+            for link in moved:
+                link.weight = second.weight
+            cell.links = [*kept, _OLink(new, first.weight)]
+        else:
+            copies = [_OLink(link.target, second.weight) for link in cell.links]
+            new = _OCell(second.symbol, second.activation, cell.layer, copies)
+            for link in cell.links:
+                link.weight = first.weight
+            # every link into the old cell gets a twin into the new one, weighted like its
+            # source's first link (CE7)
+            for source in (self.input_links, *(c.links for c in cells)):
+                twins = [_OLink(new, source[0].weight) for link in source if link.target is cell]
+                source.extend(twins)
+        cell.symbol, cell.activation = first.symbol, first.activation
+        cells.insert(next(i for i, c in enumerate(cells) if c is cell) + 1, new)
+
+    def __call__(self, inputs: NDArray[np.float64]) -> NDArray[np.float64]:
+        n_links = len(self.input_links)
+        activity = [np.zeros(len(inputs)) for _ in self.cells]
+        values: list[NDArray[np.float64]] = []
+        with np.errstate(all="ignore"):
+            # the input links' weights are the inputs, in contiguous blocks; one scalar for all
+            scalar = sum(
+                activate(self.input_activation, inputs[:, (N_INPUTS * k) // n_links]) for k in range(n_links)
+            )
+            for target in self.fed:
+                activity[target] = activity[target] + scalar
+            for _ in range(self.n_sweeps):
+                for k, (name, weights, targets) in enumerate(self.cells):
+                    a = np.clip(activity[k], -1.0, 1.0)
+                    activity[k] = a
+                    if not targets:
+                        continue
+                    out = activate(name, a[:, None] * weights[None, :]).sum(axis=1)
+                    for target in targets:
+                        if target < 0:
+                            values.append(out)
+                        else:
+                            activity[target] = activity[target] + out
+        out = np.zeros((len(inputs), self.n_out))
+        for i, value in enumerate(values[: self.n_out]):
+            out[:, i] = value
+        return out
 
 
 def _input_channels(n_links: int) -> list[tuple[int, ...]]:
@@ -300,21 +453,29 @@ def _topological_order(cells: list[_Cell]) -> list[int]:
     return order
 
 
-def network_outputs(genome: CellularGenome, inputs: Any) -> NDArray[np.float64]:
+def _network(genome: CellularGenome, compat: Compat) -> _CellNetwork | _OriginalCellNetwork:
+    """The genome's developed network, as the switches ``ce_network`` and ``network_outputs`` say."""
+    kind = _OriginalCellNetwork if compat.ce_network else _CellNetwork
+    return kind(genome, n_outputs(compat))
+
+
+def network_outputs(genome: CellularGenome, inputs: Any, *, compat: Compat = Compat()) -> NDArray[np.float64]:
     """Raw outputs of the genome's generator network for arbitrary inputs.
 
     Args:
         genome: the cellular-encoding genome.
         inputs: array of shape (n, 3), one query per row (for example x, y and a constant to draw
             the paper's Figure 3).
+        compat: the switches to develop and query it under (``ce_network``, ``network_outputs``).
 
     Returns:
-        Array of shape (n, 6): the network's outputs, before any clipping.
+        Array of shape (n, 6), or (n, 9) with ``network_outputs``: the network's outputs, before
+        any clipping.
 
     Raises:
         Rem2dError: ``inputs`` does not have shape (n, 3).
     """
-    return _CellNetwork(genome)(check_inputs(inputs))
+    return _network(genome, compat)(check_inputs(inputs))
 
 
 def _random_product(rng: np.random.Generator) -> Product:
@@ -346,6 +507,32 @@ def _mutate_product(
     if rng.random() < rates.controller:
         activation = ACTIVATIONS[_other(rng, ACTIVATIONS.index(activation), len(ACTIVATIONS))]
     return Product(product.symbol, weight, activation)
+
+
+def _mutate_scheme_original(
+    scheme: Scheme, rates: MutationRates, rng: np.random.Generator, doubling: bool = False
+) -> Scheme:
+    """The original's scheme mutation (compat ``ce_mutation``, CE9 and CE10; see the module docstring)."""
+    products = scheme.products
+    if rng.random() < rates.morphology:
+        replaced = []
+        for i in range(int(rng.integers(1, MAX_PRODUCTS + 1))):
+            symbol = int(rng.integers(N_SCHEMES))
+            weight = float(rng.uniform(*ORIGINAL_WEIGHTS))
+            if i < len(products):
+                activation = products[i].activation
+            else:
+                activation = ACTIVATIONS[int(rng.integers(len(ACTIVATIONS)))]
+            replaced.append(Product(symbol, weight, activation))
+        products = tuple(replaced)
+    weights = []
+    for product in products:
+        weight = product.weight
+        if rng.random() < rates.controller:
+            noise = rng.normal(0.0, rates.sigma) + (weight if doubling else 0.0)
+            weight = float(np.clip(weight + noise, *WEIGHT_RANGE))
+        weights.append(replace(product, weight=weight))
+    return Scheme(tuple(weights), scheme.division)
 
 
 def _mutate_scheme(
@@ -400,6 +587,9 @@ class CellularEncoding:
             Scheme(_random_products(rng), (Division.SEQUENTIAL, Division.PARALLEL)[int(rng.integers(2))])
             for _ in range(N_SCHEMES)
         )
+        if self.compat.ce_mutation:  # the original mutated every new genome once (CE15)
+            doubling = self.compat.doubling_mutation
+            schemes = tuple(_mutate_scheme_original(s, CONSTRUCTION_RATES, rng, doubling) for s in schemes)
         return CellularGenome(schemes, self._templates.new(rng))
 
     def mutate(
@@ -413,7 +603,8 @@ class CellularEncoding:
                 weights, activations and template controllers; sigma the weight perturbation.
             rng: the only source of randomness.
         """
-        schemes = tuple(_mutate_scheme(s, rates, rng, self.compat.doubling_mutation) for s in genome.schemes)
+        operator = _mutate_scheme_original if self.compat.ce_mutation else _mutate_scheme
+        schemes = tuple(operator(s, rates, rng, self.compat.doubling_mutation) for s in genome.schemes)
         templates = mutate_templates(
             genome.templates, rates, rng, feedback=self.closed_loop, doubling=self.compat.doubling_mutation
         )
@@ -421,9 +612,7 @@ class CellularEncoding:
 
     def develop(self, genome: CellularGenome) -> Blueprint:
         """The blueprint the genome's network grows (deterministic; within ``limits``)."""
-        return develop_tree(
-            _CellNetwork(genome), genome.templates, self.limits, disc_leaves=self.compat.disc_leaves
-        )
+        return develop_tree(_network(genome, self.compat), genome.templates, self.limits, compat=self.compat)
 
     def to_json(self, genome: CellularGenome) -> dict[str, Any]:
         """JSON form: ``encoding``, ``version``, the ``schemes`` and the ``templates``."""
@@ -457,8 +646,8 @@ class CellularEncoding:
         Counts the scheme kinds, then develops the genome (network cells, blueprint size and depth).
         """
         kinds = [s.division.value if len(s.products) == 2 else "one-product" for s in genome.schemes]
-        network = _CellNetwork(genome)
-        blueprint = develop_tree(network, genome.templates, self.limits, disc_leaves=self.compat.disc_leaves)
+        network = _network(genome, self.compat)
+        blueprint = develop_tree(network, genome.templates, self.limits, compat=self.compat)
         counts = ", ".join(f"{kinds.count(k)} {k}" for k in ("parallel", "sequential", "one-product"))
         size = f"{len(blueprint)} modules, depth {blueprint.depth}"
         return f"ce: {counts} schemes; {network.n_cells} cells; {size}"

@@ -44,6 +44,11 @@ class Compat:
     direct_root_children: bool = False
     direct_iteration: bool = False
     disc_leaves: bool = False
+    network_outputs: bool = False
+    network_growth: bool = False
+    cppn_evaluation: bool = False
+    ce_network: bool = False
+    ce_mutation: bool = False
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):

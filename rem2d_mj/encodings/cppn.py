@@ -27,6 +27,13 @@ then every template is mutated (shape at M, controller at C). The network is eva
 ``FeedForwardNetwork`` does (``act(bias + response * sum(w x))``), vectorised with numpy, and grown
 into a blueprint by :func:`rem2d_mj.encodings._network.develop_tree`.
 
+Compatibility switches (:mod:`rem2d_mj.encodings.compat`): ``network_outputs`` gives the
+network the original's 10 outputs (keys 0-9, of which 9 are read; P4: 80 of 160 initial
+connections) and its output layout (G2-G6, see :mod:`rem2d_mj.encodings._network`);
+``cppn_evaluation`` evaluates it as neat-python 0.92 did (P6): a node is computed only when it has
+an enabled input connection and every one of them comes from an input or a computed node, and an
+output that is not computed reads 0.0 (neat 2.0 computes a node without inputs as ``act(bias)``).
+
 neat-python draws from Python's global ``random``; every call seeds it from the ``rng`` passed in
 and restores its previous state afterwards, so the same seed gives the same genome and the global
 state is left alone. Because of that (and the genome configuration it reuses), ``random_genome``
@@ -88,6 +95,7 @@ RESPONSE_INIT = (0.3, 0.3)
 RESPONSE_RANGE = (-1.0, 1.0)
 WEIGHT_INIT = (0.4, 0.3)
 WEIGHT_RANGE = (-1.0, 1.0)
+N_ORIGINAL_CPPN_OUTPUTS = 10  # compat network_outputs: the original declared 10 (read 9)
 INPUT_KEYS = tuple(-i - 1 for i in range(N_INPUTS))  # neat's convention: -1, -2, -3
 OUTPUT_KEYS = tuple(range(N_OUTPUTS))  # neat's convention: 0 … 5
 GENOME_KEY = 0  # neat wants a key per genome; ours never matters
@@ -154,12 +162,17 @@ class CppnGenome:
     templates: tuple[Template, ...]
 
 
-def _neat_params(rates: MutationRates) -> dict[str, str]:
+def _n_outputs(compat: Compat) -> int:
+    """The network's output count: 6, or the original's 10 (compat ``network_outputs``)."""
+    return N_ORIGINAL_CPPN_OUTPUTS if compat.network_outputs else N_OUTPUTS
+
+
+def _neat_params(rates: MutationRates, n_outputs: int = N_OUTPUTS) -> dict[str, str]:
     """The genome section of a neat config as a parameter dict (neat parses strings)."""
     m, c, s = (str(float(x)) for x in (rates.morphology, rates.controller, rates.sigma))
     params = {
         "num_inputs": str(N_INPUTS),
-        "num_outputs": str(N_OUTPUTS),
+        "num_outputs": str(n_outputs),
         "num_hidden": str(N_HIDDEN),
         "feed_forward": "True",
         "initial_connection": INITIAL_CONNECTION,
@@ -202,9 +215,9 @@ def _neat_params(rates: MutationRates) -> dict[str, str]:
     return params
 
 
-def _network_config() -> DefaultGenomeConfig:
+def _network_config(n_outputs: int = N_OUTPUTS) -> DefaultGenomeConfig:
     """A genome configuration to evaluate networks with (its rates do not matter)."""
-    return DefaultGenome.parse_config(_neat_params(MutationRates(0.0, 0.0, 0.0)))
+    return DefaultGenome.parse_config(_neat_params(MutationRates(0.0, 0.0, 0.0), n_outputs))
 
 
 @contextmanager
@@ -254,15 +267,31 @@ class _Network:
 
     neat decides which nodes are needed and in which order; this evaluates the same node list
     (``act(bias + response * sum(w x))``, links in neat's order) on every row of an input array.
+
+    Args:
+        genome: the genome.
+        config: a genome configuration with the genome's number of outputs.
+        neat_092: compat ``cppn_evaluation``: drop the nodes neat-python 0.92 would not compute
+            (those without an enabled input connection, and those fed by a dropped node).
     """
 
-    def __init__(self, genome: CppnGenome, config: DefaultGenomeConfig) -> None:
+    def __init__(self, genome: CppnGenome, config: DefaultGenomeConfig, *, neat_092: bool = False) -> None:
         network = FeedForwardNetwork.create(_to_neat(genome), SimpleNamespace(genome_config=config))
         activation = {node.key: node.activation for node in genome.nodes}
+        self.output_keys = tuple(config.output_keys)
         self.evals = [
             (node, activation[node], bias, response, tuple(links))
             for node, _, _, bias, response, links in network.node_evals
         ]
+        if neat_092:  # neat's node list is in topological order, so one pass finds them
+            computed = set(INPUT_KEYS)
+            kept = []
+            for entry in self.evals:
+                links = entry[4]
+                if links and all(source in computed for source, _ in links):
+                    computed.add(entry[0])
+                    kept.append(entry)
+            self.evals = kept
 
     def __call__(self, inputs: NDArray[np.float64]) -> NDArray[np.float64]:
         values = {key: inputs[:, i] for i, key in enumerate(INPUT_KEYS)}
@@ -274,24 +303,28 @@ class _Network:
                     total = total + values[source] * weight
                 values[node] = activate(name, bias + response * total)
         # neat leaves an output it cannot compute at 0.0
-        return np.stack([values.get(key, zero) for key in OUTPUT_KEYS], axis=1)
+        return np.stack([values.get(key, zero) for key in self.output_keys], axis=1)
 
 
-def network_outputs(genome: CppnGenome, inputs: Any) -> NDArray[np.float64]:
+def network_outputs(genome: CppnGenome, inputs: Any, *, compat: Compat = Compat()) -> NDArray[np.float64]:
     """Raw outputs of the genome's generator network for arbitrary inputs.
 
     Args:
         genome: the CPPN genome.
         inputs: array of shape (n, 3), one query per row (for example x, y and a constant to draw
             the paper's Figure 3).
+        compat: the switches the genome was made under (``network_outputs``: 10 outputs;
+            ``cppn_evaluation``: neat 0.92's evaluation).
 
     Returns:
-        Array of shape (n, 6): the network's outputs, before any clipping.
+        Array of shape (n, 6), or (n, 10) with ``network_outputs``: the network's outputs, before
+        any clipping.
 
     Raises:
         Rem2dError: ``inputs`` does not have shape (n, 3).
     """
-    return _Network(genome, _network_config())(check_inputs(inputs))
+    network = _Network(genome, _network_config(_n_outputs(compat)), neat_092=compat.cppn_evaluation)
+    return network(check_inputs(inputs))
 
 
 class CppnEncoding:
@@ -313,9 +346,10 @@ class CppnEncoding:
         self.closed_loop = closed_loop
         self.compat = compat
         self._templates = TemplateSource.for_encoding(compat, feedback=closed_loop, network=True)
+        self._n_outputs = _n_outputs(compat)
         self._configs: dict[tuple[float, float, float], DefaultGenomeConfig] = {}
         # development only reads a configuration, so it gets one that mutation never touches
-        self._network_config = _network_config()
+        self._network_config = _network_config(self._n_outputs)
 
     def _config(self, rates: MutationRates) -> DefaultGenomeConfig:
         """The neat genome configuration for ``rates`` (cached), reset for a new call."""
@@ -324,7 +358,7 @@ class CppnEncoding:
         if config is None:
             if len(self._configs) >= MAX_CACHED_CONFIGS:
                 self._configs.clear()
-            config = DefaultGenome.parse_config(_neat_params(rates))
+            config = DefaultGenome.parse_config(_neat_params(rates, self._n_outputs))
             self._configs[key] = config
         # neat keeps its node-key counter on the config: restart it from each genome's own keys
         config.node_indexer = None
@@ -368,10 +402,10 @@ class CppnEncoding:
     def develop(self, genome: CppnGenome) -> Blueprint:
         """The blueprint the genome's network grows (deterministic; within ``limits``)."""
         return develop_tree(
-            _Network(genome, self._network_config),
+            _Network(genome, self._network_config, neat_092=self.compat.cppn_evaluation),
             genome.templates,
             self.limits,
-            disc_leaves=self.compat.disc_leaves,
+            compat=self.compat,
         )
 
     def to_json(self, genome: CppnGenome) -> dict[str, Any]:
@@ -401,13 +435,14 @@ class CppnEncoding:
                 f"cppn.version: unsupported version {data.get('version')!r}; this reads {CPPN_VERSION}"
             )
         network = expect_mapping("cppn.network", data.get("network"), NETWORK_KEYS)
-        nodes = _nodes_from_json(network.get("nodes"))
-        connections = _connections_from_json(network.get("connections"), {n.key for n in nodes})
+        nodes = _nodes_from_json(network.get("nodes"), self._n_outputs)
+        keys = {n.key for n in nodes}
+        connections = _connections_from_json(network.get("connections"), keys, self._n_outputs)
         return CppnGenome(nodes, connections, templates_from_json("cppn.templates", data.get("templates")))
 
     def describe(self, genome: CppnGenome) -> str:
         """For example ``cppn: 10 hidden nodes, 52/54 connections enabled; 7 modules, depth 3``."""
-        hidden = sum(node.key not in OUTPUT_KEYS for node in genome.nodes)
+        hidden = sum(node.key >= self._n_outputs for node in genome.nodes)
         enabled = sum(c.enabled for c in genome.connections)
         blueprint = self.develop(genome)
         return (
@@ -416,7 +451,7 @@ class CppnEncoding:
         )
 
 
-def _nodes_from_json(raw: Any) -> tuple[CppnNode, ...]:
+def _nodes_from_json(raw: Any, n_outputs: int = N_OUTPUTS) -> tuple[CppnNode, ...]:
     items = expect_list("cppn.network.nodes", raw)
     nodes = []
     seen: set[int] = set()
@@ -436,17 +471,19 @@ def _nodes_from_json(raw: Any) -> tuple[CppnNode, ...]:
                 aggregation=parse_choice(where, fields, "aggregation", (AGGREGATION,)),
             )
         )
-    missing = [k for k in OUTPUT_KEYS if k not in seen]
+    missing = [k for k in range(n_outputs) if k not in seen]
     if missing:
         raise GenomeError(
-            f"cppn.network.nodes: output node {missing[0]} is missing; outputs are 0-{N_OUTPUTS - 1}"
+            f"cppn.network.nodes: output node {missing[0]} is missing; outputs are 0-{n_outputs - 1}"
         )
     return tuple(nodes)
 
 
-def _connections_from_json(raw: Any, node_keys: set[int]) -> tuple[CppnConnection, ...]:
+def _connections_from_json(
+    raw: Any, node_keys: set[int], n_outputs: int = N_OUTPUTS
+) -> tuple[CppnConnection, ...]:
     items = expect_list("cppn.network.connections", raw)
-    sources = (node_keys - set(OUTPUT_KEYS)) | set(INPUT_KEYS)
+    sources = (node_keys - set(range(n_outputs))) | set(INPUT_KEYS)
     connections: list[CppnConnection] = []
     keys: list[tuple[int, int]] = []
     for i, item in enumerate(items):
