@@ -16,12 +16,35 @@ group of the original's behaviours; :data:`PROFILES` names two sets of them:
 | ``direct_root_children`` | D2 | a direct genome's root keeps its children: a removal drawn for one of them only skips its subtree in that pass |
 | ``direct_iteration`` | D3 | the direct mutation skips the child after a removed one (neither removed nor visited in that pass) and the free site after a used one (free sites in the order left, right, top; the original's list order after earlier removals is not kept) |
 | ``disc_leaves`` | M1 | discs never carry children, in every encoding (the original's disc class lacks the connection list its encodings iterate, so a disc has no free site: none of 1,114 disc nodes in 329 of its elites has a child) |
+| ``network_outputs`` | G2-G6, P4, CE5 | CPPN and CE networks give the original's 9 read outputs (the CPPN declares 10: 80 of 160 initial connections): express, template ``int((o1 / 2 + 0.5) * 7)`` (7 only at saturation), ``setMorph(o2, o3, o4)`` on a copy of the template (squares of side 0.5 and discs of radius 0.5 unless ``o2 > 1``; the side-site angle from ``o4``), then amplitude, phase, offset (clamped by the *template's* angle), frequency |
+| ``network_growth`` | G1, G7, G10 | the root is queried with the template input 1.0 (its module reference -1) and template ``t`` with ``1 - 2 (t + 1) / 8``; growth goes on past the module limit to the original's ``max_size`` of 40 nodes and the tree is then cut to ``max_modules`` in depth-first order |
+| ``cppn_evaluation`` | P6 | the CPPN is evaluated as neat-python 0.92 did: a node without an enabled input connection, or fed by such a node, is not computed, and an output that is not computed reads 0.0 (neat 2.0 computes it as ``act(bias)``) |
+| ``ce_network`` | CE1-CE4, CE6-CE8, CE13, CE14 | the CE network is developed and queried as the original did: the three inputs collapsed into one scalar, one value per cell sent along all its links, activities clamped to [-1, 1], sweeps by stored layer until enough values arrive, every other link moved in a sequential division, parallel copies weighted by their source's first link, one-product rewrites keep the activation, up to 51 cells |
+| ``ce_mutation`` | CE9, CE10, CE15 | a CE scheme's replacement products get weights ``U(0, 1)`` and keep the old activations; activations, product symbols and division types never mutate otherwise; new genomes get one scheme mutation at rates 0.5 |
 
-Deviations that no switch restores, and why: the 0.2-m-wide rectangles themselves (outside the
-module's range, so not a valid blueprint; they are clamped, as the original clamps them on their
-first mutation), the CPPN and CE ``setMorph`` shape outputs (G2: a different network output layout),
-the L-System's truncation order (L7) and up to 21
-modules (L6; set ``[limits] max_modules = 21`` for that), the CE network fixes (CE1-CE10, CE12-CE15).
+Deviations that no switch restores, and why:
+
+* the 0.2-m-wide rectangles themselves (outside the module's range, so not a valid blueprint; they
+  are clamped, as the original clamps them on their first mutation);
+* the L-System's truncation order (L7) and up to 21 modules (L6; set ``[limits] max_modules = 21``
+  for that); likewise ``network_growth`` cuts CPPN and CE trees at ``max_modules`` (20), where the
+  original kept 21;
+* G8 (the site input's sign on discs): a relabelling only, the same input for the same geometric
+  site; what differs is the order a disc's sites are queried in, and with ``disc_leaves`` no disc
+  is queried at all;
+* G9 and G11: the same numbers (depth counted in levels; one vectorised evaluation);
+* G12: NaN outputs stay 0 (the original would put NaN into a module or crash on it: bugs never
+  become data);
+* P1-P3, P7-P9: mechanics with no effect on search; P5 (neat 2.0 gives a split node bias 0, 0.92
+  drew it from the initial distribution) is neat's own operator and is kept;
+* CE11 is ``doubling_mutation``; CE12 (the unused thresholds) changes nothing but random draws;
+* within ``ce_mutation``, the original kept spare activations hidden in its lists, so a scheme that
+  lost its second product and later got two back reused an old activation; here it draws a new
+  one (the same distribution, without that memory).
+
+Where the reference leaves the original's CE open, ``ce_network`` assumes that only the working
+cells are rewritten and counted, that the input cell sends its scalar once per query (before the
+sweeps) and that a divided cell's new cell is inserted right after it in the cell list.
 """
 
 from __future__ import annotations
