@@ -38,9 +38,11 @@ Two compatibility switches (:mod:`rem2d_mj.encodings.compat`) restore the origin
   ``pi o7`` clamped to half the *template's* side-site angle, frequency ``5 o8`` rad/s.
 * ``network_growth`` (G1, G7, G10): the root is queried with the template input 1.0 (the
   original's module reference -1) and a template ``t`` with ``1 - 2 (t + 1) / 8``; growth goes on
-  until the tree has more than ``max(40, max_modules)`` nodes (the original's ``max_size``,
-  checked before each parent is expanded) and the tree is then cut to ``max_modules`` nodes in
-  depth-first order (the original cut at 21 with its ``MAX_MODULES = 20``; here at the limit).
+  until the tree has more than ``max_modules`` nodes (the original's ``max_size``, checked before
+  each parent is expanded, so a parent may still add all its children; the original's runs in
+  ``docs/replication.md`` set it to 20, its shipped config to 40) and the tree is then cut to
+  ``max_modules`` nodes in depth-first order (the original cut at 21 with its ``MAX_MODULES = 20``;
+  here at the limit).
 
 The module also holds the JSON helpers both encodings use to parse their genomes.
 """
@@ -95,7 +97,6 @@ __all__ = [
 N_INPUTS = 3  # depth, parent template, site sign
 N_OUTPUTS = 6  # express, template, amplitude, phase, frequency, offset
 N_ORIGINAL_OUTPUTS = 9  # compat network_outputs: express, template, 3 setMorph, amplitude, phase, offset, frequency
-ORIGINAL_MAX_SIZE = 40  # compat network_growth: the original grew until more nodes than its max_size
 EXPRESS_THRESHOLD = 0.5  # o0 above this attaches a child (the original's value)
 FREQUENCY_SCALE = 5.0  # rad/s per unit output (the original's 0.1 rad per 0.02 s step)
 TEMPLATE_KEYS = frozenset({"module", "controller"})
@@ -245,7 +246,7 @@ def develop_tree(
     raw = np.asarray(network(grid.reshape(-1, N_INPUTS)), dtype=np.float64)
     outputs = raw.reshape(grid.shape[:-1] + (raw.shape[-1],))
     choices = (_OriginalChoices if compat.network_outputs else _Choices)(outputs, templates)
-    cap = max(ORIGINAL_MAX_SIZE, limits.max_modules) if original else limits.max_modules
+    cap = limits.max_modules
     grown = [root]
     rows = [N_TEMPLATES if original else 0]  # the grid row each node is queried with
     children: list[list[int]] = [[]]

@@ -146,11 +146,18 @@ def test_original_growth_cuts_an_overgrown_tree_depth_first() -> None:
     original = develop_tree(network, TEMPLATES, DEFAULT_LIMITS, compat=GROWTH)
     fixed = develop_tree(network, TEMPLATES, DEFAULT_LIMITS)
     assert len(original) == len(fixed) == 20
-    assert fixed.depth == 4  # breadth first: 1 + 3 + 9 + 7
-    # the original grew 1 + 3 + 9 + 27 = 40 nodes, expanded one more parent (43 > 40) and kept the
-    # first 20 in pre-order: the first branch, down to the fifth level, then its siblings
-    assert original.depth == 5
-    assert [n.parent for n in original.nodes[:8]] == [None, 0, 1, 2, 3, 3, 3, 2]
+
+    def per_level(blueprint: Any) -> list[int]:
+        levels = [1]
+        for node in blueprint.nodes[1:]:
+            levels.append(levels[node.parent] + 1)
+        return [levels.count(k) for k in range(1, 5)]
+
+    assert per_level(fixed) == [1, 3, 9, 7]  # breadth first, cut in creation order
+    # the original: 19 nodes, one more parent expanded (22 > 20), then the first 20 in pre-order:
+    # the third level's last two nodes go, the fourth level's 9 stay
+    assert per_level(original) == [1, 3, 7, 9]
+    assert [n.parent for n in original.nodes[:8]] == [None, 0, 1, 2, 2, 2, 1, 6]
 
 
 @settings(max_examples=25, deadline=None)
