@@ -43,11 +43,11 @@ Compatibility switches (:mod:`rem2d_mj.encodings.compat`):
   input cell and an output cell (both with scheme 0's first activation) and one working cell
   (symbol 0, layer 1). Each of the 10 passes rewrites the working cells that existed when it
   began, in list order, until more than 50 exist: one product changes the symbol and sets the
-  outgoing weights, not the activation; a sequential division inserts the new cell (layer + 1)
-  after the old one and moves to it only every other outgoing link (the 1st, 3rd, ...: the
-  original edited the list it iterated); a parallel division inserts a sibling at the same layer
-  and gives every cell that feeds the old one a new link to it with the weight of that cell's
-  *first* link. Query: activities 0; the input cell's ``k``-th link of ``n`` carries input
+  outgoing weights, not the activation; a sequential division appends a new cell (layer + 1) and
+  moves to it only every other outgoing link (the 1st, 3rd, ...: the original edited the list it
+  iterated), leaving the targets' records of their inputs as they were; a parallel division
+  appends a sibling at the same layer and gives every cell recorded as an input of the old one a
+  new link to it with the weight of that cell's *first* link. Query: activities 0; the input cell's ``k``-th link of ``n`` carries input
   ``int(3 k / n)`` (depth, template, site), and the one scalar ``sum_k act_in(x_k)`` is added to
   every cell it links to, once; then full sweeps over the cells by layer (list order within a
   layer), each cell clamping its activity to ``[-1, 1]`` and sending ``sum_l act(a w_l)``, the same
@@ -319,22 +319,28 @@ class _OLink:
 
 
 class _OCell:
-    """A working cell of the original's network: symbol, activation, layer and outgoing links."""
+    """A cell of the original's network: symbol, activation, layer, outgoing links and the cells
+    recorded as its inputs (which, as in the original, a sequential division does not update)."""
 
-    __slots__ = ("symbol", "activation", "layer", "links")
+    __slots__ = ("activation", "inputs", "layer", "links", "symbol")
 
-    def __init__(self, symbol: int, activation: str, layer: int, links: list[_OLink]) -> None:
+    def __init__(
+        self, symbol: int, activation: str, layer: int, links: list[_OLink], inputs: list[_OCell] | None = None
+    ) -> None:
         self.symbol = symbol
         self.activation = activation
         self.layer = layer
         self.links = links
+        self.inputs: list[_OCell] = inputs if inputs is not None else []
 
 
 class _OriginalCellNetwork:
     """The original's network, developed and queried as it did (compat ``ce_network``).
 
     See the module docstring. Only the working cells count towards the cell limit and are
-    rewritten; the input cell sends its scalar once per query, before the sweeps.
+    rewritten; the input cell sends its scalar once per query, before the sweeps. A cell records
+    its inputs when a link to it is made, and a sequential division leaves those records as they
+    were, so a later parallel division of a target also links the cell that fed it before.
 
     Args:
         genome: the genome.
@@ -344,8 +350,10 @@ class _OriginalCellNetwork:
     def __init__(self, genome: CellularGenome, n_out: int = N_OUTPUTS) -> None:
         schemes = genome.schemes
         self.input_activation = schemes[0].products[0].activation
-        first = _OCell(0, self.input_activation, 1, [_OLink(None, 1.0)])
-        self.input_links = [_OLink(first, 1.0)]
+        source = _OCell(-1, self.input_activation, 0, [])  # the input cell
+        first = _OCell(0, self.input_activation, 1, [_OLink(None, 1.0)], [source])
+        source.links.append(_OLink(first, 1.0))
+        self.input_links = source.links
         cells = [first]
         for _ in range(N_ITERATIONS):
             for cell in list(cells):  # the cells that existed when the pass began
@@ -381,24 +389,25 @@ class _OriginalCellNetwork:
             return
         second = scheme.products[1]
         if scheme.division is Division.SEQUENTIAL:
-            # only every other link moves (CE6); the old cell keeps the rest and gains the bridge
+            # only every other link moves (CE6); the old cell keeps the rest and gains the bridge;
+            # the moved links' targets still record the old cell as their input
             moved, kept = cell.links[0::2], cell.links[1::2]
-            new = _OCell(second.symbol, second.activation, cell.layer + 1, moved)
+            new = _OCell(second.symbol, second.activation, cell.layer + 1, moved, [cell])
             for link in moved:
                 link.weight = second.weight
             cell.links = [*kept, _OLink(new, first.weight)]
         else:
-            copies = [_OLink(link.target, second.weight) for link in cell.links]
-            new = _OCell(second.symbol, second.activation, cell.layer, copies)
+            new = _OCell(second.symbol, second.activation, cell.layer, [], list(cell.inputs))
             for link in cell.links:
+                new.links.append(_OLink(link.target, second.weight))
+                if link.target is not None:
+                    link.target.inputs.append(new)
                 link.weight = first.weight
-            # every link into the old cell gets a twin into the new one, weighted like its
-            # source's first link (CE7)
-            for source in (self.input_links, *(c.links for c in cells)):
-                twins = [_OLink(new, source[0].weight) for link in source if link.target is cell]
-                source.extend(twins)
+            # every recorded input gets a link to the new cell, weighted like its first link (CE7)
+            for source in cell.inputs:
+                source.links.append(_OLink(new, source.links[0].weight))
         cell.symbol, cell.activation = first.symbol, first.activation
-        cells.insert(next(i for i, c in enumerate(cells) if c is cell) + 1, new)
+        cells.append(new)
 
     def __call__(self, inputs: NDArray[np.float64]) -> NDArray[np.float64]:
         n_links = len(self.input_links)

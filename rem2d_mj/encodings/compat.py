@@ -42,9 +42,10 @@ Deviations that no switch restores, and why:
   lost its second product and later got two back reused an old activation; here it draws a new
   one (the same distribution, without that memory).
 
-Where the reference leaves the original's CE open, ``ce_network`` assumes that only the working
-cells are rewritten and counted, that the input cell sends its scalar once per query (before the
-sweeps) and that a divided cell's new cell is inserted right after it in the cell list.
+``ce_network`` follows the original's development and query step by step where the reference
+leaves details open (only working cells are rewritten and counted, new cells are appended, the
+input cell sends its scalar once per query, a sequential division leaves its targets' input
+records stale, so a later parallel division links the cell that fed them before).
 """
 
 from __future__ import annotations

@@ -263,10 +263,24 @@ def test_original_sequential_division_moves_every_other_link() -> None:
     )
     network = _OriginalCellNetwork(genome)
     assert network.n_cells == 4
-    # sweep order X, X', Y, Y' (layers 1, 2, 2, 2): X kept its 2nd link (to Y') and got the bridge
-    assert [targets for _, _, targets in network.cells] == [(3, 1), (2,), (-1,), (-1,)]
+    # new cells are appended: sweep order X, Y, Y', X' (layers 1, 2, 2, 2); X kept its 2nd link
+    # (to Y') and got the bridge to X', which took only the 1st (to Y)
+    assert [targets for _, _, targets in network.cells] == [(2, 3), (-1,), (-1,), (1,)]
     fixed = _CellNetwork(genome)
     assert fixed.n_cells == 4 and sum(len(links) for links in fixed.links) == 3  # X', Y, Y' fed once each
+
+
+def test_original_parallel_division_links_the_inputs_a_sequential_one_left_on_record() -> None:
+    genome = _genome(
+        _scheme((1, 0.5, "sin"), (2, 0.5, "sin")),  # 0: X (symbol 1) -> Y (symbol 2)
+        _scheme((3, 0.5, "sin"), (3, 0.5, "sin")),  # 1: X -> X' -> Y; Y still records X
+        _scheme((4, 0.5, "sin")),
+        _scheme((3, 0.5, "sin")),
+        _scheme((5, 0.5, "sin"), (5, 0.5, "sin"), division=Division.PARALLEL),  # 4: Y, Y'' in parallel
+    )
+    # sweep order X, Y, X', Y'': the twin into Y'' comes from X, the recorded input, not from X'
+    network = _OriginalCellNetwork(genome)
+    assert [targets for _, _, targets in network.cells] == [(2, 3), (-1,), (1,), (-1,)]
 
 
 def test_original_cells_stop_past_50_and_keep_their_activation_on_a_type_change() -> None:
