@@ -416,7 +416,7 @@ class _OriginalCellNetwork:
         with np.errstate(all="ignore"):
             # the input links' weights are the inputs, in contiguous blocks; one scalar for all
             scalar = sum(
-                activate(self.input_activation, inputs[:, (N_INPUTS * k) // n_links]) for k in range(n_links)
+                activate(self.input_activation, inputs[:, int(k / n_links * N_INPUTS)]) for k in range(n_links)
             )
             for target in self.fed:
                 activity[target] = activity[target] + scalar
