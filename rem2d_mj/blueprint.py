@@ -29,13 +29,13 @@ from __future__ import annotations
 import json
 import math
 import os
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Collection, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 from rem2d_mj.atomic import write_json_atomic
 from rem2d_mj.controller import FEEDBACK_GAINS, SineController
-from rem2d_mj.errors import BlueprintError, suggest
+from rem2d_mj.errors import BlueprintError, Key, Rem2dError, suggest
 from rem2d_mj.inputs import check_header, parse_json, read_text
 from rem2d_mj.modules import SITES, Disc, Module, ModuleType, Rectangle, Site
 
@@ -48,8 +48,13 @@ __all__ = [
     "MAX_DEPTH_CAP",
     "MAX_MODULES_CAP",
     "Node",
+    "check_parts",
+    "controller_from_json",
     "load_blueprint",
+    "module_from_json",
+    "nodes_from_json",
     "preorder",
+    "reject_unknown",
     "save_blueprint",
 ]
 
@@ -59,6 +64,10 @@ N_TEMPLATES = 8
 MAX_DEPTH_CAP = 32  # levels: the hard cap on any limits (the paper uses 8)
 MAX_MODULES_CAP = 64  # modules: the hard cap on any limits (the paper uses 20)
 _CAPS = {"max_depth": MAX_DEPTH_CAP, "max_modules": MAX_MODULES_CAP}
+DOCUMENT_KEYS = frozenset({"format", "version", "limits", "nodes"})
+NODE_KEYS = frozenset({"parent", "site", "template", "module", "controller"})
+CONTROLLER_KEYS = ("amplitude", "phase", "frequency", "offset")
+Where = tuple[Key, ...]  # a location in a document (rem2d_mj.errors)
 
 
 @dataclass(frozen=True, slots=True)
@@ -77,9 +86,9 @@ class Limits:
         for name, cap in _CAPS.items():
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
-                raise BlueprintError(f"limits.{name}: expected an int >= 1, got {value!r}")
+                raise BlueprintError(f"expected an int >= 1, got {value!r}", at=("limits", name))
             if value > cap:
-                raise BlueprintError(f"limits.{name}: {value} is above the hard cap of {cap}; use at most {cap}")
+                raise BlueprintError(f"{value} is above the hard cap of {cap}; use at most {cap}", at=("limits", name))
 
 
 DEFAULT_LIMITS = Limits()
@@ -127,53 +136,44 @@ class Blueprint:
         nodes = tuple(self.nodes)
         object.__setattr__(self, "nodes", nodes)
         if not nodes:
-            raise BlueprintError("blueprint.nodes: a blueprint needs at least the root node")
+            raise BlueprintError("a blueprint needs at least the root node", at=("blueprint", "nodes"))
         children: list[list[int]] = [[] for _ in nodes]
         depths: list[int] = []
         used: set[tuple[int, Site]] = set()
         for i, node in enumerate(nodes):
-            where = f"blueprint.nodes[{i}]"
-            if not isinstance(node.module, (Rectangle, Disc)):
-                raise BlueprintError(f"{where}.module: expected a Rectangle or Disc, got {node.module!r}")
-            problems = node.module.validate(f"{where}.module") + node.controller.validate(
-                f"{where}.controller"
-            )
-            if problems:
-                raise BlueprintError(problems[0])
+            at = ("blueprint", "nodes", i)
+            check_parts(at, node.module, node.controller, error=BlueprintError)
             if node.template is not None and not (
                 type(node.template) is int and 0 <= node.template < N_TEMPLATES
             ):
                 raise BlueprintError(
-                    f"{where}.template: expected null or an int in [0, {N_TEMPLATES - 1}], got {node.template!r}"
+                    f"expected null or an int in [0, {N_TEMPLATES - 1}], got {node.template!r}", at=(*at, "template")
                 )
             if i == 0:
                 if node.parent is not None or node.site is not None:
-                    raise BlueprintError(f"{where}: the root must have parent null and site null")
+                    raise BlueprintError("the root must have parent null and site null", at=at)
                 depths.append(1)
                 continue
             if not isinstance(node.parent, int) or isinstance(node.parent, bool) or not 0 <= node.parent < i:
                 raise BlueprintError(
-                    f"{where}.parent: expected the index of an earlier node (0..{i - 1}), got {node.parent!r}"
+                    f"expected the index of an earlier node (0..{i - 1}), got {node.parent!r}", at=(*at, "parent")
                 )
             if not isinstance(node.site, Site):
-                raise BlueprintError(f"{where}.site: expected one of left, right, top, got {node.site!r}")
+                raise BlueprintError(f"expected one of left, right, top, got {node.site!r}", at=(*at, "site"))
             if (node.parent, node.site) in used:
                 raise BlueprintError(
-                    f"{where}.site: site {node.site.value!r} of node {node.parent} is already taken"
+                    f"site {node.site.value!r} of node {node.parent} is already taken", at=(*at, "site")
                 )
             used.add((node.parent, node.site))
             children[node.parent].append(i)
             depths.append(depths[node.parent] + 1)
+        at = ("blueprint", "nodes")
         if len(nodes) > self.limits.max_modules:
-            raise BlueprintError(
-                f"blueprint.nodes: {len(nodes)} modules exceed the limit of {self.limits.max_modules}"
-            )
+            raise BlueprintError(f"{len(nodes)} modules exceed the limit of {self.limits.max_modules}", at=at)
         if max(depths) > self.limits.max_depth:
-            raise BlueprintError(
-                f"blueprint.nodes: depth {max(depths)} exceeds the limit of {self.limits.max_depth} levels"
-            )
+            raise BlueprintError(f"depth {max(depths)} exceeds the limit of {self.limits.max_depth} levels", at=at)
         if not _is_preorder(children):
-            raise BlueprintError("blueprint.nodes: nodes must be listed in pre-order (depth first)")
+            raise BlueprintError("nodes must be listed in pre-order (depth first)", at=at)
         object.__setattr__(self, "_children", tuple(tuple(c) for c in children))
         object.__setattr__(self, "_depths", tuple(depths))
 
@@ -239,25 +239,15 @@ class Blueprint:
     @classmethod
     def from_dict(cls, data: Any, *, limits: Limits | None = None) -> Blueprint:
         """Parse the JSON form; ``limits`` overrides the file's own limits."""
-        if not isinstance(data, Mapping):
-            raise BlueprintError("blueprint: expected a JSON object")
         check_header("blueprint", data, fmt=BLUEPRINT_FORMAT, version=BLUEPRINT_VERSION, error=BlueprintError)
-        _reject_unknown("blueprint", data, {"format", "version", "limits", "nodes", "metadata"})
+        reject_unknown(("blueprint",), data, DOCUMENT_KEYS, error=BlueprintError)
         if limits is None:
             raw = data.get("limits", {})
             if not isinstance(raw, Mapping):
-                raise BlueprintError("blueprint.limits: expected an object")
-            _reject_unknown("blueprint.limits", raw, {"max_depth", "max_modules"})
+                raise BlueprintError("expected an object", at=("blueprint", "limits"))
+            reject_unknown(("blueprint", "limits"), raw, {"max_depth", "max_modules"}, error=BlueprintError)
             limits = Limits(**{k: raw[k] for k in raw}) if raw else DEFAULT_LIMITS
-        raw_nodes = data.get("nodes")
-        if not isinstance(raw_nodes, Sequence) or isinstance(raw_nodes, (str, bytes)):
-            raise BlueprintError("blueprint.nodes: expected a list of nodes")
-        if len(raw_nodes) > limits.max_modules:  # before parsing them: a file may list thousands
-            raise BlueprintError(
-                f"blueprint.nodes: {len(raw_nodes)} modules exceed the limit of {limits.max_modules}"
-            )
-        nodes = [_node_from_dict(f"blueprint.nodes[{i}]", n) for i, n in enumerate(raw_nodes)]
-        return cls(tuple(nodes), limits)
+        return cls(nodes_from_json(("blueprint", "nodes"), data.get("nodes"), limits, error=BlueprintError), limits)
 
     @classmethod
     def from_json(cls, text: str, *, limits: Limits | None = None) -> Blueprint:
@@ -283,22 +273,23 @@ def _is_preorder(children: list[list[int]]) -> bool:
     return preorder(children) == list(range(len(children)))
 
 
-def _reject_unknown(where: str, data: Mapping[str, Any], allowed: set[str]) -> None:
+def reject_unknown(at: Where, data: Mapping[str, Any], allowed: Collection[str], *, error: type[Rem2dError]) -> None:
+    """Raise ``error`` at ``at`` for the first key of ``data`` not in ``allowed`` (with a suggestion)."""
     for key in data:
         if key not in allowed:
-            raise BlueprintError(f"{where}: unknown key {key!r}{suggest(str(key), allowed)}")
+            raise error(f"unknown key {key!r}{suggest(str(key), allowed)}", at=at)
 
 
-def _number(where: str, data: Mapping[str, Any], key: str) -> float:
+def _number(at: Where, data: Mapping[str, Any], key: str, error: type[Rem2dError]) -> float:
     if key not in data:
-        raise BlueprintError(f"{where}.{key}: missing")
+        raise error("missing", at=(*at, key))
     value = data[key]
     try:
         number = float(value) if not isinstance(value, bool) and isinstance(value, (int, float)) else math.nan
     except OverflowError:  # an integer too large for a float
         number = math.inf
     if not math.isfinite(number):
-        raise BlueprintError(f"{where}.{key}: expected a finite number, got {_short(value)}")
+        raise error(f"expected a finite number, got {_short(value)}", at=(*at, key))
     return number
 
 
@@ -307,32 +298,25 @@ def _short(value: Any) -> str:
     return text if len(text) <= 40 else text[:37] + "..."
 
 
-def _node_from_dict(where: str, data: Any) -> Node:
+def nodes_from_json(at: Where, raw: Any, limits: Limits, *, error: type[Rem2dError]) -> tuple[Node, ...]:
+    """Parse the JSON list of nodes at ``at`` (its size checked against ``limits`` first).
+
+    The tree itself is checked by :class:`Blueprint`; every problem found here is an ``error`` at
+    the field's location.
+    """
+    if not isinstance(raw, Sequence) or isinstance(raw, (str, bytes)):
+        raise error("expected a list of nodes", at=at)
+    if len(raw) > limits.max_modules:  # before parsing them: a file may list thousands
+        raise error(f"{len(raw)} modules exceed the limit of {limits.max_modules}", at=at)
+    return tuple(_node_from_json((*at, i), item, error) for i, item in enumerate(raw))
+
+
+def _node_from_json(at: Where, data: Any, error: type[Rem2dError]) -> Node:
     if not isinstance(data, Mapping):
-        raise BlueprintError(f"{where}: expected an object")
-    _reject_unknown(where, data, {"parent", "site", "template", "module", "controller", "id"})
-    module_data = data.get("module")
-    if not isinstance(module_data, Mapping):
-        raise BlueprintError(f"{where}.module: expected an object")
-    kind = module_data.get("type")
-    module: Module
-    if kind == ModuleType.RECTANGLE:
-        _reject_unknown(f"{where}.module", module_data, {"type", "width", "height", "angle"})
-        module = Rectangle(*(_number(f"{where}.module", module_data, k) for k in ("width", "height", "angle")))
-    elif kind == ModuleType.DISC:
-        _reject_unknown(f"{where}.module", module_data, {"type", "radius", "angle"})
-        module = Disc(*(_number(f"{where}.module", module_data, k) for k in ("radius", "angle")))
-    else:
-        raise BlueprintError(
-            f"{where}.module.type: expected 'rectangle' or 'disc', got {kind!r}{suggest(str(kind), ['rectangle', 'disc'])}"
-        )
-    ctrl_data = data.get("controller", {})
-    if not isinstance(ctrl_data, Mapping):
-        raise BlueprintError(f"{where}.controller: expected an object")
-    keys = ("amplitude", "phase", "frequency", "offset")
-    _reject_unknown(f"{where}.controller", ctrl_data, {*keys, *FEEDBACK_GAINS})
-    gains = {k: _number(f"{where}.controller", ctrl_data, k) for k in FEEDBACK_GAINS if k in ctrl_data}
-    controller = SineController(*(_number(f"{where}.controller", ctrl_data, k) for k in keys), **gains)
+        raise error("expected an object", at=at)
+    reject_unknown(at, data, NODE_KEYS, error=error)
+    module = module_from_json((*at, "module"), data.get("module"), error=error)
+    controller = controller_from_json((*at, "controller"), data.get("controller", {}), error=error)
     site_value = data.get("site")
     site: Site | None
     if site_value is None:
@@ -341,14 +325,50 @@ def _node_from_dict(where: str, data: Any) -> Node:
         try:
             site = Site(site_value)
         except ValueError:
-            raise BlueprintError(
-                f"{where}.site: expected 'left', 'right' or 'top', got {site_value!r}{suggest(str(site_value), [s.value for s in Site])}"
-            ) from None
+            hint = suggest(str(site_value), [s.value for s in Site])
+            raise error(f"expected 'left', 'right' or 'top', got {site_value!r}{hint}", at=(*at, "site")) from None
     parent = data.get("parent")
     if parent is not None and (isinstance(parent, bool) or not isinstance(parent, int)):
-        raise BlueprintError(f"{where}.parent: expected null or a node index, got {parent!r}")
+        raise error(f"expected null or a node index, got {parent!r}", at=(*at, "parent"))
     template = data.get("template")
     return Node(module=module, controller=controller, parent=parent, site=site, template=template)
+
+
+def module_from_json(at: Where, data: Any, *, error: type[Rem2dError]) -> Module:
+    """Parse a module's JSON object at ``at`` (its ranges are checked by :func:`check_parts`)."""
+    if not isinstance(data, Mapping):
+        raise error("expected an object", at=at)
+    kind = data.get("type")
+    if kind == ModuleType.RECTANGLE:
+        reject_unknown(at, data, {"type", "width", "height", "angle"}, error=error)
+        return Rectangle(*(_number(at, data, k, error) for k in ("width", "height", "angle")))
+    if kind == ModuleType.DISC:
+        reject_unknown(at, data, {"type", "radius", "angle"}, error=error)
+        return Disc(*(_number(at, data, k, error) for k in ("radius", "angle")))
+    hint = suggest(str(kind), ["rectangle", "disc"])
+    raise error(f"expected 'rectangle' or 'disc', got {kind!r}{hint}", at=(*at, "type"))
+
+
+def controller_from_json(at: Where, data: Any, *, error: type[Rem2dError]) -> SineController:
+    """Parse a controller's JSON object at ``at``; a missing feedback gain is 0."""
+    if not isinstance(data, Mapping):
+        raise error("expected an object", at=at)
+    reject_unknown(at, data, {*CONTROLLER_KEYS, *FEEDBACK_GAINS}, error=error)
+    gains = {k: _number(at, data, k, error) for k in FEEDBACK_GAINS if k in data}
+    return SineController(*(_number(at, data, k, error) for k in CONTROLLER_KEYS), **gains)
+
+
+def check_parts(at: Where, module: Module, controller: SineController, *, error: type[Rem2dError]) -> None:
+    """Raise ``error`` for the first parameter of ``module`` or ``controller`` outside its range.
+
+    ``at`` is where the two sit (a node, a template): the error is at ``at + (part, parameter)``.
+    """
+    if not isinstance(module, (Rectangle, Disc)):
+        raise error(f"expected a Rectangle or Disc, got {module!r}", at=(*at, "module"))
+    for part, problems in (("module", module.validate()), ("controller", controller.validate())):
+        if problems:
+            name, problem = problems[0]
+            raise error(problem, at=(*at, part, name))
 
 
 def save_blueprint(blueprint: Blueprint, path: str | os.PathLike[str]) -> None:

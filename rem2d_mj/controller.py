@@ -26,6 +26,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from rem2d_mj.modules import check_range
+
 __all__ = [
     "AMPLITUDE_RANGE",
     "CONTROL_DT",
@@ -82,8 +84,8 @@ class SineController:
         angle, contact, orientation = gains
         return replace(self, angle_gain=angle, contact_gain=contact, orientation_gain=orientation)
 
-    def validate(self, where: str) -> list[str]:
-        """Return the problems with these parameters (empty if valid)."""
+    def validate(self) -> list[tuple[str, str]]:
+        """The problems with these parameters as (parameter, problem) pairs (empty if valid)."""
         problems = []
         for name, bounds in (
             ("amplitude", AMPLITUDE_RANGE),
@@ -92,11 +94,9 @@ class SineController:
             ("offset", OFFSET_RANGE),
             *((gain, GAIN_RANGE) for gain in FEEDBACK_GAINS),
         ):
-            value = getattr(self, name)
-            if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
-                problems.append(f"{where}.{name}: expected a finite number, got {value!r}")
-            elif not bounds[0] <= value <= bounds[1]:
-                problems.append(f"{where}.{name}: {value!r} is outside [{bounds[0]:.6g}, {bounds[1]:.6g}]")
+            problem = check_range(getattr(self, name), bounds)
+            if problem is not None:
+                problems.append((name, problem))
         return problems
 
     def clipped(self, max_offset: float = OFFSET_RANGE[1]) -> SineController:

@@ -43,27 +43,25 @@ def save_genome(path: str | os.PathLike[str], encoding: Encoding, genome: Any) -
 
 def parse_genome_document(data: Any, where: str = "genome file") -> tuple[Encoding, Any]:
     """The encoding and genome of a genome file's contents."""
-    if not isinstance(data, dict):
-        raise GenomeError(f"{where}: expected a JSON object")
-    check_header(where, data, fmt=None, version=GENOME_VERSION, error=GenomeError)
+    check_header(where, data, fmt=GENOME_FORMAT, version=GENOME_VERSION, error=GenomeError)
     name = data.get("encoding")
     if name not in ENCODING_NAMES:
-        raise GenomeError(f"{where}.encoding: unknown encoding {name!r}{suggest(str(name), ENCODING_NAMES)}")
+        hint = suggest(str(name), ENCODING_NAMES)
+        raise GenomeError(f"unknown encoding {name!r}{hint}", at=(where, "encoding"))
     raw = data.get("limits", {})
     if not isinstance(raw, dict) or set(raw) - {"max_depth", "max_modules"}:
-        raise GenomeError(f"{where}.limits: expected an object with max_depth and max_modules")
+        raise GenomeError("expected an object with max_depth and max_modules", at=(where, "limits"))
     try:
         limits = Limits(**raw)
-    except BlueprintError as exc:
-        raise GenomeError(f"{where}.{exc}") from None
+    except BlueprintError as exc:  # at ("limits", key)
+        raise exc.moved(GenomeError, (where, *exc.at)) from None
     encoding = get_encoding(name, limits)
     if "genome" not in data:
-        raise GenomeError(f"{where}.genome: missing")
-    genome = data["genome"]
-    if isinstance(genome, dict) and "version" in genome and type(genome["version"]) is not int:
-        # the encodings compare versions with ==, which takes true and 1.0 for 1
-        raise GenomeError(f"{where}.genome.version: expected an integer, got {genome['version']!r}")
-    return encoding, encoding.from_json(genome)
+        raise GenomeError("missing", at=(where, "genome"))
+    try:
+        return encoding, encoding.from_json(data["genome"])
+    except GenomeError as exc:  # at the encoding's own root (its name): move it under the file
+        raise exc.moved(GenomeError, (where, "genome", *exc.at[1:])) if exc.at else exc from None
 
 
 def load_creature(path: str | os.PathLike[str]) -> tuple[Blueprint, tuple[Encoding, Any] | None]:

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import enum
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 __all__ = [
@@ -29,6 +30,7 @@ __all__ = [
     "Rectangle",
     "SITES",
     "Site",
+    "check_range",
 ]
 
 DENSITY = 1.0  # kg/m^2: Box2D density of every module (mass = area x density)
@@ -66,12 +68,18 @@ def _clip(value: float, bounds: tuple[float, float]) -> float:
     return min(max(value, bounds[0]), bounds[1])
 
 
-def _check(where: str, value: float, bounds: tuple[float, float]) -> str | None:
+def check_range(value: float, bounds: tuple[float, float]) -> str | None:
+    """What is wrong with ``value`` as a parameter in ``bounds`` (``None`` if nothing)."""
     if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
-        return f"{where}: expected a finite number, got {value!r}"
+        return f"expected a finite number, got {value!r}"
     if not bounds[0] <= value <= bounds[1]:
-        return f"{where}: {value!r} is outside [{bounds[0]:.6g}, {bounds[1]:.6g}]"
+        return f"{value!r} is outside [{bounds[0]:.6g}, {bounds[1]:.6g}]"
     return None
+
+
+def _problems(obj: object, ranges: Sequence[tuple[str, tuple[float, float]]]) -> list[tuple[str, str]]:
+    found = ((name, check_range(getattr(obj, name), bounds)) for name, bounds in ranges)
+    return [(name, problem) for name, problem in found if problem is not None]
 
 
 @dataclass(frozen=True, slots=True)
@@ -126,14 +134,9 @@ class Rectangle:
         dist = min(hits)
         return dist * c, dist * s, turn
 
-    def validate(self, where: str) -> list[str]:
-        """Return the problems with this module's parameters (empty if valid)."""
-        checks = [
-            _check(f"{where}.width", self.width, RECT_SIZE_RANGE),
-            _check(f"{where}.height", self.height, RECT_SIZE_RANGE),
-            _check(f"{where}.angle", self.angle, RECT_ANGLE_RANGE),
-        ]
-        return [c for c in checks if c]
+    def validate(self) -> list[tuple[str, str]]:
+        """The problems with this module's parameters as (parameter, problem) pairs (empty if valid)."""
+        return _problems(self, (("width", RECT_SIZE_RANGE), ("height", RECT_SIZE_RANGE), ("angle", RECT_ANGLE_RANGE)))
 
     def clipped(self) -> Rectangle:
         """This module with every parameter clipped to its range."""
@@ -187,13 +190,9 @@ class Disc:
         turn = site.sign * self.angle
         return -self.radius * math.sin(turn), self.radius * math.cos(turn), turn
 
-    def validate(self, where: str) -> list[str]:
-        """Return the problems with this module's parameters (empty if valid)."""
-        checks = [
-            _check(f"{where}.radius", self.radius, DISC_RADIUS_RANGE),
-            _check(f"{where}.angle", self.angle, DISC_ANGLE_RANGE),
-        ]
-        return [c for c in checks if c]
+    def validate(self) -> list[tuple[str, str]]:
+        """The problems with this module's parameters as (parameter, problem) pairs (empty if valid)."""
+        return _problems(self, (("radius", DISC_RADIUS_RANGE), ("angle", DISC_ANGLE_RANGE)))
 
     def clipped(self) -> Disc:
         """This module with every parameter clipped to its range."""

@@ -164,7 +164,6 @@ def blueprint_schema() -> dict[str, Any]:
         "template": {"type": ["integer", "null"], "minimum": 0, "maximum": N_TEMPLATES - 1},
         "module": {"$ref": "#/definitions/module"},
         "controller": {"$ref": "#/definitions/controller"},
-        "id": {"description": "ignored"},
     }
     root = _closed({"parent": {"type": "null"}, "site": {"type": "null"}, **common}, ["module", "controller"])
     child = _closed(
@@ -190,7 +189,6 @@ def blueprint_schema() -> dict[str, Any]:
                     "items": [{"$ref": "#/definitions/root"}],
                     "additionalItems": {"$ref": "#/definitions/child"},
                 },
-                "metadata": {"description": "free-form, ignored"},
             },
             ["format", "version", "nodes"],
         ),

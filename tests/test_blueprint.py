@@ -90,6 +90,31 @@ def test_bad_files_name_the_field(tmp_path: Path, mutate, message: str) -> None:
         load_blueprint(tmp_path / "bad.json")
 
 
+@pytest.mark.parametrize(
+    ("mutate", "message"),
+    [
+        (lambda d: d.update(metadata={"note": "x"}), r"^blueprint: unknown key 'metadata'"),
+        (lambda d: d["nodes"][1].update(id=7), r"^blueprint\.nodes\[1\]: unknown key 'id'"),
+    ],
+)
+def test_undocumented_keys_are_refused(mutate, message: str) -> None:
+    """The reader once accepted and ignored ``metadata`` and a node's ``id``; they are unknown keys now."""
+    data = Blueprint((Node(Rectangle()), Node(Disc(), parent=0, site=Site.TOP))).to_dict()
+    mutate(data)
+    with pytest.raises(BlueprintError, match=message):
+        Blueprint.from_dict(data)
+
+
+def test_errors_carry_their_location() -> None:
+    data = Blueprint((Node(Rectangle()), Node(Disc(), parent=0, site=Site.TOP))).to_dict()
+    data["nodes"][1]["module"]["radius"] = 2.0
+    with pytest.raises(BlueprintError) as info:
+        Blueprint.from_dict(data)
+    assert info.value.at == ("blueprint", "nodes", 1, "module", "radius")
+    assert info.value.problem == "2.0 is outside [0.25, 0.5]"
+    assert str(info.value) == "blueprint.nodes[1].module.radius: 2.0 is outside [0.25, 0.5]"
+
+
 def test_not_json_and_missing_file(tmp_path: Path) -> None:
     (tmp_path / "x.json").write_text("{nope")
     with pytest.raises(BlueprintError, match="not valid JSON"):

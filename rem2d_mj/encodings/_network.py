@@ -25,14 +25,12 @@ The 6 outputs ``o0 … o5`` (NaN read as 0) decide:
 Growth stops at ``max_modules`` nodes (in creation order) and never goes below ``max_depth``
 levels. The inputs only take ``(max_depth - 1) x 8 x 3`` distinct values, so the network is
 evaluated once, on all of them, per development; the growth itself is then table look-ups.
-
-The module also holds the JSON helpers both encodings use to parse their genomes.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Collection, Mapping
+from collections.abc import Callable
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -40,8 +38,8 @@ from numpy.typing import NDArray
 
 from rem2d_mj.blueprint import Blueprint, Limits, Node, preorder
 from rem2d_mj.controller import SineController
-from rem2d_mj.encodings.templates import N_TEMPLATES, Template, max_offset, template_from_dict, template_kind
-from rem2d_mj.errors import BlueprintError, GenomeError, Rem2dError, suggest
+from rem2d_mj.encodings.templates import N_TEMPLATES, Template, max_offset
+from rem2d_mj.errors import Rem2dError
 from rem2d_mj.modules import SITES, Disc, Module, Site
 
 __all__ = [
@@ -51,22 +49,13 @@ __all__ = [
     "NetworkFunction",
     "check_inputs",
     "develop_tree",
-    "expect_list",
-    "expect_mapping",
-    "parse_bool",
-    "parse_choice",
-    "parse_int",
-    "parse_number",
     "query_grid",
-    "templates_from_json",
-    "templates_to_json",
 ]
 
 N_INPUTS = 3  # depth, parent template, site sign
 N_OUTPUTS = 6  # express, template, amplitude, phase, frequency, offset
 EXPRESS_THRESHOLD = 0.5  # o0 above this attaches a child (the original's value)
 FREQUENCY_SCALE = 5.0  # rad/s per unit output (the original's 0.1 rad per 0.02 s step)
-TEMPLATE_KEYS = frozenset({"module", "controller"})
 
 NetworkFunction = Callable[[NDArray[np.float64]], NDArray[np.float64]]
 """A generator network: inputs of shape (n, 3) to raw outputs of shape (n, 6)."""
@@ -197,128 +186,3 @@ def _preorder(grown: list[_Grown], children: list[list[int]], limits: Limits) ->
 
 
 # --- JSON helpers shared by the network encodings -------------------------------------------------
-
-
-def expect_mapping(where: str, value: Any, allowed: Collection[str]) -> Mapping[str, Any]:
-    """``value`` as a JSON object whose keys are all in ``allowed``.
-
-    Raises:
-        GenomeError: it is not an object or has an unknown key.
-    """
-    if not isinstance(value, Mapping):
-        raise GenomeError(f"{where}: expected an object, got {value!r:.60}")
-    for key in value:
-        if key not in allowed:
-            raise GenomeError(f"{where}: unknown key {key!r}{suggest(str(key), allowed)}")
-    return value
-
-
-def expect_list(where: str, value: Any, length: int | None = None) -> list[Any]:
-    """``value`` as a JSON list (of ``length`` items if given).
-
-    Raises:
-        GenomeError: it is not a list or has the wrong length.
-    """
-    if not isinstance(value, list):
-        raise GenomeError(f"{where}: expected a list, got {value!r:.60}")
-    if length is not None and len(value) != length:
-        raise GenomeError(f"{where}: expected {length} items, got {len(value)}")
-    return value
-
-
-def _field(where: str, data: Mapping[str, Any], key: str) -> Any:
-    if key not in data:
-        raise GenomeError(f"{where}.{key}: missing")
-    return data[key]
-
-
-def parse_int(where: str, data: Mapping[str, Any], key: str, low: int, high: int) -> int:
-    """``data[key]`` as an int in ``[low, high]``.
-
-    Raises:
-        GenomeError: it is missing, not an int or out of range.
-    """
-    value = _field(where, data, key)
-    if isinstance(value, bool) or not isinstance(value, int):
-        raise GenomeError(f"{where}.{key}: expected an int, got {value!r}")
-    if not low <= value <= high:
-        raise GenomeError(f"{where}.{key}: {value!r} is outside [{low}, {high}]")
-    return value
-
-
-def parse_number(where: str, data: Mapping[str, Any], key: str, bounds: tuple[float, float]) -> float:
-    """``data[key]`` as a finite float within ``bounds``.
-
-    Raises:
-        GenomeError: it is missing, not a finite number or out of range.
-    """
-    value = _field(where, data, key)
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise GenomeError(f"{where}.{key}: expected a finite number, got {value!r}")
-    if not bounds[0] <= value <= bounds[1]:
-        raise GenomeError(f"{where}.{key}: {value!r} is outside [{bounds[0]:.6g}, {bounds[1]:.6g}]")
-    return float(value)
-
-
-def parse_bool(where: str, data: Mapping[str, Any], key: str) -> bool:
-    """``data[key]`` as a JSON boolean.
-
-    Raises:
-        GenomeError: it is missing or not a boolean.
-    """
-    value = _field(where, data, key)
-    if not isinstance(value, bool):
-        raise GenomeError(f"{where}.{key}: expected true or false, got {value!r}")
-    return value
-
-
-def parse_choice(where: str, data: Mapping[str, Any], key: str, choices: Collection[str]) -> str:
-    """``data[key]`` as one of the strings in ``choices``.
-
-    Raises:
-        GenomeError: it is missing or not one of ``choices`` (with a suggestion).
-    """
-    value = _field(where, data, key)
-    if not isinstance(value, str) or value not in choices:
-        hint = suggest(value, choices) if isinstance(value, str) else ""
-        raise GenomeError(f"{where}.{key}: expected one of {', '.join(sorted(choices))}, got {value!r}{hint}")
-    return value
-
-
-def templates_to_json(templates: tuple[Template, ...]) -> list[dict[str, object]]:
-    """JSON form of the 8 template modules."""
-    return [t.to_dict() for t in templates]
-
-
-def templates_from_json(where: str, raw: Any) -> tuple[Template, ...]:
-    """Parse the 8 template modules written by :func:`templates_to_json`.
-
-    Args:
-        where: the field name to report, e.g. ``"cppn.templates"``.
-        raw: the JSON list.
-
-    Raises:
-        GenomeError: a template is malformed, of the wrong kind (0-3 rectangles, 4-7 discs) or has a
-            controller offset beyond half its side-site angle (which mutation would change).
-    """
-    items = expect_list(where, raw, N_TEMPLATES)
-    out = []
-    for i, item in enumerate(items):
-        here = f"{where}[{i}]"
-        expect_mapping(here, item, TEMPLATE_KEYS)
-        try:
-            template = template_from_dict(dict(item))
-        except BlueprintError as exc:
-            raise GenomeError(here + str(exc).removeprefix("blueprint.nodes[0]")) from None
-        kind = template_kind(i)
-        if not isinstance(template.module, kind):
-            got = template.module.type.value
-            raise GenomeError(f"{here}.module.type: template {i} must be a {kind.type.value}, got {got!r}")
-        bound = min(max_offset(template.module), math.pi)
-        if abs(template.controller.offset) > bound:
-            raise GenomeError(
-                f"{here}.controller.offset: {template.controller.offset!r} is outside +-{bound:.6g} "
-                "(half the module's side-site angle)"
-            )
-        out.append(template)
-    return tuple(out)

@@ -51,11 +51,8 @@ from numpy.typing import NDArray
 
 from rem2d_mj.blueprint import DEFAULT_LIMITS, Blueprint, Limits
 from rem2d_mj.encodings._activations import ACTIVATIONS, activate
-from rem2d_mj.encodings._network import (
-    N_INPUTS,
-    N_OUTPUTS,
-    check_inputs,
-    develop_tree,
+from rem2d_mj.encodings._json import (
+    check_genome_head,
     expect_list,
     expect_mapping,
     parse_choice,
@@ -63,6 +60,12 @@ from rem2d_mj.encodings._network import (
     parse_number,
     templates_from_json,
     templates_to_json,
+)
+from rem2d_mj.encodings._network import (
+    N_INPUTS,
+    N_OUTPUTS,
+    check_inputs,
+    develop_tree,
 )
 from rem2d_mj.encodings.compat import Compat
 from rem2d_mj.encodings.templates import (
@@ -440,14 +443,8 @@ class CellularEncoding:
         Raises:
             GenomeError: a field is missing or malformed; the message names the field.
         """
-        expect_mapping("ce", data, JSON_KEYS)
-        if data.get("encoding") != self.name:
-            raise GenomeError(f"ce.encoding: expected {self.name!r}, got {data.get('encoding')!r}")
-        if data.get("version") != CE_VERSION:
-            raise GenomeError(
-                f"ce.version: unsupported version {data.get('version')!r}; this reads {CE_VERSION}"
-            )
-        items = expect_list("ce.schemes", data.get("schemes"), N_SCHEMES)
+        data = check_genome_head(self.name, data, CE_VERSION, JSON_KEYS)
+        items = expect_list("ce.schemes", data.get("schemes"), N_SCHEMES, items="schemes")
         schemes = tuple(_scheme_from_json(f"ce.schemes[{i}]", item) for i, item in enumerate(items))
         return CellularGenome(schemes, templates_from_json("ce.templates", data.get("templates")))
 

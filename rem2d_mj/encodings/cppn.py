@@ -52,11 +52,8 @@ from numpy.typing import NDArray
 
 from rem2d_mj.blueprint import DEFAULT_LIMITS, Blueprint, Limits
 from rem2d_mj.encodings._activations import ACTIVATIONS, activate
-from rem2d_mj.encodings._network import (
-    N_INPUTS,
-    N_OUTPUTS,
-    check_inputs,
-    develop_tree,
+from rem2d_mj.encodings._json import (
+    check_genome_head,
     expect_list,
     expect_mapping,
     parse_bool,
@@ -65,6 +62,12 @@ from rem2d_mj.encodings._network import (
     parse_number,
     templates_from_json,
     templates_to_json,
+)
+from rem2d_mj.encodings._network import (
+    N_INPUTS,
+    N_OUTPUTS,
+    check_inputs,
+    develop_tree,
 )
 from rem2d_mj.encodings.compat import Compat
 from rem2d_mj.encodings.templates import (
@@ -393,13 +396,7 @@ class CppnEncoding:
             GenomeError: a field is missing or malformed, or the network is not a valid
                 feed-forward neat genome; the message names the field.
         """
-        expect_mapping("cppn", data, JSON_KEYS)
-        if data.get("encoding") != self.name:
-            raise GenomeError(f"cppn.encoding: expected {self.name!r}, got {data.get('encoding')!r}")
-        if data.get("version") != CPPN_VERSION:
-            raise GenomeError(
-                f"cppn.version: unsupported version {data.get('version')!r}; this reads {CPPN_VERSION}"
-            )
+        data = check_genome_head(self.name, data, CPPN_VERSION, JSON_KEYS)
         network = expect_mapping("cppn.network", data.get("network"), NETWORK_KEYS)
         nodes = _nodes_from_json(network.get("nodes"))
         connections = _connections_from_json(network.get("connections"), {n.key for n in nodes})

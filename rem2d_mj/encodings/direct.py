@@ -26,13 +26,12 @@ controller mutation perturbs them too (see :mod:`rem2d_mj.encodings.templates`).
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from rem2d_mj.blueprint import BLUEPRINT_FORMAT, BLUEPRINT_VERSION, DEFAULT_LIMITS, Blueprint, Limits, Node
+from rem2d_mj.blueprint import DEFAULT_LIMITS, Blueprint, Limits, Node, nodes_from_json
 from rem2d_mj.controller import SineController
 from rem2d_mj.encodings.compat import Compat
 from rem2d_mj.encodings.templates import (
@@ -44,10 +43,9 @@ from rem2d_mj.encodings.templates import (
     mutate_module,
     random_controller,
     check_offset,
-    template_from_json,
-    template_kind,
 )
-from rem2d_mj.errors import BlueprintError, GenomeError, suggest
+from rem2d_mj.encodings._json import check_genome_head, templates_from_json
+from rem2d_mj.errors import BlueprintError, GenomeError
 from rem2d_mj.modules import SITES, Disc, Module, Site
 
 __all__ = ["DIRECT_VERSION", "DirectEncoding", "DirectGenome"]
@@ -258,25 +256,13 @@ class DirectEncoding:
             GenomeError: a field is missing or malformed, or the tree breaks this encoding's limits;
                 the message names the field.
         """
-        if not isinstance(data, Mapping):
-            raise GenomeError("direct: expected a JSON object")
-        for key in data:
-            if key not in JSON_KEYS:
-                raise GenomeError(f"direct: unknown key {key!r}{suggest(str(key), JSON_KEYS)}")
-        if data.get("encoding") != self.name:
-            raise GenomeError(f"direct.encoding: expected {self.name!r}, got {data.get('encoding')!r}")
-        if data.get("version") != DIRECT_VERSION:
-            raise GenomeError(
-                f"direct.version: unsupported version {data.get('version')!r}; this reads {DIRECT_VERSION}"
-            )
-        templates = _templates_from_json(data.get("templates"))
+        data = check_genome_head(self.name, data, DIRECT_VERSION, JSON_KEYS)
+        templates = templates_from_json("direct.templates", data.get("templates"))
+        nodes = nodes_from_json(("direct", "nodes"), data.get("nodes"), self.limits, error=GenomeError)
         try:
-            blueprint = Blueprint.from_dict(
-                {"format": BLUEPRINT_FORMAT, "version": BLUEPRINT_VERSION, "nodes": data.get("nodes")},
-                limits=self.limits,
-            )
-        except BlueprintError as exc:
-            raise GenomeError("direct" + str(exc).removeprefix("blueprint")) from None
+            blueprint = Blueprint(nodes, self.limits)
+        except BlueprintError as exc:  # the tree's own checks: at ("blueprint", "nodes", ...)
+            raise exc.moved(GenomeError, ("direct", *exc.at[1:])) from None
         for i, node in enumerate(blueprint.nodes):
             check_offset(f"direct.nodes[{i}]", node.module, node.controller)
         return DirectGenome(blueprint.nodes, templates)
@@ -288,24 +274,3 @@ class DirectEncoding:
         rectangles = len(blueprint) - discs
         size = f"{len(blueprint)} modules, depth {blueprint.depth}"
         return f"direct: {size} ({rectangles} rectangles, {discs} discs)"
-
-
-def _templates_from_json(raw: Any) -> tuple[Template, ...]:
-    if not isinstance(raw, list) or len(raw) != N_TEMPLATES:
-        raise GenomeError(f"direct.templates: expected a list of {N_TEMPLATES} templates, got {_shape(raw)}")
-    out = []
-    for i, item in enumerate(raw):
-        where = f"direct.templates[{i}]"
-        template = template_from_json(where, item)
-        kind = template_kind(i)
-        if not isinstance(template.module, kind):
-            got = template.module.type.value
-            raise GenomeError(f"{where}.module.type: template {i} must be a {kind.type.value}, got {got!r}")
-        out.append(template)
-    return tuple(out)
-
-
-def _shape(value: Any) -> str:
-    if value is None:
-        return "nothing"
-    return f"a list of {len(value)}" if isinstance(value, list) else f"a {type(value).__name__}"

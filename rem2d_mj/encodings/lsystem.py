@@ -49,9 +49,9 @@ from rem2d_mj.encodings.templates import (
     Template,
     mutate_template,
     mutate_templates,
-    template_from_json,
     template_kind,
 )
+from rem2d_mj.encodings._json import check_genome_head, expect_list, shape, templates_from_json
 from rem2d_mj.errors import ConfigError, GenomeError, suggest
 from rem2d_mj.modules import SITES, Disc, Site
 
@@ -398,23 +398,11 @@ class LSystemEncoding:
         Raises:
             GenomeError: a field is missing or malformed; the message names the field.
         """
-        if not isinstance(data, Mapping):
-            raise GenomeError("lsystem: expected a JSON object")
-        for key in data:
-            if key not in JSON_KEYS:
-                raise GenomeError(f"lsystem: unknown key {key!r}{suggest(str(key), JSON_KEYS)}")
-        if data.get("encoding") != self.name:
-            raise GenomeError(f"lsystem.encoding: expected {self.name!r}, got {data.get('encoding')!r}")
-        if data.get("version") != LSYSTEM_VERSION:
-            raise GenomeError(
-                f"lsystem.version: unsupported version {data.get('version')!r}; this reads {LSYSTEM_VERSION}"
-            )
+        data = check_genome_head(self.name, data, LSYSTEM_VERSION, JSON_KEYS)
         origins = _origins_from_json(data.get("origins", []))
         n = N_TEMPLATES + len(origins)
-        templates = _templates_from_json(data.get("templates"), origins)
-        raw = data.get("rules")
-        if not isinstance(raw, list) or len(raw) != n:
-            raise GenomeError(f"lsystem.rules: expected a list of {n} rules, got {_shape(raw)}")
+        templates = templates_from_json("lsystem.templates", data.get("templates"), origins)
+        raw = expect_list("lsystem.rules", data.get("rules"), n, items="rules")
         rules = tuple(_rule_from_json(f"lsystem.rules[{k}]", rule, n) for k, rule in enumerate(raw))
         return LSystemGenome(templates, rules, origins)
 
@@ -462,7 +450,7 @@ def _grow(
 
 def _rule_from_json(where: str, raw: Any, alphabet: int) -> Rule:
     if not isinstance(raw, list):
-        raise GenomeError(f"{where}: expected a list of products, got {_shape(raw)}")
+        raise GenomeError(f"expected a list of products, got {shape(raw)}", at=(where,))
     if len(raw) > MAX_PRODUCTS:
         raise GenomeError(f"{where}: {len(raw)} products exceed the {MAX_PRODUCTS} sites")
     products: list[Product] = []
@@ -492,7 +480,7 @@ def _origins_from_json(raw: Any) -> tuple[int, ...]:
     extra = MAX_SYMBOLS - N_TEMPLATES
     if not isinstance(raw, list) or len(raw) > extra:
         raise GenomeError(
-            f"lsystem.origins: expected a list of at most {extra} template indices, got {_shape(raw)}"
+            f"expected a list of at most {extra} template indices, got {shape(raw)}", at=("lsystem", "origins")
         )
     for i, origin in enumerate(raw):
         if isinstance(origin, bool) or not isinstance(origin, int) or not 0 <= origin < N_TEMPLATES:
@@ -500,27 +488,3 @@ def _origins_from_json(raw: Any) -> tuple[int, ...]:
                 f"lsystem.origins[{i}]: expected an int in [0, {N_TEMPLATES - 1}], got {origin!r}"
             )
     return tuple(raw)
-
-
-def _templates_from_json(raw: Any, origins: tuple[int, ...]) -> tuple[Template, ...]:
-    n = N_TEMPLATES + len(origins)
-    if not isinstance(raw, list) or len(raw) != n:
-        raise GenomeError(f"lsystem.templates: expected a list of {n} templates, got {_shape(raw)}")
-    out = []
-    for i, item in enumerate(raw):
-        where = f"lsystem.templates[{i}]"
-        template = template_from_json(where, item)
-        origin = i if i < N_TEMPLATES else origins[i - N_TEMPLATES]
-        kind = template_kind(origin)
-        if not isinstance(template.module, kind):
-            got = template.module.type.value
-            what = f"template {i}" if i == origin else f"template {i} (split from {origin})"
-            raise GenomeError(f"{where}.module.type: {what} must be a {kind.type.value}, got {got!r}")
-        out.append(template)
-    return tuple(out)
-
-
-def _shape(value: Any) -> str:
-    if value is None:
-        return "nothing"
-    return f"a list of {len(value)}" if isinstance(value, list) else f"a {type(value).__name__}"

@@ -29,7 +29,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from rem2d_mj.errors import BlueprintError, ConfigError, GenomeError, suggest
+from rem2d_mj.errors import ConfigError, GenomeError
 from rem2d_mj.encodings.compat import Compat
 from rem2d_mj.controller import AMPLITUDE_RANGE, FREQUENCY_RANGE, GAIN_RANGE, PHASE_RANGE, SineController
 from rem2d_mj.modules import (
@@ -57,8 +57,6 @@ __all__ = [
     "random_controller",
     "random_module",
     "random_templates",
-    "template_from_dict",
-    "template_from_json",
     "template_kind",
 ]
 
@@ -258,19 +256,6 @@ def mutate_templates(
     return tuple(mutate_template(t, rates, rng, feedback=feedback, doubling=doubling) for t in templates)
 
 
-def template_from_dict(data: dict[str, object]) -> Template:
-    """Parse a template's JSON form (as written by :meth:`Template.to_dict`)."""
-    from rem2d_mj.blueprint import Blueprint  # local: parse through the blueprint's validated reader
-
-    node = Blueprint.from_dict(
-        {"format": "rem2d-mj/blueprint", "version": 1, "nodes": [{"parent": None, "site": None, **data}]}
-    ).nodes[0]
-    return Template(node.module, node.controller)
-
-
-TEMPLATE_KEYS = ("module", "controller")
-
-
 def check_offset(where: str, module: Module, controller: SineController) -> None:
     """Raise :class:`GenomeError` unless ``|offset| <= angle / 2`` (what mutation keeps).
 
@@ -279,24 +264,9 @@ def check_offset(where: str, module: Module, controller: SineController) -> None
     bound = min(max_offset(module), math.pi)
     if abs(controller.offset) > bound:
         raise GenomeError(
-            f"{where}.controller.offset: {controller.offset!r} is outside +-{bound:.6g} "
-            "(half the module's side-site angle)"
+            f"{controller.offset!r} is outside +-{bound:.6g} (half the module's side-site angle)",
+            at=(where, "controller", "offset"),
         )
-
-
-def template_from_json(where: str, item: object) -> Template:
-    """Parse one template of a genome's JSON; every problem is a :class:`GenomeError` naming ``where``."""
-    if not isinstance(item, dict):
-        raise GenomeError(f"{where}: expected an object")
-    for key in item:
-        if key not in TEMPLATE_KEYS:
-            raise GenomeError(f"{where}: unknown key {key!r}{suggest(str(key), TEMPLATE_KEYS)}")
-    try:
-        template = template_from_dict(dict(item))
-    except BlueprintError as exc:
-        raise GenomeError(where + str(exc).removeprefix("blueprint.nodes[0]")) from None
-    check_offset(where, template.module, template.controller)
-    return template
 
 
 NETWORK_TEMPLATE_RATES = MutationRates(controller=0.5, morphology=0.5, sigma=0.5)  # the original's CPPN/CE start

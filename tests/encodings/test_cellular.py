@@ -355,7 +355,7 @@ BAD_CE = [
     ("encoding", _set(("encoding",), "cppn"), "ce.encoding: expected 'ce'"),
     ("version", _set(("version",), 0), "ce.version: unsupported version 0"),
     ("unknown key", _set(("shemes",), []), "ce: unknown key 'shemes'; did you mean 'schemes'?"),
-    ("schemes count", lambda d: d["schemes"].pop(), "ce.schemes: expected 10 items, got 9"),
+    ("schemes count", lambda d: d["schemes"].pop(), "ce.schemes: expected a list of 10 schemes, got a list of 9"),
     ("schemes type", _set(("schemes",), "x"), "ce.schemes: expected a list"),
     ("division", _set(("schemes", 2, "division"), "paralel"), "ce.schemes[2].division"),
     (
@@ -413,5 +413,5 @@ def test_bad_json_names_the_field(label: str, edit: Any, message: str) -> None:
 
 
 def test_bad_json_rejects_non_objects() -> None:
-    with pytest.raises(GenomeError, match=re.escape("ce: expected an object")):
+    with pytest.raises(GenomeError, match=re.escape("ce: expected a JSON object")):
         CellularEncoding().from_json("ce")

@@ -337,7 +337,7 @@ BAD_CPPN = [
         _set(("network", "connections", 0, "innovation"), -3),
         "cppn.network.connections[0].innovation",
     ),
-    ("templates", _set(("templates",), []), "cppn.templates: expected 8 items, got 0"),
+    ("templates", _set(("templates",), []), "cppn.templates: expected a list of 8 templates, got a list of 0"),
     (
         "template kind",
         lambda d: d["templates"].__setitem__(0, d["templates"][4]),
@@ -358,7 +358,7 @@ def test_bad_json_names_the_field(label: str, edit: Any, message: str) -> None:
 
 def test_bad_json_rejects_non_objects_duplicates_and_cycles() -> None:
     encoding = CppnEncoding()
-    with pytest.raises(GenomeError, match=re.escape("cppn: expected an object")):
+    with pytest.raises(GenomeError, match=re.escape("cppn: expected a JSON object")):
         encoding.from_json([])
     data = encoding.to_json(encoding.random_genome(np.random.default_rng(0)))
     nodes, connections = data["network"]["nodes"], data["network"]["connections"]
