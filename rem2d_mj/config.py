@@ -69,6 +69,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import tomli_w
+
 from rem2d_mj.blueprint import DEFAULT_LIMITS, Limits
 from rem2d_mj.encodings import ENCODING_NAMES, Compat, parse_compat
 from rem2d_mj.errors import BlueprintError, ConfigError, suggest
@@ -308,31 +310,23 @@ class RunConfig:
         return EvalConfig(terrain=self.terrain, simulation=self.simulation)
 
     def to_dict(self) -> dict[str, Any]:
-        """A plain dict (TOML/JSON-ready; ``None`` values are left out)."""
+        """A plain JSON-ready dict of every key; a value left to a default elsewhere is ``None``.
 
-        def clean(obj: Any) -> Any:
-            return {k: v for k, v in dataclasses.asdict(obj).items() if v is not None}
+        Lists are lists (``resolution``, ``bounds``), so the dict equals its own JSON round trip.
+        """
 
-        return {
-            "encoding": self.encoding,
-            "seed": self.seed,
-            "ea": clean(self.ea),
-            "limits": clean(self.limits),
-            "terrain": clean(self.terrain),
-            "simulation": clean(self.simulation),
-            "evaluation": clean(self.evaluation),
-            "store": clean(self.store),
-            "qd": clean(self.qd),
-        }
+        def table(obj: Any) -> dict[str, Any]:
+            return {k: _plain(v) for k, v in dataclasses.asdict(obj).items()}
+
+        return {"encoding": self.encoding, "seed": self.seed} | {name: table(getattr(self, name)) for name in _TABLES}
 
     def to_toml(self) -> str:
-        """TOML text that :func:`load_config` reads back to an equal config."""
-        lines = [f"encoding = {_toml_value(self.encoding)}", f"seed = {self.seed}"]
-        for table, values in self.to_dict().items():
-            if isinstance(values, dict):
-                lines.append(f"\n[{table}]")
-                lines.extend(f"{k} = {_toml_value(v)}" for k, v in values.items())
-        return "\n".join(lines) + "\n"
+        """TOML text that :func:`load_config` reads back to an equal config (``None`` keys left out)."""
+        data = {
+            key: {k: v for k, v in value.items() if v is not None} if isinstance(value, dict) else value
+            for key, value in self.to_dict().items()
+        }
+        return tomli_w.dumps(data)
 
     def replace(self, **tables: dict[str, Any]) -> RunConfig:
         """A copy with some keys changed: ``replace(ea={"population": 20}, seed=...)`` style."""
@@ -353,14 +347,9 @@ _TOP = {"encoding", "seed", *_TABLES}
 _EA_ONLY = ("tournament_size", "elitism", "plus_selection", "switch_to_direct")
 
 
-def _toml_value(value: Any) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, str):
-        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    if isinstance(value, (list, tuple)):
-        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
-    return repr(value)
+def _plain(value: Any) -> Any:
+    """``value`` with tuples turned into lists (as JSON and TOML give them back)."""
+    return [_plain(v) for v in value] if isinstance(value, (list, tuple)) else value
 
 
 def _merge(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]:
@@ -392,8 +381,8 @@ def from_dict(data: dict[str, Any], where: str = "config") -> RunConfig:
                 raise ConfigError(f"{where} [{table}]: unknown key {key!r}{suggest(str(key), names)}")
         try:
             kwargs[table] = cls(**raw)
-        except BlueprintError as exc:  # Limits reports as a blueprint error
-            raise ConfigError(f"{where} [{table}] {str(exc).split('.', 1)[-1]}") from None
+        except BlueprintError as exc:  # Limits reports as a blueprint error at ("limits", key)
+            raise ConfigError(f"{where} [{table}] {exc.at[-1]}: {exc.problem}") from None
         except TypeError as exc:
             raise ConfigError(f"{where} [{table}]: {exc}") from None
     return RunConfig(**kwargs)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import tomllib
 from pathlib import Path
 
 import pytest
@@ -21,6 +22,15 @@ def test_toml_round_trip(tmp_path: Path) -> None:
     (tmp_path / "c.toml").write_text(cfg.to_toml())
     assert load_config(tmp_path / "c.toml") == cfg
     assert cfg.ea.n_generations == 20
+
+
+def test_toml_of_strings_with_newlines_quotes_and_backslashes_reads_back(tmp_path: Path) -> None:
+    # the hand-written TOML writer put a newline inside a basic string: invalid TOML
+    cfg = RunConfig().replace(evaluation={"backend": "dask", "scheduler": 'tcp://a:1\n"b"\\c\tdé'})
+    text = cfg.to_toml()
+    assert tomllib.loads(text)["evaluation"]["scheduler"] == 'tcp://a:1\n"b"\\c\tdé'
+    (tmp_path / "c.toml").write_text(text, encoding="utf-8")
+    assert load_config(tmp_path / "c.toml") == cfg
 
 
 def test_defaults_are_the_papers() -> None:
