@@ -46,6 +46,7 @@ __all__ = [
     "build_spec",
     "creature_parameters",
     "names",
+    "scene_timestep",
     "scene_xml_path",
     "to_xml",
 ]
@@ -68,6 +69,12 @@ def scene_xml_path() -> Path:
         if (folder / SCENE_FILE).is_file():
             return folder / SCENE_FILE
     raise FileNotFoundError(f"{SCENE_FILE} not found next to {here}; is rem2d-mj installed correctly?")
+
+
+@lru_cache(maxsize=1)
+def scene_timestep() -> float:
+    """The scene template's physics step (s): what ``SimConfig(timestep=None)`` simulates with."""
+    return float(mujoco.MjSpec.from_file(str(scene_xml_path())).option.timestep)
 
 
 def names(index: int) -> dict[str, str]:

@@ -83,7 +83,27 @@ __all__ = [
 ]
 
 RUN_FORMAT = "rem2d-mj/run"
-RUN_VERSION = 1
+RUN_VERSION = 2  # 2: ``config`` is the resolved configuration; 1: it left defaults out
+RUN_VERSIONS = (1, RUN_VERSION)  # the versions the reader takes
+# What a version 1 run.json meant by a key it left out: the defaults of its time, frozen here so that
+# old runs read as they ran whatever today's defaults are (never update these to follow the code).
+_V1_DEFAULTS: dict[str, dict[str, Any]] = {
+    "ea": {
+        "population": 100, "generations": None, "evaluations": None, "tournament_size": 4,
+        "controller_rate": None, "morphology_rate": None, "sigma": 0.2, "elitism": 0, "plus_selection": False,
+        "cache": True, "switch_to_direct": None, "lsystem_split_rate": 0.0, "closed_loop": False, "compat": "",
+    },
+    "limits": {"max_depth": 8, "max_modules": 20},
+    "terrain": {"seed": 4, "mode": "legacy", "roughness": 1.0},
+    "simulation": {"timestep": None, "max_steps": 10000, "wall_speed": 0.04, "bonus_x": 100.0},
+    "evaluation": {"backend": "process", "workers": 0, "scheduler": "", "timeout": 120.0, "retries": 1, "tolerate_errors": 0},
+    "store": {"save_every": 1},
+    "qd": {"algorithm": "ea", "descriptors": "morphology", "resolution": None, "bounds": None},
+}
+_V1_TABLE1 = {"direct": (0.32, 0.16), "lsystem": (0.16, 0.04), "cppn": (0.02, 0.02), "ce": (0.08, 0.08)}
+_V1_GENERATIONS = 1000  # a version 1 run without a budget
+_V1_TIMESTEP = 0.02  # s: the scene template's physics step in version 1's time
+_V1_MORPHOLOGY_GRID = ([20, 20], [[-105.0, 105.0], [-100.0, 110.0]])  # MAP-Elites' default grid (morphology)
 LOG_FIELDS = (
     "generation",
     "evaluations",
@@ -137,10 +157,47 @@ def read_run_info(run_dir: str | os.PathLike[str]) -> dict[str, Any]:
     info = load_json(path, error=StoreError)
     if not isinstance(info, dict):
         raise StoreError(f"{path}: expected a JSON object")
-    check_header(str(path), info, fmt=RUN_FORMAT, version=RUN_VERSION, error=StoreError)
+    version = check_header(str(path), info, fmt=RUN_FORMAT, version=RUN_VERSIONS, error=StoreError)
     if not isinstance(info.get("config"), dict):
         raise StoreError(f"{path}.config: missing or not an object; the run's configuration is lost")
+    if version == 1:
+        info = {**info, "version": RUN_VERSION, "config": _resolve_v1(str(path), info["config"])}
     return info
+
+
+def _resolve_v1(where: str, sparse: dict[str, Any]) -> dict[str, Any]:
+    """A version 1 ``config`` (defaults left out) resolved as the run resolved it then.
+
+    Keys a version 1 file has are kept as they are; :func:`rem2d_mj.config.from_dict` validates them.
+    """
+    config: dict[str, Any] = {"encoding": sparse.get("encoding", "lsystem"), "seed": sparse.get("seed", 0)}
+    for table, defaults in _V1_DEFAULTS.items():
+        given = sparse.get(table, {})
+        if not isinstance(given, dict):
+            raise StoreError(f"{where}.config.{table}: expected an object, got {given!r}")
+        config[table] = {**defaults, **given}
+    config |= {key: value for key, value in sparse.items() if key not in config}  # from_dict reports them
+    ea, qd = config["ea"], config["qd"]
+    rates = _V1_TABLE1.get(config["encoding"])
+    if rates is not None:
+        for key, rate in zip(("controller_rate", "morphology_rate"), rates, strict=True):
+            if ea[key] is None:
+                ea[key] = rate
+    if ea["generations"] is None and isinstance(ea["evaluations"], int) and isinstance(ea["population"], int):
+        ea["generations"], ea["evaluations"] = max(1, ea["evaluations"] // max(ea["population"], 1)), None
+    elif ea["generations"] is None and ea["evaluations"] is None:
+        ea["generations"] = _V1_GENERATIONS
+    if config["simulation"]["timestep"] is None:
+        config["simulation"]["timestep"] = _V1_TIMESTEP
+    if qd["algorithm"] == "map-elites":
+        if qd["descriptors"] == "size" and isinstance(config["limits"]["max_modules"], int):
+            n = config["limits"]["max_modules"]
+            grid = ([n, n], [[0.5, n + 0.5], [0.5, n + 0.5]])
+        else:
+            grid = _V1_MORPHOLOGY_GRID
+        qd["resolution"] = qd["resolution"] if qd["resolution"] is not None else grid[0]
+        qd["bounds"] = qd["bounds"] if qd["bounds"] is not None else grid[1]
+    return config
 
 
 def read_checkpoint(run_dir: str | os.PathLike[str]) -> dict[str, Any] | None:
@@ -348,7 +405,7 @@ class RunStore:
 
     def update_config(self, config_dict: dict[str, Any], config_toml: str) -> None:
         """Record a changed configuration (e.g. a run extended to more generations)."""
-        info = self.info
+        info = self.info  # a version 1 file is rewritten as version 2 (read_run_info resolved it)
         info["config"] = config_dict
         write_text_atomic(self.path / "config.toml", config_toml)
         write_json_atomic(self.path / "run.json", info)

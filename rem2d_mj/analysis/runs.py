@@ -19,8 +19,11 @@ table) and what was stored (``[store]``) do not change results, so they do not c
 This module reads ``run.json``, ``log.csv``, ``elites.jsonl``, ``best.json``, ``sweep.json`` and
 the population files, nothing else. The store's readers parse every line whole; the population
 and elite readers here can parse only a record's head (its scalar fields) or a sample of the
-elites, because at the paper's scale the genomes make the files hundreds of megabytes. A run whose ``run.json`` leaves the mutation rates out used its
-encoding's Table 1 preset, which is taken from :mod:`rem2d_mj.evolution.presets` (plain data).
+elites, because at the paper's scale the genomes make the files hundreds of megabytes.
+
+A run's settings are the resolved configuration in its ``run.json`` (the store resolves an old
+file that left defaults out as it was resolved then): nothing here knows today's defaults, and
+nothing here imports the physics or the evolution.
 """
 
 from __future__ import annotations
@@ -37,7 +40,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from rem2d_mj.errors import Rem2dError, StoreError
-from rem2d_mj.evolution.presets import PAPER_SIGMA, TABLE1
 from rem2d_mj.inputs import load_json
 from rem2d_mj.store import (
     LOG_FIELDS,
@@ -64,7 +66,6 @@ __all__ = [
 ]
 
 SWEEP_FORMAT = "rem2d-mj/sweep"
-DEFAULT_GENERATIONS = 1000  # what a run without a generation or evaluation budget runs (config.py)
 NEUTRAL_TABLES = ("evaluation", "store")  # config tables that do not change a run's results
 T = TypeVar("T")
 GENOME_KEY = ', "genome": '  # where a stored record's scalar head ends (json.dumps separators)
@@ -197,17 +198,16 @@ class RunSet:
         return groups
 
 
-def _number(config: dict[str, Any], key: str, default: float) -> float:
-    value = config.get(key)
-    return default if value is None else float(value)
+def _setting(where: Path, config: dict[str, Any], table: str, key: str) -> Any:
+    """``config[table][key]`` of a resolved configuration; a missing one is a :class:`StoreError`."""
+    values = config.get(table)
+    if not isinstance(values, dict) or key not in values:
+        raise StoreError(f"{where}/run.json.config.{table}.{key}: missing from the resolved configuration")
+    return values[key]
 
 
-def _planned_generations(ea: dict[str, Any], population: int) -> int:
-    if ea.get("generations") is not None:
-        return int(ea["generations"])
-    if ea.get("evaluations") is not None:
-        return max(1, int(ea["evaluations"]) // population)
-    return DEFAULT_GENERATIONS
+def _number(value: Any) -> float:
+    return math.nan if value is None else float(value)
 
 
 def _log_table(rows: list[dict[str, Any]], where: Path) -> dict[str, NDArray[np.float64]]:
@@ -237,31 +237,32 @@ def load_run(path: str | os.PathLike[str], sweep: SweepCell | None = None) -> Ru
     """
     path = Path(path)
     info = read_run_info(path)
-    config: dict[str, Any] = info["config"] if isinstance(info.get("config"), dict) else {}
-    ea: dict[str, Any] = config["ea"] if isinstance(config.get("ea"), dict) else {}
-    encoding = str(info.get("encoding", config.get("encoding", "unknown")))
-    preset = TABLE1.get(encoding)
-    controller = _number(ea, "controller_rate", preset.controller_rate if preset else math.nan)
-    morphology = _number(ea, "morphology_rate", preset.morphology_rate if preset else math.nan)
-    population = int(ea.get("population", 100))
+    config: dict[str, Any] = info["config"]
     log = _log_table(read_csv(path / "log.csv"), path)
-    return Run(
-        path=path,
-        encoding=encoding,
-        seed=int(info.get("seed", config.get("seed", 0))),
-        controller_rate=controller,
-        morphology_rate=morphology,
-        sigma=_number(ea, "sigma", PAPER_SIGMA),
-        population=population,
-        planned_generations=_planned_generations(ea, population),
-        log=log,
-        sweep=sweep,
-        algorithm=str((config.get("qd") or {}).get("algorithm", "ea")),
-        switch_to_direct=None if ea.get("switch_to_direct") is None else int(ea["switch_to_direct"]),
-        fingerprint=json.dumps(
-            {k: v for k, v in config.items() if k not in NEUTRAL_TABLES} | {"seed": info.get("seed")}, sort_keys=True
-        ) if config else "",
-    )
+    try:
+        switch = _setting(path, config, "ea", "switch_to_direct")
+        run = Run(
+            path=path,
+            encoding=str(config["encoding"]),
+            seed=int(config["seed"]),
+            controller_rate=_number(_setting(path, config, "ea", "controller_rate")),
+            morphology_rate=_number(_setting(path, config, "ea", "morphology_rate")),
+            sigma=float(_setting(path, config, "ea", "sigma")),
+            population=int(_setting(path, config, "ea", "population")),
+            planned_generations=int(_setting(path, config, "ea", "generations")),
+            log=log,
+            sweep=sweep,
+            algorithm=str(_setting(path, config, "qd", "algorithm")),
+            switch_to_direct=None if switch is None else int(switch),
+            fingerprint=json.dumps({k: v for k, v in config.items() if k not in NEUTRAL_TABLES}, sort_keys=True),
+        )
+    except StoreError:
+        raise
+    except KeyError as exc:
+        raise StoreError(f"{path}/run.json.config.{exc.args[0]}: missing from the resolved configuration") from None
+    except (TypeError, ValueError) as exc:  # a value of the wrong type (StoreError is raised above)
+        raise StoreError(f"{path}/run.json.config: malformed ({exc})") from None
+    return run
 
 
 def _sweep_cells(sweep_dir: Path) -> Iterator[tuple[Path, SweepCell | None, str | None]]:

@@ -52,7 +52,7 @@ from rem2d_mj.errors import Rem2dError, StoreError
 from rem2d_mj.evaluation import EvaluationResult
 from rem2d_mj.evolution._worker import evaluate_task
 from rem2d_mj.encodings.direct import from_blueprint
-from rem2d_mj.evolution.presets import TABLE1, preset
+from rem2d_mj.evolution.presets import TABLE1, resolve_config
 from rem2d_mj.evolution.toolbox import Individual, make_toolbox
 from rem2d_mj.fitness import FAILURE_FITNESS
 from rem2d_mj.genome_file import genome_document
@@ -92,13 +92,10 @@ class RunSummary:
 
 
 def resolve_rates(config: RunConfig) -> MutationRates:
-    """The run's mutation rates: the config's, or the encoding's Table 1 preset."""
-    p = preset(config.encoding)
-    return MutationRates(
-        controller=p.controller_rate if config.ea.controller_rate is None else config.ea.controller_rate,
-        morphology=p.morphology_rate if config.ea.morphology_rate is None else config.ea.morphology_rate,
-        sigma=config.ea.sigma,
-    )
+    """The run's mutation rates: the config's, or the encoding's Table 1 preset (:func:`resolve_config`)."""
+    ea = resolve_config(config).ea
+    assert ea.controller_rate is not None and ea.morphology_rate is not None  # resolve_config sets them
+    return MutationRates(controller=ea.controller_rate, morphology=ea.morphology_rate, sigma=ea.sigma)
 
 
 class _Cache:
@@ -455,7 +452,8 @@ def evolve(
             resumable).
         EvaluationError: an evaluation raised (beyond ``[evaluation] tolerate_errors``).
     """
-    resolve_rates(config)  # validate before anything is written
+    config = resolve_config(config)  # what run.json records; validated before anything is written
+    resolve_rates(config)
     run_class = _run_class(config)
     RunStore.check_new(run_dir, overwrite=overwrite)
     with (
@@ -466,10 +464,10 @@ def evolve(
 
 
 def stored_config(run_dir: str | os.PathLike[str]) -> RunConfig:
-    """A run's configuration: ``run.json``'s, or ``config.toml``'s if its creation was interrupted."""
+    """A run's resolved configuration: ``run.json``'s, or ``config.toml``'s if its creation was interrupted."""
     path = Path(run_dir)
     if not is_run_dir(path) and (path / "config.toml").is_file():
-        return load_config(path / "config.toml")
+        return resolve_config(load_config(path / "config.toml"))
     return from_dict(read_run_info(path)["config"], f"{path}/run.json")
 
 
