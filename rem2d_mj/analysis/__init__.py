@@ -17,10 +17,12 @@ reason). One module per concept:
 * :mod:`~rem2d_mj.analysis.cli`: the ``rem2d-mj report`` subcommand.
 
 Imports: besides :mod:`rem2d_mj.store` and :mod:`rem2d_mj.diversity` (and the ``blueprint``,
-``errors`` and ``atomic`` modules below them), the analysis uses the Table 1 preset data of
-:mod:`rem2d_mj.evolution.presets` (for runs that left the rates to it); only ``patterns`` imports
+``errors``, ``inputs`` and ``atomic`` modules below them), the analysis reads a run's settings as
+its ``run.json`` records them (resolved; nothing here knows a default); only ``patterns`` imports
 the encodings (Figure 3 draws generator networks, not stored results), and only ``media``
-imports ``render`` and ``config`` (to film a stored blueprint), both lazily where possible.
+imports ``render`` and ``config`` (to film a stored blueprint), lazily. No physics and no DEAP:
+the figures of finished runs are made where MuJoCo and DEAP cannot be imported (the stills and
+videos are then skipped with the reason; ``tests/analysis/test_no_physics.py``).
 
 Figures are drawn on :class:`matplotlib.figure.Figure` objects with the Agg canvas (no pyplot,
 no global figure state), sized for print (3.4 in for a column, 7 in for a page, text >= 8 pt),

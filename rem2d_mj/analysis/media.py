@@ -7,9 +7,9 @@ evaluation (cut after ``max_frames`` frames).
 
 Besides :mod:`rem2d_mj.analysis.patterns`, this is the one part of the analysis that reaches
 past the stored files: it re-simulates the creature to film it (``rem2d_mj.render`` and
-``rem2d_mj.config`` are imported only when something is rendered). Rendering needs an OpenGL
-context (EGL); when none can be made, or a blueprint cannot be read, the item is reported as
-skipped, never raised.
+``rem2d_mj.config`` are imported only when something is rendered). Rendering needs MuJoCo and an
+OpenGL context (EGL); when MuJoCo cannot be imported, no context can be made, or a blueprint
+cannot be read, the item is reported as skipped, never raised.
 """
 
 from __future__ import annotations
@@ -76,7 +76,11 @@ def render_best(
     Returns:
         What was rendered per encoding, and what was skipped with the reason.
     """
-    from rem2d_mj.render import VideoConfig, render_still, render_video
+    try:  # the one import of the physics in the analysis: the figures need none
+        from rem2d_mj.render import VideoConfig, render_still, render_video
+    except ImportError as exc:
+        what = "stills and videos" if video else "stills"
+        return [], [Skip(what=f"best creatures' {what}", reason=f"rendering needs MuJoCo, which is not importable ({exc})")]
 
     out_dir = Path(out_dir)
     renderings: list[Rendering] = []

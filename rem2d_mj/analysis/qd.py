@@ -38,13 +38,14 @@ from rem2d_mj.analysis._plotting import (
 )
 from rem2d_mj.analysis.runs import NotEnoughData
 from rem2d_mj.errors import StoreError
-from rem2d_mj.inputs import MAX_RUN_FILE_BYTES, load_json
+from rem2d_mj.inputs import MAX_RUN_FILE_BYTES, check_header, load_json
 from rem2d_mj.store import read_csv, read_run_info
 
 __all__ = ["archive_grid", "plot_archive", "plot_qd_progress", "read_archive"]
 
 ARCHIVE_FILE = "archive.json"  # written by rem2d_mj.evolution.map_elites
 ARCHIVE_FORMAT = "rem2d-mj/archive"
+ARCHIVE_VERSION = 1  # the version this reads (rem2d_mj.evolution.map_elites writes it)
 QD_LOG_FILE = "qd_log.csv"
 AXIS_LABELS = {
     "x_sum": "x sum (layout units)",
@@ -74,8 +75,7 @@ def read_archive(run_dir: str | os.PathLike[str]) -> dict[str, Any]:
     if not path.exists():
         raise NotEnoughData(f"{run_dir}: no {ARCHIVE_FILE} (not a MAP-Elites run, or no generation committed)")
     doc = load_json(path, error=StoreError, limit=MAX_RUN_FILE_BYTES)
-    if not isinstance(doc, dict) or doc.get("format") != ARCHIVE_FORMAT:
-        raise StoreError(f"{path}: not a rem2d-mj archive file")
+    check_header(str(path), doc, fmt=ARCHIVE_FORMAT, version=ARCHIVE_VERSION, error=StoreError)
     return doc
 
 

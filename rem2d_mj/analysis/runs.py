@@ -40,7 +40,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from rem2d_mj.errors import Rem2dError, StoreError
-from rem2d_mj.inputs import load_json
+from rem2d_mj.inputs import check_header, load_json
 from rem2d_mj.store import (
     LOG_FIELDS,
     is_run_dir,
@@ -66,6 +66,7 @@ __all__ = [
 ]
 
 SWEEP_FORMAT = "rem2d-mj/sweep"
+SWEEP_VERSION = 1  # the version this reads (rem2d_mj.evolution.sweep writes it)
 NEUTRAL_TABLES = ("evaluation", "store")  # config tables that do not change a run's results
 T = TypeVar("T")
 GENOME_KEY = ', "genome": '  # where a stored record's scalar head ends (json.dumps separators)
@@ -272,12 +273,13 @@ def _sweep_cells(sweep_dir: Path) -> Iterator[tuple[Path, SweepCell | None, str 
     except StoreError as exc:
         yield sweep_dir, None, f"sweep.json unreadable ({exc})"
         return
-    if (
-        not isinstance(manifest, dict)
-        or manifest.get("format") != SWEEP_FORMAT
-        or not isinstance(manifest.get("cells"), list)
-    ):
-        yield sweep_dir, None, "sweep.json is not a rem2d-mj sweep manifest"
+    try:
+        check_header("sweep.json", manifest, fmt=SWEEP_FORMAT, version=SWEEP_VERSION, error=StoreError)
+    except StoreError as exc:
+        yield sweep_dir, None, f"not a rem2d-mj sweep manifest ({exc})"
+        return
+    if not isinstance(manifest.get("cells"), list):
+        yield sweep_dir, None, "sweep.json.cells: missing or not a list"
         return
     for i, entry in enumerate(manifest["cells"]):
         try:

@@ -59,6 +59,7 @@ from rem2d_mj.genome_file import genome_document
 from rem2d_mj.creature_file import creature_xml
 from rem2d_mj.morphology import place
 from rem2d_mj.parallel import Backend, Outcome, make_backend
+from rem2d_mj.inputs import check_header
 from rem2d_mj.store import RunStore, is_run_dir, read_run_info
 
 __all__ = ["EvaluationError", "RunSummary", "evaluation_backend", "evolve", "resolve_rates", "resume", "stored_config"]
@@ -346,8 +347,7 @@ class _Run:
         }
 
     def restore(self, state: dict[str, Any]) -> None:
-        if state.get("format") != CHECKPOINT_FORMAT:
-            raise StoreError(f"{self.store.path}/checkpoint.json: not a rem2d-mj checkpoint")
+        check_header(f"{self.store.path}/checkpoint.json", state, fmt=CHECKPOINT_FORMAT, version=1, error=StoreError)
         self.generation = int(state["generation"])
         if state.get("encoding") == "direct" and self.encoding.name != "direct":
             self._use_encoding("direct", self._direct_rates())  # a hybrid run past its switch

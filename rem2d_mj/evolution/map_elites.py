@@ -62,6 +62,7 @@ from rem2d_mj.evolution.loop import CHECKPOINT_FORMAT, ProgressFn, _Run, dump_in
 from rem2d_mj.evolution.toolbox import Individual
 from rem2d_mj.fitness import FAILURE_FITNESS
 from rem2d_mj.parallel import Backend
+from rem2d_mj.inputs import check_header
 from rem2d_mj.store import RunStore, read_csv
 
 __all__ = [
@@ -411,8 +412,10 @@ class MapElitesRun(_Run):
 
     def restore(self, state: dict[str, Any]) -> None:
         """Continue from :meth:`checkpoint`'s ``state`` (the archive is rebuilt from its elites)."""
-        if state.get("format") != CHECKPOINT_FORMAT or state.get("algorithm") != "map-elites":
-            raise StoreError(f"{self.store.path}/checkpoint.json: not a rem2d-mj MAP-Elites checkpoint")
+        where = f"{self.store.path}/checkpoint.json"
+        check_header(where, state, fmt=CHECKPOINT_FORMAT, version=1, error=StoreError)
+        if state.get("algorithm") != "map-elites":
+            raise StoreError(f"{where}: not a rem2d-mj MAP-Elites checkpoint")
         self.generation = int(state["generation"])
         self.evaluations = int(state["evaluations"])
         self.evaluation_errors = int(state.get("evaluation_errors", 0))

@@ -1,0 +1,49 @@
+"""The analysis reads only what the store wrote: a finished run's report needs neither MuJoCo nor DEAP."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+from rem2d_mj.config import RunConfig
+from rem2d_mj.evolution.loop import evolve
+
+REPO = Path(__file__).resolve().parents[2]
+V1_RUN = REPO / "tests" / "data" / "run_v1"  # written by the version 1 store (tests/test_store.py)
+# Run in a fresh interpreter where importing mujoco or deap (or anything that needs them) fails
+REPORT_WITHOUT_PHYSICS = """
+import json, sys
+for name in ("mujoco", "deap"):
+    sys.modules[name] = None  # `import mujoco` raises ImportError from here on
+from rem2d_mj.analysis import make_report
+report = make_report(sys.argv[1:-1], sys.argv[-1], videos=False)
+assert sys.modules["mujoco"] is None and sys.modules["deap"] is None
+print(json.dumps(report.to_dict()))
+"""
+
+
+def test_the_report_of_finished_runs_needs_neither_mujoco_nor_deap(tmp_path: Path) -> None:
+    shutil.copytree(V1_RUN, tmp_path / "runs" / "old")
+    config = RunConfig(encoding="lsystem", seed=1).replace(
+        ea={"population": 4, "generations": 2}, evaluation={"backend": "serial"}
+    )
+    evolve(config, tmp_path / "runs" / "new")
+    out = tmp_path / "report"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")])}
+    done = subprocess.run(
+        [sys.executable, "-c", REPORT_WITHOUT_PHYSICS, str(tmp_path / "runs"), str(out)],
+        capture_output=True, text=True, env=env, cwd=tmp_path, timeout=600, check=False,
+    )
+    assert done.returncode == 0, done.stderr
+    report = json.loads(done.stdout.splitlines()[-1])
+    assert report["runs"] == 2
+    assert not [what for what in report["skipped"] if what.startswith(str(tmp_path))]  # both runs read
+    assert "rendering needs MuJoCo" in report["skipped"]["best creatures' stills"]  # the one thing skipped
+    figures = [Path(p) for files in report["figures"].values() for p in files]
+    assert figures and all(p.is_file() and p.stat().st_size > 0 for p in figures)
+    assert {"fig5_fitness", "fig7_ted"} <= {p.stem for p in figures}
+    assert (out / "index.html").is_file()
