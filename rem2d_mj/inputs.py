@@ -5,8 +5,9 @@ goes through :func:`read_text`. It refuses anything that is not a regular file (
 ``/dev/zero``, a FIFO) before reading a byte, reads at most ``limit`` bytes and refuses text that
 is not UTF-8 (UTF-16 included; a UTF-8 byte order mark is dropped). :func:`parse_json` turns every
 way JSON can fail (bad syntax, nesting too deep for the parser, an integer of thousands of digits)
-into one line, and :func:`check_header`, the one check of every versioned document's head, accepts only its exact
-format string and an integer version it reads (``true`` and ``1.0`` are not version 1). Errors are the caller's
+into one line, and :func:`check_header`, the one check of every versioned document's head,
+accepts only its exact format string and an integer version it reads (``true`` and ``1.0`` are
+not version 1). Errors are the caller's
 :class:`~rem2d_mj.errors.Rem2dError` subclass, so each file format reports as its own kind.
 """
 
@@ -63,11 +64,11 @@ def read_bytes(path: str | os.PathLike[str], *, error: type[Rem2dError], limit: 
         # O_NONBLOCK: opening a FIFO must not wait for a writer before it can be refused
         fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC)
     except OSError as exc:
-        raise error(f"{path}: cannot read ({exc.strerror})") from None
+        raise error(f"cannot read ({exc.strerror})", at=(str(path),)) from None
     try:
         mode = os.fstat(fd).st_mode
         if not stat.S_ISREG(mode):
-            raise error(f"{path}: is {_kind(mode)}; give a regular file")
+            raise error(f"is {_kind(mode)}; give a regular file", at=(str(path),))
         chunks, size = [], 0
         while size <= limit:
             chunk = os.read(fd, min(limit + 1 - size, _READ_CHUNK))
@@ -76,12 +77,12 @@ def read_bytes(path: str | os.PathLike[str], *, error: type[Rem2dError], limit: 
             chunks.append(chunk)
             size += len(chunk)
     except OSError as exc:
-        raise error(f"{path}: cannot read ({exc.strerror})") from None
+        raise error(f"cannot read ({exc.strerror})", at=(str(path),)) from None
     finally:
         os.close(fd)
     data = b"".join(chunks)
     if len(data) > limit:
-        raise error(f"{path}: larger than the {limit:,} bytes this file may have")
+        raise error(f"larger than the {limit:,} bytes this file may have", at=(str(path),))
     return data
 
 
@@ -93,11 +94,12 @@ def read_text(path: str | os.PathLike[str], *, error: type[Rem2dError], limit: i
 def decode(data: bytes, where: str, *, error: type[Rem2dError]) -> str:
     """``data`` as UTF-8 text (a leading byte order mark dropped); UTF-16 and other bytes are refused."""
     if data.startswith(_UTF16_BOMS):
-        raise error(f"{where}: is UTF-16 text; save it as UTF-8")
+        raise error("is UTF-16 text; save it as UTF-8", at=(where,))
     try:
         return data.removeprefix(_UTF8_BOM).decode("utf-8")
     except UnicodeDecodeError as exc:
-        raise error(f"{where}: not UTF-8 text (byte {data[exc.start]:#04x} at offset {exc.start})") from None
+        problem = f"not UTF-8 text (byte {data[exc.start]:#04x} at offset {exc.start})"
+        raise error(problem, at=(where,)) from None
 
 
 class _LongInteger(ValueError):
@@ -115,11 +117,11 @@ def parse_json(text: str, where: str, *, error: type[Rem2dError]) -> Any:
     try:
         return json.loads(text, parse_int=_bounded_int)
     except json.JSONDecodeError as exc:
-        raise error(f"{where}: not valid JSON ({exc.msg} at line {exc.lineno})") from None
+        raise error(f"not valid JSON ({exc.msg} at line {exc.lineno})", at=(where,)) from None
     except RecursionError:
-        raise error(f"{where}: not valid JSON (nested too deeply)") from None
+        raise error("not valid JSON (nested too deeply)", at=(where,)) from None
     except ValueError as exc:  # _LongInteger, or Python's own limit on integer digits
-        raise error(f"{where}: not valid JSON ({exc})") from None
+        raise error(f"not valid JSON ({exc})", at=(where,)) from None
 
 
 def load_json(path: str | os.PathLike[str], *, error: type[Rem2dError], limit: int = MAX_INPUT_BYTES) -> Any:

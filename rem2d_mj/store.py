@@ -90,13 +90,16 @@ RUN_VERSIONS = (1, RUN_VERSION)  # the versions the reader takes
 _V1_DEFAULTS: dict[str, dict[str, Any]] = {
     "ea": {
         "population": 100, "generations": None, "evaluations": None, "tournament_size": 4,
-        "controller_rate": None, "morphology_rate": None, "sigma": 0.2, "elitism": 0, "plus_selection": False,
-        "cache": True, "switch_to_direct": None, "lsystem_split_rate": 0.0, "closed_loop": False, "compat": "",
+        "controller_rate": None, "morphology_rate": None, "sigma": 0.2, "elitism": 0,
+        "plus_selection": False, "cache": True, "switch_to_direct": None, "lsystem_split_rate": 0.0,
+        "closed_loop": False, "compat": "",
     },
     "limits": {"max_depth": 8, "max_modules": 20},
     "terrain": {"seed": 4, "mode": "legacy", "roughness": 1.0},
     "simulation": {"timestep": None, "max_steps": 10000, "wall_speed": 0.04, "bonus_x": 100.0},
-    "evaluation": {"backend": "process", "workers": 0, "scheduler": "", "timeout": 120.0, "retries": 1, "tolerate_errors": 0},
+    "evaluation": {
+        "backend": "process", "workers": 0, "scheduler": "", "timeout": 120.0, "retries": 1, "tolerate_errors": 0,
+    },
     "store": {"save_every": 1},
     "qd": {"algorithm": "ea", "descriptors": "morphology", "resolution": None, "bounds": None},
 }
@@ -153,13 +156,12 @@ def read_run_info(run_dir: str | os.PathLike[str]) -> dict[str, Any]:
     """The contents of ``run.json``; :class:`StoreError` if missing, malformed or not a run."""
     path = Path(run_dir) / "run.json"
     if not os.path.lexists(path):
-        raise StoreError(f"{run_dir}: not a run directory (no run.json)")
+        raise StoreError("not a run directory (no run.json)", at=(str(run_dir),))
     info = load_json(path, error=StoreError)
-    if not isinstance(info, dict):
-        raise StoreError(f"{path}: expected a JSON object")
     version = check_header(str(path), info, fmt=RUN_FORMAT, version=RUN_VERSIONS, error=StoreError)
     if not isinstance(info.get("config"), dict):
-        raise StoreError(f"{path}.config: missing or not an object; the run's configuration is lost")
+        lost = "missing or not an object; the run's configuration is lost"
+        raise StoreError(lost, at=(str(path), "config"))
     if version == 1:
         info = {**info, "version": RUN_VERSION, "config": _resolve_v1(str(path), info["config"])}
     return info
@@ -174,7 +176,7 @@ def _resolve_v1(where: str, sparse: dict[str, Any]) -> dict[str, Any]:
     for table, defaults in _V1_DEFAULTS.items():
         given = sparse.get(table, {})
         if not isinstance(given, dict):
-            raise StoreError(f"{where}.config.{table}: expected an object, got {given!r}")
+            raise StoreError(f"expected an object, got {given!r}", at=(where, "config", table))
         config[table] = {**defaults, **given}
     config |= {key: value for key, value in sparse.items() if key not in config}  # from_dict reports them
     ea, qd = config["ea"], config["qd"]
@@ -262,9 +264,9 @@ def read_text(path: Path) -> str:
             with gzip.GzipFile(fileobj=io.BytesIO(data)) as fh:
                 data = fh.read(MAX_RUN_FILE_BYTES + 1)
         except (OSError, EOFError, zlib.error) as exc:
-            raise StoreError(f"{path}: unreadable ({exc})") from None
+            raise StoreError(f"unreadable ({exc})", at=(str(path),)) from None
         if len(data) > MAX_RUN_FILE_BYTES:
-            raise StoreError(f"{path}: decompresses to more than {MAX_RUN_FILE_BYTES:,} bytes")
+            raise StoreError(f"decompresses to more than {MAX_RUN_FILE_BYTES:,} bytes", at=(str(path),))
     return decode(data, str(path), error=StoreError)
 
 

@@ -39,7 +39,7 @@ from typing import Any, TypeVar
 import numpy as np
 from numpy.typing import NDArray
 
-from rem2d_mj.errors import Rem2dError, StoreError
+from rem2d_mj.errors import Rem2dError, StoreError, render_location
 from rem2d_mj.inputs import check_header, load_json
 from rem2d_mj.store import (
     LOG_FIELDS,
@@ -66,6 +66,7 @@ __all__ = [
 ]
 
 SWEEP_FORMAT = "rem2d-mj/sweep"
+MISSING = "missing from the resolved configuration"
 SWEEP_VERSION = 1  # the version this reads (rem2d_mj.evolution.sweep writes it)
 NEUTRAL_TABLES = ("evaluation", "store")  # config tables that do not change a run's results
 T = TypeVar("T")
@@ -203,7 +204,7 @@ def _setting(where: Path, config: dict[str, Any], table: str, key: str) -> Any:
     """``config[table][key]`` of a resolved configuration; a missing one is a :class:`StoreError`."""
     values = config.get(table)
     if not isinstance(values, dict) or key not in values:
-        raise StoreError(f"{where}/run.json.config.{table}.{key}: missing from the resolved configuration")
+        raise StoreError(MISSING, at=(f"{where}/run.json", "config", table, key))
     return values[key]
 
 
@@ -221,7 +222,7 @@ def _log_table(rows: list[dict[str, Any]], where: Path) -> dict[str, NDArray[np.
             continue  # a row from another format version or a damaged line
         by_generation[generation] = values
     if not by_generation:
-        raise StoreError(f"{where}: no completed generation in log.csv")
+        raise StoreError("no completed generation in log.csv", at=(str(where),))
     ordered = [by_generation[g] for g in sorted(by_generation)]
     return {k: np.array([row[k] for row in ordered]) for k in LOG_FIELDS}
 
@@ -260,9 +261,9 @@ def load_run(path: str | os.PathLike[str], sweep: SweepCell | None = None) -> Ru
     except StoreError:
         raise
     except KeyError as exc:
-        raise StoreError(f"{path}/run.json.config.{exc.args[0]}: missing from the resolved configuration") from None
+        raise StoreError(MISSING, at=(f"{path}/run.json", "config", exc.args[0])) from None
     except (TypeError, ValueError) as exc:  # a value of the wrong type (StoreError is raised above)
-        raise StoreError(f"{path}/run.json.config: malformed ({exc})") from None
+        raise StoreError(f"malformed ({exc})", at=(f"{path}/run.json", "config")) from None
     return run
 
 
@@ -364,13 +365,13 @@ def _drop_duplicates(runs: Sequence[Run]) -> tuple[tuple[Run, ...], list[Skip]]:
     return tuple(r for r in runs if id(r) in chosen), skips
 
 
-def _reason(exc: Exception, path: Path) -> str:
-    """The message of ``exc`` without a leading ``<path>:`` (the skip names the path already)."""
-    text = str(exc)
-    for prefix in (f"{path}/run.json: ", f"{path}: "):
-        if text.startswith(prefix):
-            return text[len(prefix) :]
-    return text
+def _reason(exc: Rem2dError, path: Path) -> str:
+    """The message of ``exc`` where ``path`` is named already (by the skip): its location below ``path``."""
+    if exc.at == (str(path),):
+        return exc.problem
+    if exc.at and exc.at[0] == str(path / "run.json"):
+        return f"{render_location(('run.json', *exc.at[1:]))}: {exc.problem}" if exc.at[1:] else exc.problem
+    return str(exc)
 
 
 def _complete_lines(path: Path) -> list[str]:
@@ -382,7 +383,7 @@ def _complete_lines(path: Path) -> list[str]:
     try:
         text = read_text(path)
     except FileNotFoundError as exc:
-        raise StoreError(f"{path}: unreadable ({exc})") from None
+        raise StoreError(f"unreadable ({exc})", at=(str(path),)) from None
     lines = text.split("\n")
     return [line for line in lines[:-1] if line.strip()]  # the last piece has no newline: torn or empty
 
