@@ -73,7 +73,7 @@ import tomli_w
 
 from rem2d_mj.blueprint import DEFAULT_LIMITS, Limits
 from rem2d_mj.encodings import ENCODING_NAMES, Compat, parse_compat
-from rem2d_mj.errors import BlueprintError, ConfigError, suggest
+from rem2d_mj.errors import BlueprintError, ConfigError, render_location, suggest
 from rem2d_mj.evaluation import EvalConfig
 from rem2d_mj.inputs import read_text
 from rem2d_mj.simulation import SimConfig
@@ -142,8 +142,8 @@ class EAConfig:
         _int("[ea] population", self.population, 2)
         try:  # canonical form: a profile name or the switches in their documented order
             object.__setattr__(self, "compat", parse_compat(self.compat).name)
-        except ConfigError as exc:
-            raise ConfigError(f"config [ea] {exc}") from None
+        except ConfigError as exc:  # at ("compat",)
+            raise ConfigError(f"config [ea] {render_location(exc.at)}: {exc.problem}") from None
         _rate("[ea] lsystem_split_rate", self.lsystem_split_rate)
         if self.switch_to_direct is not None:
             _int("[ea] switch_to_direct", self.switch_to_direct, 1)

@@ -86,11 +86,10 @@ def parse_compat(value: object) -> Compat:
     elif isinstance(value, (list, tuple)) and all(isinstance(v, str) for v in value):
         names = list(value)
     else:
-        raise ConfigError(f"compat: expected a profile name or a list of switch names, got {value!r}")
+        raise ConfigError(f"expected a profile name or a list of switch names, got {value!r}", at=("compat",))
     choices = (*PROFILES, *COMPAT_SWITCHES)
     for name in names:
         if name not in COMPAT_SWITCHES:
-            raise ConfigError(
-                f"compat: unknown profile or switch {name!r}{suggest(name, choices)}; choose from {', '.join(choices)}"
-            )
+            hint = suggest(name, choices)
+            raise ConfigError(f"unknown profile or switch {name!r}{hint}; choose from {', '.join(choices)}", at=("compat",))
     return Compat(**{name: True for name in names})
