@@ -58,10 +58,7 @@ def parse_genome_document(data: Any, where: str = "genome file") -> tuple[Encodi
     encoding = get_encoding(name, limits)
     if "genome" not in data:
         raise GenomeError("missing", at=(where, "genome"))
-    try:
-        return encoding, encoding.from_json(data["genome"])
-    except GenomeError as exc:  # at the encoding's own root (its name): move it under the file
-        raise exc.moved(GenomeError, (where, "genome", *exc.at[1:])) if exc.at else exc from None
+    return encoding, encoding.from_json(data["genome"])  # its errors name the field from the encoding's name
 
 
 def load_creature(path: str | os.PathLike[str]) -> tuple[Blueprint, tuple[Encoding, Any] | None]:

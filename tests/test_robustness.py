@@ -467,7 +467,7 @@ CREATURE_FILES: dict[str, tuple[Callable[[Path], Path], str]] = {
     "a genome of version true": (
         lambda tmp: _json(tmp, {"format": "rem2d-mj/genome", "version": 1, "encoding": "direct",
                                 "genome": {"encoding": "direct", "version": True}}),
-        "genome.version: unsupported version True; this reads 1",
+        "direct.version: unsupported version True; this reads 1",
     ),
 }
 

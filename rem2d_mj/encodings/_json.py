@@ -137,7 +137,9 @@ def parse_choice(where: str, data: Mapping[str, Any], key: str, choices: Collect
     value = _field(where, data, key)
     if not isinstance(value, str) or value not in choices:
         hint = suggest(value, choices) if isinstance(value, str) else ""
-        raise GenomeError(f"expected one of {', '.join(sorted(choices))}, got {value!r}{hint}", at=(where, key))
+        raise GenomeError(
+            f"expected one of {', '.join(sorted(choices))}, got {value!r}{hint}", at=(where, key)
+        )
     return value
 
 

@@ -466,7 +466,7 @@ def _scheme_from_json(where: str, raw: Any) -> Scheme:
     division = Division(parse_choice(where, fields, "division", [d.value for d in Division]))
     items = expect_list(f"{where}.products", fields.get("products"))
     if not 1 <= len(items) <= MAX_PRODUCTS:
-        raise GenomeError(f"{where}.products: expected 1 to {MAX_PRODUCTS} products, got {len(items)}")
+        raise GenomeError(f"expected 1 to {MAX_PRODUCTS} products, got {len(items)}", at=(where, "products"))
     products = []
     for i, item in enumerate(items):
         here = f"{where}.products[{i}]"

@@ -91,5 +91,7 @@ def parse_compat(value: object) -> Compat:
     for name in names:
         if name not in COMPAT_SWITCHES:
             hint = suggest(name, choices)
-            raise ConfigError(f"unknown profile or switch {name!r}{hint}; choose from {', '.join(choices)}", at=("compat",))
+            raise ConfigError(
+                f"unknown profile or switch {name!r}{hint}; choose from {', '.join(choices)}", at=("compat",)
+            )
     return Compat(**{name: True for name in names})

@@ -422,7 +422,7 @@ def _nodes_from_json(raw: Any) -> tuple[CppnNode, ...]:
         fields = expect_mapping(where, item, NODE_KEYS)
         key = parse_int(where, fields, "key", 0, MAX_KEY)
         if key in seen:
-            raise GenomeError(f"{where}.key: node {key} appears twice")
+            raise GenomeError(f"node {key} appears twice", at=(where, "key"))
         seen.add(key)
         nodes.append(
             CppnNode(
@@ -455,16 +455,16 @@ def _connections_from_json(raw: Any, node_keys: set[int]) -> tuple[CppnConnectio
             or len(pair) != 2
             or any(isinstance(k, bool) or not isinstance(k, int) for k in pair)
         ):
-            raise GenomeError(f"{where}.key: expected [source, target] node keys, got {pair!r}")
+            raise GenomeError(f"expected [source, target] node keys, got {pair!r}", at=(where, "key"))
         key = (pair[0], pair[1])
         if key[0] not in sources:
             raise GenomeError(
                 f"{where}.key: source {key[0]} is not an input (-1..-{N_INPUTS}) or hidden node"
             )
         if key[1] not in node_keys:
-            raise GenomeError(f"{where}.key: target {key[1]} is not a hidden or output node")
+            raise GenomeError(f"target {key[1]} is not a hidden or output node", at=(where, "key"))
         if key in keys:
-            raise GenomeError(f"{where}.key: connection {list(key)} appears twice")
+            raise GenomeError(f"connection {list(key)} appears twice", at=(where, "key"))
         if creates_cycle(keys, key):
             raise GenomeError(
                 f"{where}.key: connection {list(key)} closes a cycle; the network must be feed-forward"

@@ -74,7 +74,7 @@ class DirectGenome:
 
     def __post_init__(self) -> None:
         if not self.nodes:
-            raise GenomeError("direct.nodes: a genome needs at least the root node")
+            raise GenomeError("a genome needs at least the root node", at=("direct", "nodes"))
         if len(self.templates) != N_TEMPLATES:
             raise GenomeError(
                 f"direct.templates: expected {N_TEMPLATES} templates, got {len(self.templates)}"

@@ -148,7 +148,9 @@ class LSystemGenome:
     def __post_init__(self) -> None:
         extra = MAX_SYMBOLS - N_TEMPLATES
         if len(self.origins) > extra:
-            raise GenomeError(f"lsystem.origins: {len(self.origins)} split symbols exceed the cap of {extra}")
+            raise GenomeError(
+                f"{len(self.origins)} split symbols exceed the cap of {extra}", at=("lsystem", "origins")
+            )
         for i, origin in enumerate(self.origins):
             if isinstance(origin, bool) or not isinstance(origin, int) or not 0 <= origin < N_TEMPLATES:
                 raise GenomeError(
@@ -162,7 +164,9 @@ class LSystemGenome:
         for k, rule in enumerate(self.rules):
             for p in rule.products:
                 if not 0 <= p.symbol < n:
-                    raise GenomeError(f"lsystem.rules[{k}]: symbol {p.symbol!r} is outside [0, {n - 1}]")
+                    raise GenomeError(
+                        f"symbol {p.symbol!r} is outside [0, {n - 1}]", at=("lsystem", "rules", k)
+                    )
         if any(rule.alphabet != n for rule in self.rules):
             object.__setattr__(self, "rules", tuple(Rule(rule.products, n) for rule in self.rules))
 
@@ -452,26 +456,28 @@ def _rule_from_json(where: str, raw: Any, alphabet: int) -> Rule:
     if not isinstance(raw, list):
         raise GenomeError(f"expected a list of products, got {shape(raw)}", at=(where,))
     if len(raw) > MAX_PRODUCTS:
-        raise GenomeError(f"{where}: {len(raw)} products exceed the {MAX_PRODUCTS} sites")
+        raise GenomeError(f"{len(raw)} products exceed the {MAX_PRODUCTS} sites", at=(where,))
     products: list[Product] = []
     for j, item in enumerate(raw):
         at = f"{where}[{j}]"
         if not isinstance(item, Mapping):
-            raise GenomeError(f"{at}: expected an object with 'site' and 'symbol'")
+            raise GenomeError("expected an object with 'site' and 'symbol'", at=(at,))
         for key in item:
             if key not in PRODUCT_KEYS:
-                raise GenomeError(f"{at}: unknown key {key!r}{suggest(str(key), PRODUCT_KEYS)}")
+                raise GenomeError(f"unknown key {key!r}{suggest(str(key), PRODUCT_KEYS)}", at=(at,))
         value = item.get("site")
         try:
             site = Site(value)
         except ValueError:
             hint = suggest(str(value), [s.value for s in Site])
-            raise GenomeError(f"{at}.site: expected 'left', 'right' or 'top', got {value!r}{hint}") from None
+            raise GenomeError(
+                f"expected 'left', 'right' or 'top', got {value!r}{hint}", at=(at, "site")
+            ) from None
         if any(p.site is site for p in products):
-            raise GenomeError(f"{at}.site: site {site.value!r} already has a product in this rule")
+            raise GenomeError(f"site {site.value!r} already has a product in this rule", at=(at, "site"))
         symbol = item.get("symbol")
         if isinstance(symbol, bool) or not isinstance(symbol, int) or not 0 <= symbol < alphabet:
-            raise GenomeError(f"{at}.symbol: expected an int in [0, {alphabet - 1}], got {symbol!r}")
+            raise GenomeError(f"expected an int in [0, {alphabet - 1}], got {symbol!r}", at=(at, "symbol"))
         products.append(Product(site, symbol))
     return Rule(tuple(products), alphabet)
 
@@ -480,7 +486,8 @@ def _origins_from_json(raw: Any) -> tuple[int, ...]:
     extra = MAX_SYMBOLS - N_TEMPLATES
     if not isinstance(raw, list) or len(raw) > extra:
         raise GenomeError(
-            f"expected a list of at most {extra} template indices, got {shape(raw)}", at=("lsystem", "origins")
+            f"expected a list of at most {extra} template indices, got {shape(raw)}",
+            at=("lsystem", "origins"),
         )
     for i, origin in enumerate(raw):
         if isinstance(origin, bool) or not isinstance(origin, int) or not 0 <= origin < N_TEMPLATES:
