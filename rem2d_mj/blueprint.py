@@ -88,7 +88,8 @@ class Limits:
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
                 raise BlueprintError(f"expected an int >= 1, got {value!r}", at=("limits", name))
             if value > cap:
-                raise BlueprintError(f"{value} is above the hard cap of {cap}; use at most {cap}", at=("limits", name))
+                problem = f"{value} is above the hard cap of {cap}; use at most {cap}"
+                raise BlueprintError(problem, at=("limits", name))
 
 
 DEFAULT_LIMITS = Limits()
@@ -147,7 +148,8 @@ class Blueprint:
                 type(node.template) is int and 0 <= node.template < N_TEMPLATES
             ):
                 raise BlueprintError(
-                    f"expected null or an int in [0, {N_TEMPLATES - 1}], got {node.template!r}", at=(*at, "template")
+                    f"expected null or an int in [0, {N_TEMPLATES - 1}], got {node.template!r}",
+                    at=(*at, "template"),
                 )
             if i == 0:
                 if node.parent is not None or node.site is not None:
@@ -156,7 +158,8 @@ class Blueprint:
                 continue
             if not isinstance(node.parent, int) or isinstance(node.parent, bool) or not 0 <= node.parent < i:
                 raise BlueprintError(
-                    f"expected the index of an earlier node (0..{i - 1}), got {node.parent!r}", at=(*at, "parent")
+                    f"expected the index of an earlier node (0..{i - 1}), got {node.parent!r}",
+                    at=(*at, "parent"),
                 )
             if not isinstance(node.site, Site):
                 raise BlueprintError(f"expected one of left, right, top, got {node.site!r}", at=(*at, "site"))
@@ -171,7 +174,8 @@ class Blueprint:
         if len(nodes) > self.limits.max_modules:
             raise BlueprintError(f"{len(nodes)} modules exceed the limit of {self.limits.max_modules}", at=at)
         if max(depths) > self.limits.max_depth:
-            raise BlueprintError(f"depth {max(depths)} exceeds the limit of {self.limits.max_depth} levels", at=at)
+            problem = f"depth {max(depths)} exceeds the limit of {self.limits.max_depth} levels"
+            raise BlueprintError(problem, at=at)
         if not _is_preorder(children):
             raise BlueprintError("nodes must be listed in pre-order (depth first)", at=at)
         object.__setattr__(self, "_children", tuple(tuple(c) for c in children))
@@ -247,7 +251,8 @@ class Blueprint:
                 raise BlueprintError("expected an object", at=("blueprint", "limits"))
             reject_unknown(("blueprint", "limits"), raw, {"max_depth", "max_modules"}, error=BlueprintError)
             limits = Limits(**{k: raw[k] for k in raw}) if raw else DEFAULT_LIMITS
-        return cls(nodes_from_json(("blueprint", "nodes"), data.get("nodes"), limits, error=BlueprintError), limits)
+        nodes = nodes_from_json(("blueprint", "nodes"), data.get("nodes"), limits, error=BlueprintError)
+        return cls(nodes, limits)
 
     @classmethod
     def from_json(cls, text: str, *, limits: Limits | None = None) -> Blueprint:
@@ -273,7 +278,9 @@ def _is_preorder(children: list[list[int]]) -> bool:
     return preorder(children) == list(range(len(children)))
 
 
-def reject_unknown(at: Where, data: Mapping[str, Any], allowed: Collection[str], *, error: type[Rem2dError]) -> None:
+def reject_unknown(
+    at: Where, data: Mapping[str, Any], allowed: Collection[str], *, error: type[Rem2dError]
+) -> None:
     """Raise ``error`` at ``at`` for the first key of ``data`` not in ``allowed`` (with a suggestion)."""
     for key in data:
         if key not in allowed:
@@ -326,7 +333,8 @@ def _node_from_json(at: Where, data: Any, error: type[Rem2dError]) -> Node:
             site = Site(site_value)
         except ValueError:
             hint = suggest(str(site_value), [s.value for s in Site])
-            raise error(f"expected 'left', 'right' or 'top', got {site_value!r}{hint}", at=(*at, "site")) from None
+            problem = f"expected 'left', 'right' or 'top', got {site_value!r}{hint}"
+            raise error(problem, at=(*at, "site")) from None
     parent = data.get("parent")
     if parent is not None and (isinstance(parent, bool) or not isinstance(parent, int)):
         raise error(f"expected null or a node index, got {parent!r}", at=(*at, "parent"))

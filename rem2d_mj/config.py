@@ -318,7 +318,8 @@ class RunConfig:
         def table(obj: Any) -> dict[str, Any]:
             return {k: _plain(v) for k, v in dataclasses.asdict(obj).items()}
 
-        return {"encoding": self.encoding, "seed": self.seed} | {name: table(getattr(self, name)) for name in _TABLES}
+        tables = {name: table(getattr(self, name)) for name in _TABLES}
+        return {"encoding": self.encoding, "seed": self.seed, **tables}
 
     def to_toml(self) -> str:
         """TOML text that :func:`load_config` reads back to an equal config (``None`` keys left out)."""

@@ -136,7 +136,8 @@ class Rectangle:
 
     def validate(self) -> list[tuple[str, str]]:
         """The problems with this module's parameters as (parameter, problem) pairs (empty if valid)."""
-        return _problems(self, (("width", RECT_SIZE_RANGE), ("height", RECT_SIZE_RANGE), ("angle", RECT_ANGLE_RANGE)))
+        ranges = (("width", RECT_SIZE_RANGE), ("height", RECT_SIZE_RANGE), ("angle", RECT_ANGLE_RANGE))
+        return _problems(self, ranges)
 
     def clipped(self) -> Rectangle:
         """This module with every parameter clipped to its range."""

@@ -98,7 +98,8 @@ _V1_DEFAULTS: dict[str, dict[str, Any]] = {
     "terrain": {"seed": 4, "mode": "legacy", "roughness": 1.0},
     "simulation": {"timestep": None, "max_steps": 10000, "wall_speed": 0.04, "bonus_x": 100.0},
     "evaluation": {
-        "backend": "process", "workers": 0, "scheduler": "", "timeout": 120.0, "retries": 1, "tolerate_errors": 0,
+        "backend": "process", "workers": 0, "scheduler": "", "timeout": 120.0, "retries": 1,
+        "tolerate_errors": 0,
     },
     "store": {"save_every": 1},
     "qd": {"algorithm": "ea", "descriptors": "morphology", "resolution": None, "bounds": None},

@@ -14,7 +14,14 @@ import pytest
 from rem2d_mj.config import _TABLES, RunConfig, from_dict, load_config
 from rem2d_mj.evolution.loop import evolve, resume
 from rem2d_mj.evolution.presets import resolve_config
-from rem2d_mj.store import read_csv, read_elites, read_jsonl, read_population, read_run_info, saved_generations
+from rem2d_mj.store import (
+    read_csv,
+    read_elites,
+    read_jsonl,
+    read_population,
+    read_run_info,
+    saved_generations,
+)
 
 RUN_FORMAT_DOC = Path(__file__).parents[1] / "docs" / "run-format.md"
 TORN = {"log.csv": "3,16,0.1234", "timing.csv": "3,4,", "elites.jsonl": '{"generation": 3, "fitness": 5.12'}
@@ -59,7 +66,8 @@ def test_the_documented_pandas_recipes_skip_torn_lines_and_keep_every_digit(torn
 
 
 # A run directory written by the version 1 store (before run.json held the resolved configuration):
-# direct, seed 3, population 4, 2 generations, the rates left to Table 1 (best.xml left out: no reader needs it)
+# direct, seed 3, population 4, 2 generations, the rates left to Table 1 (best.xml left out: no
+# reader needs it)
 V1_RUN = Path(__file__).with_name("data") / "run_v1"
 SMALL_V1 = RunConfig(encoding="direct", seed=3).replace(
     ea={"population": 4, "generations": 2}, evaluation={"backend": "serial"}

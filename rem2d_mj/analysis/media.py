@@ -80,7 +80,8 @@ def render_best(
         from rem2d_mj.render import VideoConfig, render_still, render_video
     except ImportError as exc:
         what = "stills and videos" if video else "stills"
-        return [], [Skip(what=f"best creatures' {what}", reason=f"rendering needs MuJoCo, which is not importable ({exc})")]
+        reason = f"rendering needs MuJoCo, which is not importable ({exc})"
+        return [], [Skip(what=f"best creatures' {what}", reason=reason)]
 
     out_dir = Path(out_dir)
     renderings: list[Rendering] = []

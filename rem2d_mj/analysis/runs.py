@@ -212,6 +212,11 @@ def _number(value: Any) -> float:
     return math.nan if value is None else float(value)
 
 
+def _fingerprint(config: dict[str, Any]) -> str:
+    """The settings that determine a run's results (its resolved configuration less where it ran)."""
+    return json.dumps({k: v for k, v in config.items() if k not in NEUTRAL_TABLES}, sort_keys=True)
+
+
 def _log_table(rows: list[dict[str, Any]], where: Path) -> dict[str, NDArray[np.float64]]:
     by_generation: dict[int, dict[str, Any]] = {}
     for row in rows:
@@ -256,7 +261,7 @@ def load_run(path: str | os.PathLike[str], sweep: SweepCell | None = None) -> Ru
             sweep=sweep,
             algorithm=str(_setting(path, config, "qd", "algorithm")),
             switch_to_direct=None if switch is None else int(switch),
-            fingerprint=json.dumps({k: v for k, v in config.items() if k not in NEUTRAL_TABLES}, sort_keys=True),
+            fingerprint=_fingerprint(config),
         )
     except StoreError:
         raise

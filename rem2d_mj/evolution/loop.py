@@ -347,7 +347,8 @@ class _Run:
         }
 
     def restore(self, state: dict[str, Any]) -> None:
-        check_header(f"{self.store.path}/checkpoint.json", state, fmt=CHECKPOINT_FORMAT, version=1, error=StoreError)
+        where = f"{self.store.path}/checkpoint.json"
+        check_header(where, state, fmt=CHECKPOINT_FORMAT, version=1, error=StoreError)
         self.generation = int(state["generation"])
         if state.get("encoding") == "direct" and self.encoding.name != "direct":
             self._use_encoding("direct", self._direct_rates())  # a hybrid run past its switch
@@ -464,7 +465,7 @@ def evolve(
 
 
 def stored_config(run_dir: str | os.PathLike[str]) -> RunConfig:
-    """A run's resolved configuration: ``run.json``'s, or ``config.toml``'s if its creation was interrupted."""
+    """A run's resolved configuration: its ``run.json``'s, or its ``config.toml``'s if never completed."""
     path = Path(run_dir)
     if not is_run_dir(path) and (path / "config.toml").is_file():
         return resolve_config(load_config(path / "config.toml"))

@@ -355,7 +355,8 @@ BAD_CE = [
     ("encoding", _set(("encoding",), "cppn"), "ce.encoding: expected 'ce'"),
     ("version", _set(("version",), 0), "ce.version: unsupported version 0"),
     ("unknown key", _set(("shemes",), []), "ce: unknown key 'shemes'; did you mean 'schemes'?"),
-    ("schemes count", lambda d: d["schemes"].pop(), "ce.schemes: expected a list of 10 schemes, got a list of 9"),
+    ("schemes count", lambda d: d["schemes"].pop(),
+     "ce.schemes: expected a list of 10 schemes, got a list of 9"),
     ("schemes type", _set(("schemes",), "x"), "ce.schemes: expected a list"),
     ("division", _set(("schemes", 2, "division"), "paralel"), "ce.schemes[2].division"),
     (

@@ -337,7 +337,8 @@ BAD_CPPN = [
         _set(("network", "connections", 0, "innovation"), -3),
         "cppn.network.connections[0].innovation",
     ),
-    ("templates", _set(("templates",), []), "cppn.templates: expected a list of 8 templates, got a list of 0"),
+    ("templates", _set(("templates",), []),
+     "cppn.templates: expected a list of 8 templates, got a list of 0"),
     (
         "template kind",
         lambda d: d["templates"].__setitem__(0, d["templates"][4]),
