@@ -35,8 +35,8 @@ from typing import Any
 
 from rem2d_mj.atomic import write_json_atomic
 from rem2d_mj.controller import FEEDBACK_GAINS, SineController
-from rem2d_mj.errors import BlueprintError, Key, Rem2dError, suggest
-from rem2d_mj.inputs import check_header, parse_json, read_text
+from rem2d_mj.errors import BlueprintError, Key, Rem2dError, check_header, suggest
+from rem2d_mj.inputs import parse_json, read_text
 from rem2d_mj.modules import SITES, Disc, Module, ModuleType, Rectangle, Site
 
 __all__ = [

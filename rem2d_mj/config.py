@@ -89,12 +89,15 @@ __all__ = [
     "RunConfig",
     "StoreConfig",
     "load_config",
+    "resolve_config",
 ]
 
 BACKENDS = ("serial", "process", "dask")
 ALGORITHMS = ("ea", "map-elites")
 DESCRIPTORS = ("morphology", "size")
 N_DESCRIPTORS = 2  # every descriptor choice has two axes
+MORPHOLOGY_RESOLUTION = (20, 20)  # MAP-Elites cells along x sum, y sum (docs/map-elites.md)
+MORPHOLOGY_BOUNDS = ((-105.0, 105.0), (-100.0, 110.0))  # layout units (tree edges); see map_elites
 
 
 def _int(where: str, value: Any, minimum: int) -> int:
@@ -247,6 +250,19 @@ class QDConfig:
         if self.bounds is not None:
             object.__setattr__(self, "bounds", _bounds(self.bounds))
 
+    def grid(self, limits: Limits) -> tuple[tuple[int, int], tuple[tuple[float, float], tuple[float, float]]]:
+        """The archive's resolution and bounds: these, or the descriptors' defaults.
+
+        ``morphology``: 20 x 20 cells over the layout sums; ``size``: one cell per module and leaf
+        count from 1 to ``limits.max_modules`` on both axes (bounds ``[0.5, max_modules + 0.5]``).
+        """
+        if self.descriptors == "size":
+            n = limits.max_modules
+            resolution, bounds = (n, n), ((0.5, n + 0.5), (0.5, n + 0.5))
+        else:
+            resolution, bounds = MORPHOLOGY_RESOLUTION, MORPHOLOGY_BOUNDS
+        return self.resolution or resolution, self.bounds or bounds
+
 
 def _resolution(value: Any) -> tuple[int, int]:
     if isinstance(value, (list, tuple)) and len(value) == N_DESCRIPTORS:
@@ -387,6 +403,38 @@ def from_dict(data: dict[str, Any], where: str = "config") -> RunConfig:
         except TypeError as exc:
             raise ConfigError(f"{where} [{table}]: {exc}") from None
     return RunConfig(**kwargs)
+
+
+def resolve_config(config: RunConfig) -> RunConfig:
+    """``config`` with every default spelled out: the configuration a run records in ``run.json``.
+
+    The rates left ``None`` take the encoding's Table 1 preset, the budget becomes ``generations``
+    (an ``evaluations`` budget is ``evaluations // population`` generations, at least 1; none is
+    1000), ``[simulation] timestep`` the scene template's step, and a MAP-Elites run's grid the
+    descriptors' defaults (:meth:`QDConfig.grid`). Values the run does not use stay ``None``
+    (``switch_to_direct`` of a run that never switches, the grid of an EA run). Resolving a
+    resolved config changes nothing, and the run is the same: each value is the one the default gave.
+
+    Raises:
+        ConfigError: an encoding without a Table 1 preset.
+    """
+    from rem2d_mj.evolution.presets import preset  # plain data; imported late (its package imports this)
+
+    table1 = preset(config.encoding)
+    ea = config.ea
+    tables: dict[str, dict[str, Any]] = {
+        "ea": {
+            "controller_rate": table1.controller_rate if ea.controller_rate is None else ea.controller_rate,
+            "morphology_rate": table1.morphology_rate if ea.morphology_rate is None else ea.morphology_rate,
+            "generations": ea.n_generations,
+            "evaluations": None,
+        },
+        "simulation": {"timestep": config.eval_config.resolved().simulation.timestep},
+    }
+    if config.qd.algorithm == "map-elites":
+        resolution, bounds = config.qd.grid(config.limits)
+        tables["qd"] = {"resolution": resolution, "bounds": bounds}
+    return config.replace(**tables)
 
 
 def load_config(path: str | Path) -> RunConfig:

@@ -26,8 +26,6 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from rem2d_mj.modules import check_range
-
 __all__ = [
     "AMPLITUDE_RANGE",
     "CONTROL_DT",
@@ -94,9 +92,11 @@ class SineController:
             ("offset", OFFSET_RANGE),
             *((gain, GAIN_RANGE) for gain in FEEDBACK_GAINS),
         ):
-            problem = check_range(getattr(self, name), bounds)
-            if problem is not None:
-                problems.append((name, problem))
+            value = getattr(self, name)
+            if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
+                problems.append((name, f"expected a finite number, got {value!r}"))
+            elif not bounds[0] <= value <= bounds[1]:
+                problems.append((name, f"{value!r} is outside [{bounds[0]:.6g}, {bounds[1]:.6g}]"))
         return problems
 
     def clipped(self, max_offset: float = OFFSET_RANGE[1]) -> SineController:

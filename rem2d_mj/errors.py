@@ -9,14 +9,15 @@ data: ``at``, a path of keys and list indices below a root name (``("blueprint",
 "module", "width")``), and ``problem``, the rest of the line. The message renders them
 (``blueprint.nodes[1].module.width: 1.4 is outside [0.5, 1]``). A reader that parses a part of
 its own document with another's reader moves the error to its own place with :meth:`Rem2dError.moved`
-instead of rewriting the other's message.
+instead of rewriting the other's message. :func:`check_header` is the one check of a versioned
+document's head (its name and integer version), which every reader of one uses.
 """
 
 from __future__ import annotations
 
 import difflib
-from collections.abc import Iterable, Sequence
-from typing import TypeVar
+from collections.abc import Collection, Iterable, Mapping, Sequence
+from typing import Any, TypeVar
 
 __all__ = [
     "BlueprintError",
@@ -27,6 +28,7 @@ __all__ = [
     "Rem2dError",
     "RenderError",
     "StoreError",
+    "check_header",
     "render_location",
     "suggest",
 ]
@@ -91,3 +93,45 @@ def suggest(name: str, choices: Iterable[str]) -> str:
     """Return ``"; did you mean 'x'?"`` for the closest choice, or ``""`` if none is close."""
     close = difflib.get_close_matches(name, list(choices), n=1)
     return f"; did you mean {close[0]!r}?" if close else ""
+
+
+def check_header(
+    where: str,
+    data: Any,
+    *,
+    fmt: str | None,
+    version: int | Collection[int],
+    error: type[Rem2dError],
+    key: str = "format",
+) -> int:
+    """Check a versioned document's head: a JSON object, its name and its integer version.
+
+    Every reader of a versioned document checks its head here: files name their format in
+    ``format`` (``"rem2d-mj/blueprint"``), an encoding's genome names its encoding in ``encoding``.
+
+    Args:
+        where: the document's name in messages (a file's path, ``"blueprint"``, ``"cppn"``).
+        data: the parsed document.
+        fmt: the name ``data[key]`` must hold; ``None`` leaves it to the caller.
+        version: the version this reads, or the versions it reads.
+        error: the error to raise (each document reports as its own kind).
+        key: the key that holds the document's name.
+
+    Returns:
+        The document's version.
+
+    Raises:
+        error: ``data`` is not an object, or its name or version is not one this reads (``true``
+            and ``1.0`` are not version 1).
+    """
+    if not isinstance(data, Mapping):
+        raise error("expected a JSON object", at=(where,))
+    got = data.get(key)
+    if fmt is not None and got != fmt:
+        raise error(f"expected {fmt!r}, got {got!r}", at=(where, key))
+    versions = (version,) if isinstance(version, int) else tuple(version)
+    number = data.get("version")
+    if type(number) is not int or number not in versions:
+        reads = " and ".join(map(str, versions))
+        raise error(f"unsupported version {number!r}; this reads {reads}", at=(where, "version"))
+    return number

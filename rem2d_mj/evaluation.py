@@ -13,7 +13,7 @@ from __future__ import annotations
 import ctypes
 import sys
 from collections import OrderedDict
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property, lru_cache
 
 import mujoco
@@ -25,7 +25,7 @@ from rem2d_mj._model_cache import ModelCache
 from rem2d_mj.blueprint import Blueprint
 from rem2d_mj.controller import SineController, sine_targets
 from rem2d_mj.fitness import FAILURE_FITNESS, fitness
-from rem2d_mj.mjcf import build_spec
+from rem2d_mj.mjcf import build_spec, scene_timestep
 from rem2d_mj.morphology import Morphology, place
 from rem2d_mj.simulation import SimConfig, StepHook, simulate
 from rem2d_mj.terrain import TerrainConfig
@@ -41,6 +41,12 @@ class EvalConfig:
 
     terrain: TerrainConfig = field(default_factory=TerrainConfig)
     simulation: SimConfig = field(default_factory=SimConfig)
+
+    def resolved(self) -> EvalConfig:
+        """This config with ``simulation.timestep`` written out (``None``: the scene template's step)."""
+        if self.simulation.timestep is not None:
+            return self
+        return replace(self, simulation=replace(self.simulation, timestep=scene_timestep()))
 
 
 @dataclass(frozen=True, slots=True)

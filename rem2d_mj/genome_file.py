@@ -16,8 +16,8 @@ from typing import Any
 from rem2d_mj.atomic import write_json_atomic
 from rem2d_mj.blueprint import BLUEPRINT_FORMAT, Blueprint, Limits
 from rem2d_mj.encodings import ENCODING_NAMES, Encoding, get_encoding
-from rem2d_mj.errors import BlueprintError, GenomeError, suggest
-from rem2d_mj.inputs import check_header, load_json
+from rem2d_mj.errors import BlueprintError, GenomeError, check_header, suggest
+from rem2d_mj.inputs import load_json
 
 __all__ = ["GENOME_FORMAT", "genome_document", "load_creature", "save_genome"]
 

@@ -5,9 +5,7 @@ goes through :func:`read_text`. It refuses anything that is not a regular file (
 ``/dev/zero``, a FIFO) before reading a byte, reads at most ``limit`` bytes and refuses text that
 is not UTF-8 (UTF-16 included; a UTF-8 byte order mark is dropped). :func:`parse_json` turns every
 way JSON can fail (bad syntax, nesting too deep for the parser, an integer of thousands of digits)
-into one line, and :func:`check_header`, the one check of every versioned document's head,
-accepts only its exact format string and an integer version it reads (``true`` and ``1.0`` are
-not version 1). Errors are the caller's
+into one line (a document's head is then checked by :func:`rem2d_mj.errors.check_header`). Errors are the caller's
 :class:`~rem2d_mj.errors.Rem2dError` subclass, so each file format reports as its own kind.
 """
 
@@ -16,7 +14,6 @@ from __future__ import annotations
 import json
 import os
 import stat
-from collections.abc import Collection, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -26,7 +23,6 @@ __all__ = [
     "MAX_INPUT_BYTES",
     "MAX_INT_DIGITS",
     "MAX_RUN_FILE_BYTES",
-    "check_header",
     "decode",
     "load_json",
     "parse_json",
@@ -127,45 +123,3 @@ def parse_json(text: str, where: str, *, error: type[Rem2dError]) -> Any:
 def load_json(path: str | os.PathLike[str], *, error: type[Rem2dError], limit: int = MAX_INPUT_BYTES) -> Any:
     """Read and parse the JSON file ``path`` (see :func:`read_text` and :func:`parse_json`)."""
     return parse_json(read_text(path, error=error, limit=limit), str(Path(path)), error=error)
-
-
-def check_header(
-    where: str,
-    data: Any,
-    *,
-    fmt: str | None,
-    version: int | Collection[int],
-    error: type[Rem2dError],
-    key: str = "format",
-) -> int:
-    """Check a versioned document's head: a JSON object, its name and its integer version.
-
-    Every reader of a versioned document checks its head here: files name their format in
-    ``format`` (``"rem2d-mj/blueprint"``), an encoding's genome names its encoding in ``encoding``.
-
-    Args:
-        where: the document's name in messages (a file's path, ``"blueprint"``, ``"cppn"``).
-        data: the parsed document.
-        fmt: the name ``data[key]`` must hold; ``None`` leaves it to the caller.
-        version: the version this reads, or the versions it reads.
-        error: the error to raise (each document reports as its own kind).
-        key: the key that holds the document's name.
-
-    Returns:
-        The document's version.
-
-    Raises:
-        error: ``data`` is not an object, or its name or version is not one this reads (``true``
-            and ``1.0`` are not version 1).
-    """
-    if not isinstance(data, Mapping):
-        raise error("expected a JSON object", at=(where,))
-    got = data.get(key)
-    if fmt is not None and got != fmt:
-        raise error(f"expected {fmt!r}, got {got!r}", at=(where, key))
-    versions = (version,) if isinstance(version, int) else tuple(version)
-    number = data.get("version")
-    if type(number) is not int or number not in versions:
-        reads = " and ".join(map(str, versions))
-        raise error(f"unsupported version {number!r}; this reads {reads}", at=(where, "version"))
-    return number

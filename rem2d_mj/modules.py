@@ -30,7 +30,6 @@ __all__ = [
     "Rectangle",
     "SITES",
     "Site",
-    "check_range",
 ]
 
 DENSITY = 1.0  # kg/m^2: Box2D density of every module (mass = area x density)
@@ -68,8 +67,7 @@ def _clip(value: float, bounds: tuple[float, float]) -> float:
     return min(max(value, bounds[0]), bounds[1])
 
 
-def check_range(value: float, bounds: tuple[float, float]) -> str | None:
-    """What is wrong with ``value`` as a parameter in ``bounds`` (``None`` if nothing)."""
+def _check(value: float, bounds: tuple[float, float]) -> str | None:
     if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
         return f"expected a finite number, got {value!r}"
     if not bounds[0] <= value <= bounds[1]:
@@ -78,7 +76,7 @@ def check_range(value: float, bounds: tuple[float, float]) -> str | None:
 
 
 def _problems(obj: object, ranges: Sequence[tuple[str, tuple[float, float]]]) -> list[tuple[str, str]]:
-    found = ((name, check_range(getattr(obj, name), bounds)) for name, bounds in ranges)
+    found = ((name, _check(getattr(obj, name), bounds)) for name, bounds in ranges)
     return [(name, problem) for name, problem in found if problem is not None]
 
 

@@ -61,8 +61,8 @@ from rem2d_mj.atomic import (
     write_json_atomic,
     write_text_atomic,
 )
-from rem2d_mj.errors import StoreError
-from rem2d_mj.inputs import MAX_RUN_FILE_BYTES, check_header, decode, load_json, read_bytes
+from rem2d_mj.errors import StoreError, check_header
+from rem2d_mj.inputs import MAX_RUN_FILE_BYTES, decode, load_json, read_bytes
 from rem2d_mj.lock import LOCK_FILE, DirectoryLock, check_unlocked
 
 __all__ = [

@@ -11,9 +11,8 @@ from typing import Any
 
 import pytest
 
-from rem2d_mj.config import _TABLES, RunConfig, from_dict, load_config
+from rem2d_mj.config import _TABLES, RunConfig, from_dict, load_config, resolve_config
 from rem2d_mj.evolution.loop import evolve, resume
-from rem2d_mj.evolution.presets import resolve_config
 from rem2d_mj.store import (
     read_csv,
     read_elites,

@@ -37,8 +37,8 @@ from rem2d_mj.analysis._plotting import (
     styled,
 )
 from rem2d_mj.analysis.runs import NotEnoughData
-from rem2d_mj.errors import StoreError
-from rem2d_mj.inputs import MAX_RUN_FILE_BYTES, check_header, load_json
+from rem2d_mj.errors import StoreError, check_header
+from rem2d_mj.inputs import MAX_RUN_FILE_BYTES, load_json
 from rem2d_mj.store import read_csv, read_run_info
 
 __all__ = ["archive_grid", "plot_archive", "plot_qd_progress", "read_archive"]

@@ -39,8 +39,8 @@ from typing import Any, TypeVar
 import numpy as np
 from numpy.typing import NDArray
 
-from rem2d_mj.errors import Rem2dError, StoreError, render_location
-from rem2d_mj.inputs import check_header, load_json
+from rem2d_mj.errors import Rem2dError, StoreError, check_header, render_location
+from rem2d_mj.inputs import load_json
 from rem2d_mj.store import (
     LOG_FIELDS,
     is_run_dir,

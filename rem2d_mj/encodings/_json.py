@@ -18,8 +18,7 @@ from typing import Any
 
 from rem2d_mj.blueprint import check_parts, controller_from_json, module_from_json
 from rem2d_mj.encodings.templates import N_TEMPLATES, Template, check_offset, template_kind
-from rem2d_mj.errors import GenomeError, suggest
-from rem2d_mj.inputs import check_header
+from rem2d_mj.errors import GenomeError, check_header, suggest
 
 __all__ = [
     "check_genome_head",

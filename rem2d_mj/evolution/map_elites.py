@@ -57,12 +57,11 @@ from rem2d_mj.atomic import atomic_path, write_json_atomic
 from rem2d_mj.blueprint import Blueprint, Limits
 from rem2d_mj.config import QDConfig, RunConfig
 from rem2d_mj.diversity import morphological_coordinates
-from rem2d_mj.errors import ConfigError, StoreError
+from rem2d_mj.errors import ConfigError, StoreError, check_header
 from rem2d_mj.evolution.loop import CHECKPOINT_FORMAT, ProgressFn, _Run, dump_individual, load_individual
 from rem2d_mj.evolution.toolbox import Individual
 from rem2d_mj.fitness import FAILURE_FITNESS
 from rem2d_mj.parallel import Backend
-from rem2d_mj.inputs import check_header
 from rem2d_mj.store import RunStore, read_csv
 
 __all__ = [
@@ -96,8 +95,6 @@ QD_LOG_FIELDS = (
     "improved",
 )
 DESCRIPTOR_NAMES = {"morphology": ("x_sum", "y_sum"), "size": ("modules", "leaves")}
-MORPHOLOGY_RESOLUTION = (20, 20)  # cells along x sum, y sum
-MORPHOLOGY_BOUNDS = ((-105.0, 105.0), (-100.0, 110.0))  # layout units (tree edges); see the docstring
 QD_SCORE_OFFSET = FAILURE_FITNESS  # the lowest fitness there is (0 m): the QD-score is the plain sum
 _ARCHIVE_CHILD = 3  # the archive's SeedSequence child; the loop uses children 0, 1 and 2
 _PYRIBS_MISSING = (
@@ -148,17 +145,10 @@ class DescriptorSpace:
 
 
 def descriptor_space(qd: QDConfig, limits: Limits) -> DescriptorSpace:
-    """The grid of ``qd``: its resolution and bounds, or the descriptors' defaults."""
-    if qd.descriptors == "size":
-        n = limits.max_modules
-        resolution, bounds = (n, n), ((0.5, n + 0.5), (0.5, n + 0.5))
-    else:
-        resolution, bounds = MORPHOLOGY_RESOLUTION, MORPHOLOGY_BOUNDS
+    """The grid of ``qd``: its resolution and bounds, or the descriptors' defaults (:meth:`QDConfig.grid`)."""
+    resolution, bounds = qd.grid(limits)
     return DescriptorSpace(
-        descriptors=qd.descriptors,
-        names=DESCRIPTOR_NAMES[qd.descriptors],
-        resolution=qd.resolution or resolution,
-        bounds=qd.bounds or bounds,
+        descriptors=qd.descriptors, names=DESCRIPTOR_NAMES[qd.descriptors], resolution=resolution, bounds=bounds
     )
 
 

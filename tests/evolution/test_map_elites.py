@@ -13,14 +13,13 @@ import pytest
 
 from rem2d_mj.blueprint import Blueprint, Limits
 from rem2d_mj.cli import main
-from rem2d_mj.config import QDConfig, RunConfig, load_config
+from rem2d_mj.config import MORPHOLOGY_BOUNDS, QDConfig, RunConfig, load_config
 from rem2d_mj.encodings import get_encoding
 from rem2d_mj.errors import ConfigError
 from rem2d_mj.evaluation import EvaluationResult
 from rem2d_mj.evolution.loop import evolve, resume
 from rem2d_mj.evolution.map_elites import (
     ARCHIVE_FORMAT,
-    MORPHOLOGY_BOUNDS,
     QD_LOG_FIELDS,
     Archive,
     describe,
@@ -236,7 +235,9 @@ def test_cli_flags_choose_map_elites(tmp_path: Path, capsys: pytest.CaptureFixtu
             "--backend", "serial", "--quiet"]
     assert main([*args, "--descriptors", "size", "--resolution", "10", "-o", str(tmp_path / "run")]) == 0
     qd = json.loads((tmp_path / "run" / "run.json").read_text())["config"]["qd"]
-    assert qd == {"algorithm": "map-elites", "descriptors": "size", "resolution": [10, 10]}
+    # run.json records the resolved grid: the resolution given and the size descriptors' default bounds
+    assert qd == {"algorithm": "map-elites", "descriptors": "size", "resolution": [10, 10],
+                  "bounds": [[0.5, 20.5], [0.5, 20.5]]}
     assert len(read_csv(tmp_path / "run" / "qd_log.csv")) == 2
     assert main(["resume", str(tmp_path / "run"), "--generations", "3", "--quiet"]) == 0
     assert len(read_csv(tmp_path / "run" / "qd_log.csv")) == 3
