@@ -82,8 +82,8 @@ class SineController:
         angle, contact, orientation = gains
         return replace(self, angle_gain=angle, contact_gain=contact, orientation_gain=orientation)
 
-    def validate(self, where: str) -> list[str]:
-        """Return the problems with these parameters (empty if valid)."""
+    def validate(self) -> list[tuple[str, str]]:
+        """The problems with these parameters as (parameter, problem) pairs (empty if valid)."""
         problems = []
         for name, bounds in (
             ("amplitude", AMPLITUDE_RANGE),
@@ -94,9 +94,9 @@ class SineController:
         ):
             value = getattr(self, name)
             if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
-                problems.append(f"{where}.{name}: expected a finite number, got {value!r}")
+                problems.append((name, f"expected a finite number, got {value!r}"))
             elif not bounds[0] <= value <= bounds[1]:
-                problems.append(f"{where}.{name}: {value!r} is outside [{bounds[0]:.6g}, {bounds[1]:.6g}]")
+                problems.append((name, f"{value!r} is outside [{bounds[0]:.6g}, {bounds[1]:.6g}]"))
         return problems
 
     def clipped(self, max_offset: float = OFFSET_RANGE[1]) -> SineController:

@@ -16,8 +16,8 @@ from typing import Any
 from rem2d_mj.atomic import write_json_atomic
 from rem2d_mj.blueprint import BLUEPRINT_FORMAT, Blueprint, Limits
 from rem2d_mj.encodings import ENCODING_NAMES, Encoding, get_encoding
-from rem2d_mj.errors import BlueprintError, GenomeError, suggest
-from rem2d_mj.inputs import check_header, load_json
+from rem2d_mj.errors import BlueprintError, GenomeError, check_header, suggest
+from rem2d_mj.inputs import load_json
 
 __all__ = ["GENOME_FORMAT", "genome_document", "load_creature", "save_genome"]
 
@@ -43,27 +43,22 @@ def save_genome(path: str | os.PathLike[str], encoding: Encoding, genome: Any) -
 
 def parse_genome_document(data: Any, where: str = "genome file") -> tuple[Encoding, Any]:
     """The encoding and genome of a genome file's contents."""
-    if not isinstance(data, dict):
-        raise GenomeError(f"{where}: expected a JSON object")
-    check_header(where, data, fmt=None, version=GENOME_VERSION, error=GenomeError)
+    check_header(where, data, fmt=GENOME_FORMAT, version=GENOME_VERSION, error=GenomeError)
     name = data.get("encoding")
     if name not in ENCODING_NAMES:
-        raise GenomeError(f"{where}.encoding: unknown encoding {name!r}{suggest(str(name), ENCODING_NAMES)}")
+        hint = suggest(str(name), ENCODING_NAMES)
+        raise GenomeError(f"unknown encoding {name!r}{hint}", at=(where, "encoding"))
     raw = data.get("limits", {})
     if not isinstance(raw, dict) or set(raw) - {"max_depth", "max_modules"}:
-        raise GenomeError(f"{where}.limits: expected an object with max_depth and max_modules")
+        raise GenomeError("expected an object with max_depth and max_modules", at=(where, "limits"))
     try:
         limits = Limits(**raw)
-    except BlueprintError as exc:
-        raise GenomeError(f"{where}.{exc}") from None
+    except BlueprintError as exc:  # at ("limits", key)
+        raise exc.moved(GenomeError, (where, *exc.at)) from None
     encoding = get_encoding(name, limits)
     if "genome" not in data:
-        raise GenomeError(f"{where}.genome: missing")
-    genome = data["genome"]
-    if isinstance(genome, dict) and "version" in genome and type(genome["version"]) is not int:
-        # the encodings compare versions with ==, which takes true and 1.0 for 1
-        raise GenomeError(f"{where}.genome.version: expected an integer, got {genome['version']!r}")
-    return encoding, encoding.from_json(genome)
+        raise GenomeError("missing", at=(where, "genome"))
+    return encoding, encoding.from_json(data["genome"])  # its errors name the field from the encoding's name
 
 
 def load_creature(path: str | os.PathLike[str]) -> tuple[Blueprint, tuple[Encoding, Any] | None]:

@@ -19,8 +19,11 @@ table) and what was stored (``[store]``) do not change results, so they do not c
 This module reads ``run.json``, ``log.csv``, ``elites.jsonl``, ``best.json``, ``sweep.json`` and
 the population files, nothing else. The store's readers parse every line whole; the population
 and elite readers here can parse only a record's head (its scalar fields) or a sample of the
-elites, because at the paper's scale the genomes make the files hundreds of megabytes. A run whose ``run.json`` leaves the mutation rates out used its
-encoding's Table 1 preset, which is taken from :mod:`rem2d_mj.evolution.presets` (plain data).
+elites, because at the paper's scale the genomes make the files hundreds of megabytes.
+
+A run's settings are the resolved configuration in its ``run.json`` (the store resolves an old
+file that left defaults out as it was resolved then): nothing here knows today's defaults, and
+nothing here imports the physics or the evolution.
 """
 
 from __future__ import annotations
@@ -36,8 +39,7 @@ from typing import Any, TypeVar
 import numpy as np
 from numpy.typing import NDArray
 
-from rem2d_mj.errors import Rem2dError, StoreError
-from rem2d_mj.evolution.presets import PAPER_SIGMA, TABLE1
+from rem2d_mj.errors import Rem2dError, StoreError, check_header, render_location
 from rem2d_mj.inputs import load_json
 from rem2d_mj.store import (
     LOG_FIELDS,
@@ -64,7 +66,8 @@ __all__ = [
 ]
 
 SWEEP_FORMAT = "rem2d-mj/sweep"
-DEFAULT_GENERATIONS = 1000  # what a run without a generation or evaluation budget runs (config.py)
+MISSING = "missing from the resolved configuration"
+SWEEP_VERSION = 1  # the version this reads (rem2d_mj.evolution.sweep writes it)
 NEUTRAL_TABLES = ("evaluation", "store")  # config tables that do not change a run's results
 T = TypeVar("T")
 GENOME_KEY = ', "genome": '  # where a stored record's scalar head ends (json.dumps separators)
@@ -197,17 +200,21 @@ class RunSet:
         return groups
 
 
-def _number(config: dict[str, Any], key: str, default: float) -> float:
-    value = config.get(key)
-    return default if value is None else float(value)
+def _setting(where: Path, config: dict[str, Any], table: str, key: str) -> Any:
+    """``config[table][key]`` of a resolved configuration; a missing one is a :class:`StoreError`."""
+    values = config.get(table)
+    if not isinstance(values, dict) or key not in values:
+        raise StoreError(MISSING, at=(f"{where}/run.json", "config", table, key))
+    return values[key]
 
 
-def _planned_generations(ea: dict[str, Any], population: int) -> int:
-    if ea.get("generations") is not None:
-        return int(ea["generations"])
-    if ea.get("evaluations") is not None:
-        return max(1, int(ea["evaluations"]) // population)
-    return DEFAULT_GENERATIONS
+def _number(value: Any) -> float:
+    return math.nan if value is None else float(value)
+
+
+def _fingerprint(config: dict[str, Any]) -> str:
+    """The settings that determine a run's results (its resolved configuration less where it ran)."""
+    return json.dumps({k: v for k, v in config.items() if k not in NEUTRAL_TABLES}, sort_keys=True)
 
 
 def _log_table(rows: list[dict[str, Any]], where: Path) -> dict[str, NDArray[np.float64]]:
@@ -220,7 +227,7 @@ def _log_table(rows: list[dict[str, Any]], where: Path) -> dict[str, NDArray[np.
             continue  # a row from another format version or a damaged line
         by_generation[generation] = values
     if not by_generation:
-        raise StoreError(f"{where}: no completed generation in log.csv")
+        raise StoreError("no completed generation in log.csv", at=(str(where),))
     ordered = [by_generation[g] for g in sorted(by_generation)]
     return {k: np.array([row[k] for row in ordered]) for k in LOG_FIELDS}
 
@@ -237,31 +244,32 @@ def load_run(path: str | os.PathLike[str], sweep: SweepCell | None = None) -> Ru
     """
     path = Path(path)
     info = read_run_info(path)
-    config: dict[str, Any] = info["config"] if isinstance(info.get("config"), dict) else {}
-    ea: dict[str, Any] = config["ea"] if isinstance(config.get("ea"), dict) else {}
-    encoding = str(info.get("encoding", config.get("encoding", "unknown")))
-    preset = TABLE1.get(encoding)
-    controller = _number(ea, "controller_rate", preset.controller_rate if preset else math.nan)
-    morphology = _number(ea, "morphology_rate", preset.morphology_rate if preset else math.nan)
-    population = int(ea.get("population", 100))
+    config: dict[str, Any] = info["config"]
     log = _log_table(read_csv(path / "log.csv"), path)
-    return Run(
-        path=path,
-        encoding=encoding,
-        seed=int(info.get("seed", config.get("seed", 0))),
-        controller_rate=controller,
-        morphology_rate=morphology,
-        sigma=_number(ea, "sigma", PAPER_SIGMA),
-        population=population,
-        planned_generations=_planned_generations(ea, population),
-        log=log,
-        sweep=sweep,
-        algorithm=str((config.get("qd") or {}).get("algorithm", "ea")),
-        switch_to_direct=None if ea.get("switch_to_direct") is None else int(ea["switch_to_direct"]),
-        fingerprint=json.dumps(
-            {k: v for k, v in config.items() if k not in NEUTRAL_TABLES} | {"seed": info.get("seed")}, sort_keys=True
-        ) if config else "",
-    )
+    try:
+        switch = _setting(path, config, "ea", "switch_to_direct")
+        run = Run(
+            path=path,
+            encoding=str(config["encoding"]),
+            seed=int(config["seed"]),
+            controller_rate=_number(_setting(path, config, "ea", "controller_rate")),
+            morphology_rate=_number(_setting(path, config, "ea", "morphology_rate")),
+            sigma=float(_setting(path, config, "ea", "sigma")),
+            population=int(_setting(path, config, "ea", "population")),
+            planned_generations=int(_setting(path, config, "ea", "generations")),
+            log=log,
+            sweep=sweep,
+            algorithm=str(_setting(path, config, "qd", "algorithm")),
+            switch_to_direct=None if switch is None else int(switch),
+            fingerprint=_fingerprint(config),
+        )
+    except StoreError:
+        raise
+    except KeyError as exc:
+        raise StoreError(MISSING, at=(f"{path}/run.json", "config", exc.args[0])) from None
+    except (TypeError, ValueError) as exc:  # a value of the wrong type (StoreError is raised above)
+        raise StoreError(f"malformed ({exc})", at=(f"{path}/run.json", "config")) from None
+    return run
 
 
 def _sweep_cells(sweep_dir: Path) -> Iterator[tuple[Path, SweepCell | None, str | None]]:
@@ -271,12 +279,13 @@ def _sweep_cells(sweep_dir: Path) -> Iterator[tuple[Path, SweepCell | None, str 
     except StoreError as exc:
         yield sweep_dir, None, f"sweep.json unreadable ({exc})"
         return
-    if (
-        not isinstance(manifest, dict)
-        or manifest.get("format") != SWEEP_FORMAT
-        or not isinstance(manifest.get("cells"), list)
-    ):
-        yield sweep_dir, None, "sweep.json is not a rem2d-mj sweep manifest"
+    try:
+        check_header("sweep.json", manifest, fmt=SWEEP_FORMAT, version=SWEEP_VERSION, error=StoreError)
+    except StoreError as exc:
+        yield sweep_dir, None, f"not a rem2d-mj sweep manifest ({exc})"
+        return
+    if not isinstance(manifest.get("cells"), list):
+        yield sweep_dir, None, "sweep.json.cells: missing or not a list"
         return
     for i, entry in enumerate(manifest["cells"]):
         try:
@@ -361,13 +370,13 @@ def _drop_duplicates(runs: Sequence[Run]) -> tuple[tuple[Run, ...], list[Skip]]:
     return tuple(r for r in runs if id(r) in chosen), skips
 
 
-def _reason(exc: Exception, path: Path) -> str:
-    """The message of ``exc`` without a leading ``<path>:`` (the skip names the path already)."""
-    text = str(exc)
-    for prefix in (f"{path}/run.json: ", f"{path}: "):
-        if text.startswith(prefix):
-            return text[len(prefix) :]
-    return text
+def _reason(exc: Rem2dError, path: Path) -> str:
+    """The message of ``exc`` where ``path`` is named already (by the skip): its location below ``path``."""
+    if exc.at == (str(path),):
+        return exc.problem
+    if exc.at and exc.at[0] == str(path / "run.json"):
+        return f"{render_location(('run.json', *exc.at[1:]))}: {exc.problem}" if exc.at[1:] else exc.problem
+    return str(exc)
 
 
 def _complete_lines(path: Path) -> list[str]:
@@ -379,7 +388,7 @@ def _complete_lines(path: Path) -> list[str]:
     try:
         text = read_text(path)
     except FileNotFoundError as exc:
-        raise StoreError(f"{path}: unreadable ({exc})") from None
+        raise StoreError(f"unreadable ({exc})", at=(str(path),)) from None
     lines = text.split("\n")
     return [line for line in lines[:-1] if line.strip()]  # the last piece has no newline: torn or empty
 

@@ -49,9 +49,9 @@ from rem2d_mj.encodings.templates import (
     Template,
     mutate_template,
     mutate_templates,
-    template_from_json,
     template_kind,
 )
+from rem2d_mj.encodings._json import check_genome_head, expect_list, shape, templates_from_json
 from rem2d_mj.errors import ConfigError, GenomeError, suggest
 from rem2d_mj.modules import SITES, Disc, Site
 
@@ -148,7 +148,9 @@ class LSystemGenome:
     def __post_init__(self) -> None:
         extra = MAX_SYMBOLS - N_TEMPLATES
         if len(self.origins) > extra:
-            raise GenomeError(f"lsystem.origins: {len(self.origins)} split symbols exceed the cap of {extra}")
+            raise GenomeError(
+                f"{len(self.origins)} split symbols exceed the cap of {extra}", at=("lsystem", "origins")
+            )
         for i, origin in enumerate(self.origins):
             if isinstance(origin, bool) or not isinstance(origin, int) or not 0 <= origin < N_TEMPLATES:
                 raise GenomeError(
@@ -162,7 +164,9 @@ class LSystemGenome:
         for k, rule in enumerate(self.rules):
             for p in rule.products:
                 if not 0 <= p.symbol < n:
-                    raise GenomeError(f"lsystem.rules[{k}]: symbol {p.symbol!r} is outside [0, {n - 1}]")
+                    raise GenomeError(
+                        f"symbol {p.symbol!r} is outside [0, {n - 1}]", at=("lsystem", "rules", k)
+                    )
         if any(rule.alphabet != n for rule in self.rules):
             object.__setattr__(self, "rules", tuple(Rule(rule.products, n) for rule in self.rules))
 
@@ -398,23 +402,11 @@ class LSystemEncoding:
         Raises:
             GenomeError: a field is missing or malformed; the message names the field.
         """
-        if not isinstance(data, Mapping):
-            raise GenomeError("lsystem: expected a JSON object")
-        for key in data:
-            if key not in JSON_KEYS:
-                raise GenomeError(f"lsystem: unknown key {key!r}{suggest(str(key), JSON_KEYS)}")
-        if data.get("encoding") != self.name:
-            raise GenomeError(f"lsystem.encoding: expected {self.name!r}, got {data.get('encoding')!r}")
-        if data.get("version") != LSYSTEM_VERSION:
-            raise GenomeError(
-                f"lsystem.version: unsupported version {data.get('version')!r}; this reads {LSYSTEM_VERSION}"
-            )
+        data = check_genome_head(self.name, data, LSYSTEM_VERSION, JSON_KEYS)
         origins = _origins_from_json(data.get("origins", []))
         n = N_TEMPLATES + len(origins)
-        templates = _templates_from_json(data.get("templates"), origins)
-        raw = data.get("rules")
-        if not isinstance(raw, list) or len(raw) != n:
-            raise GenomeError(f"lsystem.rules: expected a list of {n} rules, got {_shape(raw)}")
+        templates = templates_from_json("lsystem.templates", data.get("templates"), origins)
+        raw = expect_list("lsystem.rules", data.get("rules"), n, items="rules")
         rules = tuple(_rule_from_json(f"lsystem.rules[{k}]", rule, n) for k, rule in enumerate(raw))
         return LSystemGenome(templates, rules, origins)
 
@@ -462,28 +454,30 @@ def _grow(
 
 def _rule_from_json(where: str, raw: Any, alphabet: int) -> Rule:
     if not isinstance(raw, list):
-        raise GenomeError(f"{where}: expected a list of products, got {_shape(raw)}")
+        raise GenomeError(f"expected a list of products, got {shape(raw)}", at=(where,))
     if len(raw) > MAX_PRODUCTS:
-        raise GenomeError(f"{where}: {len(raw)} products exceed the {MAX_PRODUCTS} sites")
+        raise GenomeError(f"{len(raw)} products exceed the {MAX_PRODUCTS} sites", at=(where,))
     products: list[Product] = []
     for j, item in enumerate(raw):
         at = f"{where}[{j}]"
         if not isinstance(item, Mapping):
-            raise GenomeError(f"{at}: expected an object with 'site' and 'symbol'")
+            raise GenomeError("expected an object with 'site' and 'symbol'", at=(at,))
         for key in item:
             if key not in PRODUCT_KEYS:
-                raise GenomeError(f"{at}: unknown key {key!r}{suggest(str(key), PRODUCT_KEYS)}")
+                raise GenomeError(f"unknown key {key!r}{suggest(str(key), PRODUCT_KEYS)}", at=(at,))
         value = item.get("site")
         try:
             site = Site(value)
         except ValueError:
             hint = suggest(str(value), [s.value for s in Site])
-            raise GenomeError(f"{at}.site: expected 'left', 'right' or 'top', got {value!r}{hint}") from None
+            raise GenomeError(
+                f"expected 'left', 'right' or 'top', got {value!r}{hint}", at=(at, "site")
+            ) from None
         if any(p.site is site for p in products):
-            raise GenomeError(f"{at}.site: site {site.value!r} already has a product in this rule")
+            raise GenomeError(f"site {site.value!r} already has a product in this rule", at=(at, "site"))
         symbol = item.get("symbol")
         if isinstance(symbol, bool) or not isinstance(symbol, int) or not 0 <= symbol < alphabet:
-            raise GenomeError(f"{at}.symbol: expected an int in [0, {alphabet - 1}], got {symbol!r}")
+            raise GenomeError(f"expected an int in [0, {alphabet - 1}], got {symbol!r}", at=(at, "symbol"))
         products.append(Product(site, symbol))
     return Rule(tuple(products), alphabet)
 
@@ -492,7 +486,8 @@ def _origins_from_json(raw: Any) -> tuple[int, ...]:
     extra = MAX_SYMBOLS - N_TEMPLATES
     if not isinstance(raw, list) or len(raw) > extra:
         raise GenomeError(
-            f"lsystem.origins: expected a list of at most {extra} template indices, got {_shape(raw)}"
+            f"expected a list of at most {extra} template indices, got {shape(raw)}",
+            at=("lsystem", "origins"),
         )
     for i, origin in enumerate(raw):
         if isinstance(origin, bool) or not isinstance(origin, int) or not 0 <= origin < N_TEMPLATES:
@@ -500,27 +495,3 @@ def _origins_from_json(raw: Any) -> tuple[int, ...]:
                 f"lsystem.origins[{i}]: expected an int in [0, {N_TEMPLATES - 1}], got {origin!r}"
             )
     return tuple(raw)
-
-
-def _templates_from_json(raw: Any, origins: tuple[int, ...]) -> tuple[Template, ...]:
-    n = N_TEMPLATES + len(origins)
-    if not isinstance(raw, list) or len(raw) != n:
-        raise GenomeError(f"lsystem.templates: expected a list of {n} templates, got {_shape(raw)}")
-    out = []
-    for i, item in enumerate(raw):
-        where = f"lsystem.templates[{i}]"
-        template = template_from_json(where, item)
-        origin = i if i < N_TEMPLATES else origins[i - N_TEMPLATES]
-        kind = template_kind(origin)
-        if not isinstance(template.module, kind):
-            got = template.module.type.value
-            what = f"template {i}" if i == origin else f"template {i} (split from {origin})"
-            raise GenomeError(f"{where}.module.type: {what} must be a {kind.type.value}, got {got!r}")
-        out.append(template)
-    return tuple(out)
-
-
-def _shape(value: Any) -> str:
-    if value is None:
-        return "nothing"
-    return f"a list of {len(value)}" if isinstance(value, list) else f"a {type(value).__name__}"

@@ -21,7 +21,7 @@ from enum import StrEnum
 from pathlib import Path
 from typing import Any
 
-from rem2d_mj.config import RunConfig, from_dict, load_config
+from rem2d_mj.config import RunConfig, from_dict, load_config, resolve_config
 from rem2d_mj.errors import Rem2dError, StoreError
 from rem2d_mj.evolution.loop import GenerationalEA
 from rem2d_mj.evolution.map_elites import MapElites, require_pyribs
@@ -97,7 +97,8 @@ def evolve(
             resumable).
         EvaluationError: an evaluation raised (beyond ``[evaluation] tolerate_errors``).
     """
-    resolve_rates(config)  # validate before anything is written
+    config = resolve_config(config)  # what run.json records; validated before anything is written
+    resolve_rates(config)
     strategy = make_strategy(config)
     RunStore.check_new(run_dir, overwrite=overwrite)
     with (
@@ -108,10 +109,10 @@ def evolve(
 
 
 def stored_config(run_dir: str | os.PathLike[str]) -> RunConfig:
-    """A run's configuration: ``run.json``'s, or ``config.toml``'s if its creation was interrupted."""
+    """A run's resolved configuration: its ``run.json``'s, or its ``config.toml``'s if never completed."""
     path = Path(run_dir)
     if not is_run_dir(path) and (path / "config.toml").is_file():
-        return load_config(path / "config.toml")
+        return resolve_config(load_config(path / "config.toml"))
     return from_dict(read_run_info(path)["config"], f"{path}/run.json")
 
 

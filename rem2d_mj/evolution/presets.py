@@ -41,3 +41,4 @@ def preset(encoding: str) -> Preset:
     if encoding not in TABLE1:
         raise ConfigError(f"unknown encoding {encoding!r}{suggest(encoding, TABLE1)}")
     return TABLE1[encoding]
+
