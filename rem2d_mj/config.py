@@ -69,9 +69,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import tomli_w
+
 from rem2d_mj.blueprint import DEFAULT_LIMITS, Limits
 from rem2d_mj.encodings import ENCODING_NAMES, Compat, parse_compat
-from rem2d_mj.errors import BlueprintError, ConfigError, suggest
+from rem2d_mj.errors import BlueprintError, ConfigError, render_location, suggest
 from rem2d_mj.evaluation import EvalConfig
 from rem2d_mj.inputs import read_text
 from rem2d_mj.simulation import SimConfig
@@ -87,12 +89,15 @@ __all__ = [
     "RunConfig",
     "StoreConfig",
     "load_config",
+    "resolve_config",
 ]
 
 BACKENDS = ("serial", "process", "dask")
 ALGORITHMS = ("ea", "map-elites")
 DESCRIPTORS = ("morphology", "size")
 N_DESCRIPTORS = 2  # every descriptor choice has two axes
+MORPHOLOGY_RESOLUTION = (20, 20)  # MAP-Elites cells along x sum, y sum (docs/map-elites.md)
+MORPHOLOGY_BOUNDS = ((-105.0, 105.0), (-100.0, 110.0))  # layout units (tree edges); see map_elites
 
 
 def _int(where: str, value: Any, minimum: int) -> int:
@@ -140,8 +145,8 @@ class EAConfig:
         _int("[ea] population", self.population, 2)
         try:  # canonical form: a profile name or the switches in their documented order
             object.__setattr__(self, "compat", parse_compat(self.compat).name)
-        except ConfigError as exc:
-            raise ConfigError(f"config [ea] {exc}") from None
+        except ConfigError as exc:  # at ("compat",)
+            raise ConfigError(f"config [ea] {render_location(exc.at)}: {exc.problem}") from None
         _rate("[ea] lsystem_split_rate", self.lsystem_split_rate)
         if self.switch_to_direct is not None:
             _int("[ea] switch_to_direct", self.switch_to_direct, 1)
@@ -245,6 +250,19 @@ class QDConfig:
         if self.bounds is not None:
             object.__setattr__(self, "bounds", _bounds(self.bounds))
 
+    def grid(self, limits: Limits) -> tuple[tuple[int, int], tuple[tuple[float, float], tuple[float, float]]]:
+        """The archive's resolution and bounds: these, or the descriptors' defaults.
+
+        ``morphology``: 20 x 20 cells over the layout sums; ``size``: one cell per module and leaf
+        count from 1 to ``limits.max_modules`` on both axes (bounds ``[0.5, max_modules + 0.5]``).
+        """
+        if self.descriptors == "size":
+            n = limits.max_modules
+            resolution, bounds = (n, n), ((0.5, n + 0.5), (0.5, n + 0.5))
+        else:
+            resolution, bounds = MORPHOLOGY_RESOLUTION, MORPHOLOGY_BOUNDS
+        return self.resolution or resolution, self.bounds or bounds
+
 
 def _resolution(value: Any) -> tuple[int, int]:
     if isinstance(value, (list, tuple)) and len(value) == N_DESCRIPTORS:
@@ -308,31 +326,24 @@ class RunConfig:
         return EvalConfig(terrain=self.terrain, simulation=self.simulation)
 
     def to_dict(self) -> dict[str, Any]:
-        """A plain dict (TOML/JSON-ready; ``None`` values are left out)."""
+        """A plain JSON-ready dict of every key; a value left to a default elsewhere is ``None``.
 
-        def clean(obj: Any) -> Any:
-            return {k: v for k, v in dataclasses.asdict(obj).items() if v is not None}
+        Lists are lists (``resolution``, ``bounds``), so the dict equals its own JSON round trip.
+        """
 
-        return {
-            "encoding": self.encoding,
-            "seed": self.seed,
-            "ea": clean(self.ea),
-            "limits": clean(self.limits),
-            "terrain": clean(self.terrain),
-            "simulation": clean(self.simulation),
-            "evaluation": clean(self.evaluation),
-            "store": clean(self.store),
-            "qd": clean(self.qd),
-        }
+        def table(obj: Any) -> dict[str, Any]:
+            return {k: _plain(v) for k, v in dataclasses.asdict(obj).items()}
+
+        tables = {name: table(getattr(self, name)) for name in _TABLES}
+        return {"encoding": self.encoding, "seed": self.seed, **tables}
 
     def to_toml(self) -> str:
-        """TOML text that :func:`load_config` reads back to an equal config."""
-        lines = [f"encoding = {_toml_value(self.encoding)}", f"seed = {self.seed}"]
-        for table, values in self.to_dict().items():
-            if isinstance(values, dict):
-                lines.append(f"\n[{table}]")
-                lines.extend(f"{k} = {_toml_value(v)}" for k, v in values.items())
-        return "\n".join(lines) + "\n"
+        """TOML text that :func:`load_config` reads back to an equal config (``None`` keys left out)."""
+        data = {
+            key: {k: v for k, v in value.items() if v is not None} if isinstance(value, dict) else value
+            for key, value in self.to_dict().items()
+        }
+        return tomli_w.dumps(data)
 
     def replace(self, **tables: dict[str, Any]) -> RunConfig:
         """A copy with some keys changed: ``replace(ea={"population": 20}, seed=...)`` style."""
@@ -353,14 +364,9 @@ _TOP = {"encoding", "seed", *_TABLES}
 _EA_ONLY = ("tournament_size", "elitism", "plus_selection", "switch_to_direct")
 
 
-def _toml_value(value: Any) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, str):
-        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    if isinstance(value, (list, tuple)):
-        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
-    return repr(value)
+def _plain(value: Any) -> Any:
+    """``value`` with tuples turned into lists (as JSON and TOML give them back)."""
+    return [_plain(v) for v in value] if isinstance(value, (list, tuple)) else value
 
 
 def _merge(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]:
@@ -392,11 +398,43 @@ def from_dict(data: dict[str, Any], where: str = "config") -> RunConfig:
                 raise ConfigError(f"{where} [{table}]: unknown key {key!r}{suggest(str(key), names)}")
         try:
             kwargs[table] = cls(**raw)
-        except BlueprintError as exc:  # Limits reports as a blueprint error
-            raise ConfigError(f"{where} [{table}] {str(exc).split('.', 1)[-1]}") from None
+        except BlueprintError as exc:  # Limits reports as a blueprint error at ("limits", key)
+            raise ConfigError(f"{where} [{table}] {exc.at[-1]}: {exc.problem}") from None
         except TypeError as exc:
             raise ConfigError(f"{where} [{table}]: {exc}") from None
     return RunConfig(**kwargs)
+
+
+def resolve_config(config: RunConfig) -> RunConfig:
+    """``config`` with every default spelled out: the configuration a run records in ``run.json``.
+
+    The rates left ``None`` take the encoding's Table 1 preset, the budget becomes ``generations``
+    (an ``evaluations`` budget is ``evaluations // population`` generations, at least 1; none is
+    1000), ``[simulation] timestep`` the scene template's step, and a MAP-Elites run's grid the
+    descriptors' defaults (:meth:`QDConfig.grid`). Values the run does not use stay ``None``
+    (``switch_to_direct`` of a run that never switches, the grid of an EA run). Resolving a
+    resolved config changes nothing, and the run is the same: each value is the one the default gave.
+
+    Raises:
+        ConfigError: an encoding without a Table 1 preset.
+    """
+    from rem2d_mj.evolution.presets import preset  # plain data; imported late (its package imports this)
+
+    table1 = preset(config.encoding)
+    ea = config.ea
+    tables: dict[str, dict[str, Any]] = {
+        "ea": {
+            "controller_rate": table1.controller_rate if ea.controller_rate is None else ea.controller_rate,
+            "morphology_rate": table1.morphology_rate if ea.morphology_rate is None else ea.morphology_rate,
+            "generations": ea.n_generations,
+            "evaluations": None,
+        },
+        "simulation": {"timestep": config.eval_config.resolved().simulation.timestep},
+    }
+    if config.qd.algorithm == "map-elites":
+        resolution, bounds = config.qd.grid(config.limits)
+        tables["qd"] = {"resolution": resolution, "bounds": bounds}
+    return config.replace(**tables)
 
 
 def load_config(path: str | Path) -> RunConfig:

@@ -60,6 +60,7 @@ LAYERS: tuple[Layer, ...] = (
             "encodings.compat",
             "encodings.templates",
             "encodings._network",
+            "encodings._json",
             "encodings.direct",
             "encodings.lsystem",
             "encodings.cellular",

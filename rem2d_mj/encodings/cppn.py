@@ -59,11 +59,8 @@ from numpy.typing import NDArray
 
 from rem2d_mj.blueprint import DEFAULT_LIMITS, Blueprint, Limits
 from rem2d_mj.encodings._activations import ACTIVATIONS, activate
-from rem2d_mj.encodings._network import (
-    N_INPUTS,
-    N_OUTPUTS,
-    check_inputs,
-    develop_tree,
+from rem2d_mj.encodings._json import (
+    check_genome_head,
     expect_list,
     expect_mapping,
     parse_bool,
@@ -72,6 +69,12 @@ from rem2d_mj.encodings._network import (
     parse_number,
     templates_from_json,
     templates_to_json,
+)
+from rem2d_mj.encodings._network import (
+    N_INPUTS,
+    N_OUTPUTS,
+    check_inputs,
+    develop_tree,
 )
 from rem2d_mj.encodings.compat import Compat
 from rem2d_mj.encodings.templates import (
@@ -427,13 +430,7 @@ class CppnEncoding:
             GenomeError: a field is missing or malformed, or the network is not a valid
                 feed-forward neat genome; the message names the field.
         """
-        expect_mapping("cppn", data, JSON_KEYS)
-        if data.get("encoding") != self.name:
-            raise GenomeError(f"cppn.encoding: expected {self.name!r}, got {data.get('encoding')!r}")
-        if data.get("version") != CPPN_VERSION:
-            raise GenomeError(
-                f"cppn.version: unsupported version {data.get('version')!r}; this reads {CPPN_VERSION}"
-            )
+        data = check_genome_head(self.name, data, CPPN_VERSION, JSON_KEYS)
         network = expect_mapping("cppn.network", data.get("network"), NETWORK_KEYS)
         nodes = _nodes_from_json(network.get("nodes"), self._n_outputs)
         keys = {n.key for n in nodes}
@@ -460,7 +457,7 @@ def _nodes_from_json(raw: Any, n_outputs: int = N_OUTPUTS) -> tuple[CppnNode, ..
         fields = expect_mapping(where, item, NODE_KEYS)
         key = parse_int(where, fields, "key", 0, MAX_KEY)
         if key in seen:
-            raise GenomeError(f"{where}.key: node {key} appears twice")
+            raise GenomeError(f"node {key} appears twice", at=(where, "key"))
         seen.add(key)
         nodes.append(
             CppnNode(
@@ -495,16 +492,16 @@ def _connections_from_json(
             or len(pair) != 2
             or any(isinstance(k, bool) or not isinstance(k, int) for k in pair)
         ):
-            raise GenomeError(f"{where}.key: expected [source, target] node keys, got {pair!r}")
+            raise GenomeError(f"expected [source, target] node keys, got {pair!r}", at=(where, "key"))
         key = (pair[0], pair[1])
         if key[0] not in sources:
             raise GenomeError(
                 f"{where}.key: source {key[0]} is not an input (-1..-{N_INPUTS}) or hidden node"
             )
         if key[1] not in node_keys:
-            raise GenomeError(f"{where}.key: target {key[1]} is not a hidden or output node")
+            raise GenomeError(f"target {key[1]} is not a hidden or output node", at=(where, "key"))
         if key in keys:
-            raise GenomeError(f"{where}.key: connection {list(key)} appears twice")
+            raise GenomeError(f"connection {list(key)} appears twice", at=(where, "key"))
         if creates_cycle(keys, key):
             raise GenomeError(
                 f"{where}.key: connection {list(key)} closes a cycle; the network must be feed-forward"

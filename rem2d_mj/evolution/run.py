@@ -29,14 +29,13 @@ from typing import Any
 import numpy as np
 
 from rem2d_mj.blueprint import Blueprint
-from rem2d_mj.config import RunConfig
+from rem2d_mj.config import RunConfig, resolve_config
 from rem2d_mj.creature_file import creature_xml
 from rem2d_mj.diversity import morphological_coordinates, population_ted
 from rem2d_mj.encodings import Encoding, MutationRates, get_encoding
-from rem2d_mj.errors import StoreError
+from rem2d_mj.errors import StoreError, check_header
 from rem2d_mj.evaluation import EvaluationResult
 from rem2d_mj.evolution._worker import evaluate_task
-from rem2d_mj.evolution.presets import preset
 from rem2d_mj.evolution.strategy import INITIAL_CHILD, Strategy, seed_child
 from rem2d_mj.evolution.toolbox import Individual, make_toolbox
 from rem2d_mj.fitness import FAILURE_FITNESS
@@ -85,13 +84,10 @@ class RunSummary:
 
 
 def resolve_rates(config: RunConfig) -> MutationRates:
-    """The run's mutation rates: the config's, or the encoding's Table 1 preset."""
-    p = preset(config.encoding)
-    return MutationRates(
-        controller=p.controller_rate if config.ea.controller_rate is None else config.ea.controller_rate,
-        morphology=p.morphology_rate if config.ea.morphology_rate is None else config.ea.morphology_rate,
-        sigma=config.ea.sigma,
-    )
+    """The run's mutation rates: the config's, or the encoding's Table 1 preset (:func:`resolve_config`)."""
+    ea = resolve_config(config).ea
+    assert ea.controller_rate is not None and ea.morphology_rate is not None  # resolve_config sets them
+    return MutationRates(controller=ea.controller_rate, morphology=ea.morphology_rate, sigma=ea.sigma)
 
 
 class FitnessCache:
@@ -345,8 +341,7 @@ class Run:
             StoreError: ``state`` is not a checkpoint of this run's algorithm.
         """
         where = f"{self.store.path}/checkpoint.json"
-        if state.get("format") != CHECKPOINT_FORMAT:
-            raise StoreError(f"{where}: not a rem2d-mj checkpoint")
+        check_header(where, state, fmt=CHECKPOINT_FORMAT, version=CHECKPOINT_VERSION, error=StoreError)
         algorithm = state.get("algorithm", EA_ALGORITHM)
         if algorithm != self.strategy.algorithm:
             raise StoreError(
