@@ -20,13 +20,15 @@ within a repetition):
 A whole evaluation is develop, place, build and compile (or re-parametrise), simulate and score.
 All paths must give identical results (checked). ``--pieces`` adds a per-piece timing table.
 
-With ``--original DIR --original-python PY`` (``shared/reference/running_the_original.md``) the
-original is timed on the same ``small`` blueprints in each repetition, through
-``scripts/original_driver.py`` (its matplotlib colormap cached), and the ratios are reported.
+With ``--original DIR --original-python PY`` (the original's checkout and its own interpreter, as
+``scripts/original_driver.py`` describes) the original is timed on the same ``small`` blueprints in
+each repetition, through that driver (its matplotlib colormap cached), and the ratios are reported.
+Its time comes only from running it side by side: without ``--original`` the figures say it was
+not timed.
 
 Blueprint sets (fixed seeds):
 * ``small``: 200 random creatures, 50 per encoding, each a random genome mutated 3 times at its
-  Table 1 rates (the set the original was timed on in measurements.md);
+  Table 1 rates (the set the original is timed on);
 * ``large``: 10 random 20-module creatures evaluated over the whole course: the wall of death is
   stopped (speed 0) and the evaluation runs 2,500 control steps, the time the wall needs to reach
   x = 100, i.e. what a creature that outruns the wall to the end costs.
@@ -184,11 +186,9 @@ def measure(
             "over_bare_without_develop": ratio_without_develop(path),
             "speedup_over_compile": ratio("compile", path),
         }
-        if original is not None:
-            out[path]["speedup_over_original"] = ratio("original", path)
+        out[path]["speedup_over_original"] = ratio("original", path) if original is not None else "not timed"
     out["bare_ms_per_evaluation"] = 1e3 * med["bare"] / n
-    if original is not None:
-        out["original_ms_per_evaluation"] = 1e3 * med["original"] / n
+    out["original_ms_per_evaluation"] = 1e3 * med["original"] / n if original is not None else "not timed"
     return out
 
 
