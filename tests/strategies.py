@@ -1,4 +1,4 @@
-"""Hypothesis strategies for modules, controllers and blueprints."""
+"""Hypothesis strategies for modules, controllers, blueprints, limits and mutation rates."""
 
 from __future__ import annotations
 
@@ -6,8 +6,9 @@ import math
 
 from hypothesis import strategies as st
 
-from rem2d_mj.blueprint import Blueprint, Limits, Node, preorder
+from rem2d_mj.blueprint import DEFAULT_LIMITS, Blueprint, Limits, Node, preorder
 from rem2d_mj.controller import AMPLITUDE_RANGE, FREQUENCY_RANGE, PHASE_RANGE, SineController
+from rem2d_mj.encodings.templates import MutationRates
 from rem2d_mj.modules import (
     DISC_ANGLE_RANGE,
     DISC_RADIUS_RANGE,
@@ -29,6 +30,12 @@ modules = st.one_of(rectangles, discs)
 controllers = st.builds(
     SineController, _in(AMPLITUDE_RANGE), _in(PHASE_RANGE), _in(FREQUENCY_RANGE), _in((-math.pi / 2, math.pi / 2))
 )
+
+seeds = st.integers(0, 2**32 - 1)
+unit_floats = st.floats(0.0, 1.0)
+mutation_rates = st.builds(MutationRates, controller=unit_floats, morphology=unit_floats, sigma=unit_floats)
+# the default limits, small ones, a lone root and a wide tree
+limit_choices = st.sampled_from((DEFAULT_LIMITS, Limits(3, 5), Limits(1, 1), Limits(2, 3), Limits(8, 40)))
 
 
 @st.composite

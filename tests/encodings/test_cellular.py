@@ -29,18 +29,12 @@ from rem2d_mj.encodings.cellular import (
 )
 from rem2d_mj.encodings.templates import MutationRates, random_templates
 from rem2d_mj.errors import GenomeError, Rem2dError
+from tests.encodings._helpers import deleter, setter
+from tests.strategies import limit_choices, seeds
 
-LIMITS = (DEFAULT_LIMITS, Limits(3, 5), Limits(1, 1), Limits(2, 3), Limits(8, 40))
-UNIT = st.floats(0.0, 1.0)
-RATES = st.builds(MutationRates, controller=UNIT, morphology=UNIT, sigma=UNIT)
-ZERO = MutationRates(controller=0.0, morphology=0.0, sigma=0.0)
 PAPER = MutationRates(controller=0.08, morphology=0.08, sigma=0.2)  # Table 1, CE
 TEMPLATES = random_templates(np.random.default_rng(0))
 X = np.array([[0.1, 0.2, 0.3], [-0.7, 0.4, -1.0]])  # (depth, template, site sign) rows
-
-
-def _roundtrip(encoding: CellularEncoding, genome: CellularGenome) -> CellularGenome:
-    return encoding.from_json(json.loads(json.dumps(encoding.to_json(genome))))
 
 
 def _one(symbol: int, weight: float = 1.0, activation: str = "identity") -> Scheme:
@@ -80,65 +74,25 @@ def _check_network(genome: CellularGenome) -> None:
     assert sorted(_topological_order(cells)) == list(range(len(cells)))  # acyclic
 
 
-# --- contract -------------------------------------------------------------------------------------
+# --- beyond the contract (test_contract.py) -------------------------------------------------------
 
 
-@settings(max_examples=30, deadline=None)
-@given(seed=st.integers(0, 2**32 - 1), limits=st.sampled_from(LIMITS), steps=st.lists(RATES, max_size=50))
-def test_any_mutation_sequence_develops_within_limits(
-    seed: int, limits: Limits, steps: list[MutationRates]
+@settings(max_examples=15, deadline=None)
+@given(seed=seeds, limits=limit_choices, n=st.integers(0, 30))
+def test_developed_nodes_copy_their_templates_and_networks_stay_well_formed(
+    seed: int, limits: Limits, n: int
 ) -> None:
-    encoding = CellularEncoding(limits)
-    rng = np.random.default_rng(seed)
-    genome = encoding.random_genome(rng)
-    for i, rates in enumerate(steps):
-        before = encoding.to_json(genome)
-        child = encoding.mutate(genome, rates, rng)
-        assert encoding.to_json(genome) == before
-        if i % 5 == 0:
-            _check_blueprint(encoding.develop(child), child, limits)
-        genome = child
-    _check_network(genome)
-    blueprint = encoding.develop(genome)
-    _check_blueprint(blueprint, genome, limits)
-    assert CellularEncoding(limits).develop(genome) == blueprint
-    again = _roundtrip(encoding, genome)
-    assert again == genome
-    assert encoding.develop(again).to_dict() == blueprint.to_dict()
-    data = json.loads(json.dumps(encoding.to_json(genome)))
-    assert encoding.to_json(encoding.from_json(data)) == data
-
-
-def test_registry_builds_the_ce_with_its_limits() -> None:
-    encoding = get_encoding("ce", Limits(3, 5))
-    assert isinstance(encoding, CellularEncoding)
-    assert encoding.name == "ce"
-    assert encoding.limits == Limits(3, 5)
-
-
-def test_same_seed_same_genome_and_mutation() -> None:
-    encoding = CellularEncoding()
-    assert encoding.random_genome(np.random.default_rng(7)) == encoding.random_genome(
-        np.random.default_rng(7)
-    )
-    assert encoding.random_genome(np.random.default_rng(7)) != encoding.random_genome(
-        np.random.default_rng(8)
-    )
-    genome = encoding.random_genome(np.random.default_rng(1))
-    rates = MutationRates(0.5, 0.5, 0.3)
-    assert encoding.mutate(genome, rates, np.random.default_rng(3)) == encoding.mutate(
-        genome, rates, np.random.default_rng(3)
-    )
-
-
-@pytest.mark.parametrize("seed", range(5))
-def test_zero_rates_leave_the_genome_unchanged(seed: int) -> None:
     encoding = CellularEncoding()
     rng = np.random.default_rng(seed)
     genome = encoding.random_genome(rng)
-    for _ in range(10):
+    for _ in range(n):
         genome = encoding.mutate(genome, MutationRates(0.3, 0.3, 0.3), rng)
-    assert encoding.mutate(genome, ZERO, rng) == genome
+    _check_network(genome)
+    _check_blueprint(CellularEncoding(limits).develop(genome), genome, limits)
+
+
+def test_the_registry_builds_this_class() -> None:
+    assert isinstance(get_encoding("ce", Limits(3, 5)), CellularEncoding)
 
 
 def test_random_genome_distribution() -> None:
@@ -331,36 +285,13 @@ def test_paper_rates_keep_developing() -> None:
 # --- JSON errors ----------------------------------------------------------------------------------
 
 
-def _set(path: tuple[Any, ...], value: Any) -> Any:
-    def edit(data: dict[str, Any]) -> None:
-        target: Any = data
-        for key in path[:-1]:
-            target = target[key]
-        target[path[-1]] = value
-
-    return edit
-
-
-def _delete(path: tuple[Any, ...]) -> Any:
-    def edit(data: dict[str, Any]) -> None:
-        target: Any = data
-        for key in path[:-1]:
-            target = target[key]
-        del target[path[-1]]
-
-    return edit
-
-
 BAD_CE = [
-    ("encoding", _set(("encoding",), "cppn"), "ce.encoding: expected 'ce'"),
-    ("version", _set(("version",), 0), "ce.version: unsupported version 0"),
-    ("unknown key", _set(("shemes",), []), "ce: unknown key 'shemes'; did you mean 'schemes'?"),
     ("schemes count", lambda d: d["schemes"].pop(), "ce.schemes: expected 10 items, got 9"),
-    ("schemes type", _set(("schemes",), "x"), "ce.schemes: expected a list"),
-    ("division", _set(("schemes", 2, "division"), "paralel"), "ce.schemes[2].division"),
+    ("schemes type", setter(("schemes",), "x"), "ce.schemes: expected a list"),
+    ("division", setter(("schemes", 2, "division"), "paralel"), "ce.schemes[2].division"),
     (
         "no products",
-        _set(("schemes", 3, "products"), []),
+        setter(("schemes", 3, "products"), []),
         "ce.schemes[3].products: expected 1 to 2 products, got 0",
     ),
     (
@@ -370,34 +301,34 @@ BAD_CE = [
     ),
     (
         "symbol range",
-        _set(("schemes", 4, "products", 0, "symbol"), 10),
+        setter(("schemes", 4, "products", 0, "symbol"), 10),
         "ce.schemes[4].products[0].symbol: 10 is outside [0, 9]",
     ),
     (
         "symbol type",
-        _set(("schemes", 4, "products", 0, "symbol"), 1.0),
+        setter(("schemes", 4, "products", 0, "symbol"), 1.0),
         "ce.schemes[4].products[0].symbol: expected an int",
     ),
     (
         "weight",
-        _set(("schemes", 5, "products", 0, "weight"), 2.0),
+        setter(("schemes", 5, "products", 0, "weight"), 2.0),
         "ce.schemes[5].products[0].weight: 2.0 is outside [-1, 1]",
     ),
     (
         "weight missing",
-        _delete(("schemes", 5, "products", 0, "weight")),
+        deleter(("schemes", 5, "products", 0, "weight")),
         "ce.schemes[5].products[0].weight: missing",
     ),
-    ("activation", _set(("schemes", 6, "products", 0, "activation"), "tanhh"), "did you mean 'tanh'?"),
+    ("activation", setter(("schemes", 6, "products", 0, "activation"), "tanhh"), "did you mean 'tanh'?"),
     (
         "product key",
-        _set(("schemes", 6, "products", 0, "threshold"), 0.5),
+        setter(("schemes", 6, "products", 0, "threshold"), 0.5),
         "ce.schemes[6].products[0]: unknown key 'threshold'",
     ),
-    ("templates", _delete(("templates",)), "ce.templates: expected a list"),
+    ("templates", deleter(("templates",)), "ce.templates: expected a list"),
     (
         "template offset",
-        _set(("templates", 2, "controller", "offset"), 3.0),
+        setter(("templates", 2, "controller", "offset"), 3.0),
         "ce.templates[2].controller.offset",
     ),
 ]
@@ -410,8 +341,3 @@ def test_bad_json_names_the_field(label: str, edit: Any, message: str) -> None:
     edit(data)
     with pytest.raises(GenomeError, match=re.escape(message)):
         encoding.from_json(data)
-
-
-def test_bad_json_rejects_non_objects() -> None:
-    with pytest.raises(GenomeError, match=re.escape("ce: expected an object")):
-        CellularEncoding().from_json("ce")

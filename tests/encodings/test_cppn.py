@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import copy
 import json
 import math
 import random
@@ -32,18 +31,11 @@ from rem2d_mj.encodings.cppn import (
 from rem2d_mj.encodings.templates import MutationRates, random_templates
 from rem2d_mj.errors import GenomeError, Rem2dError
 from rem2d_mj.modules import Site
+from tests.encodings._helpers import deleter, roundtrip, setter
+from tests.strategies import limit_choices, seeds
 
-LIMITS = (DEFAULT_LIMITS, Limits(3, 5), Limits(1, 1), Limits(2, 3), Limits(8, 40))
-UNIT = st.floats(0.0, 1.0)
-RATES = st.builds(MutationRates, controller=UNIT, morphology=UNIT, sigma=UNIT)
 ZERO = MutationRates(controller=0.0, morphology=0.0, sigma=0.0)
 PAPER = MutationRates(controller=0.02, morphology=0.02, sigma=0.2)  # Table 1, CPPN
-
-
-def _roundtrip(encoding: CppnEncoding, genome: CppnGenome) -> CppnGenome:
-    return encoding.from_json(json.loads(json.dumps(encoding.to_json(genome))))
-
-
 EVOLVE = MutationRates(0.3, 0.3, 0.3)
 
 
@@ -70,58 +62,18 @@ def _check_blueprint(blueprint: Blueprint, genome: CppnGenome, limits: Limits) -
         assert abs(node.controller.offset) <= min(node.module.angle / 2, math.pi)
 
 
-# --- contract -------------------------------------------------------------------------------------
+# --- beyond the contract (test_contract.py) -------------------------------------------------------
 
 
-@settings(max_examples=25, deadline=None)
-@given(seed=st.integers(0, 2**32 - 1), limits=st.sampled_from(LIMITS), steps=st.lists(RATES, max_size=50))
-def test_any_mutation_sequence_develops_within_limits(
-    seed: int, limits: Limits, steps: list[MutationRates]
-) -> None:
-    encoding = CppnEncoding(limits)
-    rng = np.random.default_rng(seed)
-    genome = encoding.random_genome(rng)
-    for i, rates in enumerate(steps):
-        before = encoding.to_json(genome)
-        child = encoding.mutate(genome, rates, rng)
-        assert encoding.to_json(genome) == before
-        if i % 5 == 0:
-            _check_blueprint(encoding.develop(child), child, limits)
-        genome = child
-    blueprint = encoding.develop(genome)
-    _check_blueprint(blueprint, genome, limits)
-    assert CppnEncoding(limits).develop(genome) == blueprint
-    again = _roundtrip(encoding, genome)
-    assert again == genome
-    assert encoding.develop(again).to_dict() == blueprint.to_dict()
-    data = json.loads(json.dumps(encoding.to_json(genome)))
-    assert encoding.to_json(encoding.from_json(data)) == data
+@settings(max_examples=15, deadline=None)
+@given(seed=seeds, limits=limit_choices, n=st.integers(0, 30))
+def test_developed_nodes_copy_their_templates(seed: int, limits: Limits, n: int) -> None:
+    genome = _evolved(seed, n)
+    _check_blueprint(CppnEncoding(limits).develop(genome), genome, limits)
 
 
-def test_registry_builds_the_cppn_with_its_limits() -> None:
-    encoding = get_encoding("cppn", Limits(3, 5))
-    assert isinstance(encoding, CppnEncoding)
-    assert encoding.name == "cppn"
-    assert encoding.limits == Limits(3, 5)
-
-
-def test_same_seed_same_genome_and_mutation() -> None:
-    encoding = CppnEncoding()
-    assert encoding.random_genome(np.random.default_rng(7)) == encoding.random_genome(
-        np.random.default_rng(7)
-    )
-    assert encoding.random_genome(np.random.default_rng(7)) != encoding.random_genome(
-        np.random.default_rng(8)
-    )
-    genome = encoding.random_genome(np.random.default_rng(1))
-    rates = MutationRates(0.5, 0.5, 0.3)
-    assert encoding.mutate(genome, rates, np.random.default_rng(3)) == encoding.mutate(
-        genome, rates, np.random.default_rng(3)
-    )
-    # a fresh encoding object (fresh neat configurations) gives the same results
-    assert CppnEncoding().mutate(genome, rates, np.random.default_rng(3)) == encoding.mutate(
-        genome, rates, np.random.default_rng(3)
-    )
+def test_the_registry_builds_this_class() -> None:
+    assert isinstance(get_encoding("cppn", Limits(3, 5)), CppnEncoding)
 
 
 def test_global_random_state_is_left_alone() -> None:
@@ -131,22 +83,6 @@ def test_global_random_state_is_left_alone() -> None:
     genome = encoding.random_genome(np.random.default_rng(0))
     encoding.mutate(genome, MutationRates(1.0, 1.0, 0.5), np.random.default_rng(1))
     assert random.getstate() == state
-
-
-@pytest.mark.parametrize("seed", range(5))
-def test_zero_rates_leave_the_genome_unchanged(seed: int) -> None:
-    encoding = CppnEncoding()
-    genome = _evolved(seed)
-    assert encoding.mutate(genome, ZERO, np.random.default_rng(seed)) == genome
-
-
-def test_mutate_does_not_touch_its_input() -> None:
-    encoding = CppnEncoding()
-    genome = _evolved(4)
-    snapshot = copy.deepcopy(genome)
-    for seed in range(10):
-        encoding.mutate(genome, MutationRates(1.0, 1.0, 1.0), np.random.default_rng(seed))
-    assert genome == snapshot
 
 
 # --- the neat genome ------------------------------------------------------------------------------
@@ -206,10 +142,10 @@ def test_neats_connection_add_changes_the_network() -> None:
 
 def test_new_genes_after_json_do_not_collide() -> None:
     encoding = CppnEncoding()
-    genome = _roundtrip(encoding, _evolved(2, n=20, rates=MutationRates(0.5, 0.5, 0.5)))
+    genome = roundtrip(encoding, _evolved(2, n=20, rates=MutationRates(0.5, 0.5, 0.5)))
     rng = np.random.default_rng(0)
     for _ in range(30):
-        genome = _roundtrip(encoding, encoding.mutate(genome, MutationRates(0.0, 1.0, 0.1), rng))
+        genome = roundtrip(encoding, encoding.mutate(genome, MutationRates(0.0, 1.0, 0.1), rng))
         keys = [n.key for n in genome.nodes]
         innovations = [c.innovation for c in genome.connections]
         assert len(set(keys)) == len(keys)
@@ -266,84 +202,65 @@ def test_describe() -> None:
 # --- JSON errors ----------------------------------------------------------------------------------
 
 
-def _set(path: tuple[Any, ...], value: Any) -> Any:
-    def edit(data: dict[str, Any]) -> None:
-        target: Any = data
-        for key in path[:-1]:
-            target = target[key]
-        target[path[-1]] = value
-
-    return edit
-
-
-def _delete(path: tuple[Any, ...]) -> Any:
-    def edit(data: dict[str, Any]) -> None:
-        target: Any = data
-        for key in path[:-1]:
-            target = target[key]
-        del target[path[-1]]
-
-    return edit
-
-
 BAD_CPPN = [
-    ("encoding", _set(("encoding",), "ce"), "cppn.encoding: expected 'cppn'"),
-    ("version", _set(("version",), 2), "cppn.version: unsupported version 2"),
-    ("unknown key", _set(("netwrk",), {}), "cppn: unknown key 'netwrk'; did you mean 'network'?"),
-    ("network missing", _delete(("network",)), "cppn.network: expected an object"),
-    ("nodes", _set(("network", "nodes"), {}), "cppn.network.nodes: expected a list"),
+    ("network missing", deleter(("network",)), "cppn.network: expected an object"),
+    ("nodes", setter(("network", "nodes"), {}), "cppn.network.nodes: expected a list"),
     (
         "bias",
-        _set(("network", "nodes", 3, "bias"), 0.7),
+        setter(("network", "nodes", 3, "bias"), 0.7),
         "cppn.network.nodes[3].bias: 0.7 is outside [-1, 0.5]",
     ),
     (
         "response type",
-        _set(("network", "nodes", 0, "response"), "1"),
+        setter(("network", "nodes", 0, "response"), "1"),
         "cppn.network.nodes[0].response: expected a finite number",
     ),
-    ("activation", _set(("network", "nodes", 1, "activation"), "sinn"), "cppn.network.nodes[1].activation"),
-    ("aggregation", _set(("network", "nodes", 1, "aggregation"), "max"), "cppn.network.nodes[1].aggregation"),
-    ("node key", _delete(("network", "nodes", 2, "key")), "cppn.network.nodes[2].key: missing"),
+    ("activation", setter(("network", "nodes", 1, "activation"), "sinn"), "cppn.network.nodes[1].activation"),
+    (
+        "aggregation",
+        setter(("network", "nodes", 1, "aggregation"), "max"),
+        "cppn.network.nodes[1].aggregation",
+    ),
+    ("node key", deleter(("network", "nodes", 2, "key")), "cppn.network.nodes[2].key: missing"),
     (
         "duplicate node",
-        _set(("network", "nodes", 7, "key"), 6),
+        setter(("network", "nodes", 7, "key"), 6),
         "cppn.network.nodes[7].key: node 6 appears twice",
     ),
-    ("missing output", _delete(("network", "nodes", 5)), "cppn.network.nodes: output node 5 is missing"),
-    ("weight", _set(("network", "connections", 0, "weight"), -1.5), "cppn.network.connections[0].weight"),
+    ("missing output", deleter(("network", "nodes", 5)), "cppn.network.nodes: output node 5 is missing"),
+    ("weight", setter(("network", "connections", 0, "weight"), -1.5), "cppn.network.connections[0].weight"),
     (
         "enabled",
-        _set(("network", "connections", 0, "enabled"), 1),
+        setter(("network", "connections", 0, "enabled"), 1),
         "cppn.network.connections[0].enabled: expected true or false",
     ),
     (
         "key shape",
-        _set(("network", "connections", 0, "key"), [1]),
+        setter(("network", "connections", 0, "key"), [1]),
         "cppn.network.connections[0].key: expected [source, target]",
     ),
     (
         "unknown target",
-        _set(("network", "connections", 0, "key"), [-1, 99]),
+        setter(("network", "connections", 0, "key"), [-1, 99]),
         "cppn.network.connections[0].key: target 99",
     ),
     (
         "output as source",
-        _set(("network", "connections", 0, "key"), [0, 7]),
+        setter(("network", "connections", 0, "key"), [0, 7]),
         "cppn.network.connections[0].key: source 0",
     ),
     (
         "innovation",
-        _set(("network", "connections", 0, "innovation"), -3),
+        setter(("network", "connections", 0, "innovation"), -3),
         "cppn.network.connections[0].innovation",
     ),
-    ("templates", _set(("templates",), []), "cppn.templates: expected 8 items, got 0"),
+    ("templates", setter(("templates",), []), "cppn.templates: expected 8 items, got 0"),
     (
         "template kind",
         lambda d: d["templates"].__setitem__(0, d["templates"][4]),
         "cppn.templates[0].module.type",
     ),
-    ("template width", _set(("templates", 1, "module", "width"), 3.0), "cppn.templates[1].module.width"),
+    ("template width", setter(("templates", 1, "module", "width"), 3.0), "cppn.templates[1].module.width"),
 ]
 
 
@@ -356,10 +273,8 @@ def test_bad_json_names_the_field(label: str, edit: Any, message: str) -> None:
         encoding.from_json(data)
 
 
-def test_bad_json_rejects_non_objects_duplicates_and_cycles() -> None:
+def test_bad_json_rejects_duplicates_and_cycles() -> None:
     encoding = CppnEncoding()
-    with pytest.raises(GenomeError, match=re.escape("cppn: expected an object")):
-        encoding.from_json([])
     data = encoding.to_json(encoding.random_genome(np.random.default_rng(0)))
     nodes, connections = data["network"]["nodes"], data["network"]["connections"]
 

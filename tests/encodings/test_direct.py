@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 import json
+
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
 
 from rem2d_mj.blueprint import DEFAULT_LIMITS, Blueprint, Limits, Node
 from rem2d_mj.controller import SineController
@@ -14,10 +13,8 @@ from rem2d_mj.encodings.direct import DirectEncoding, DirectGenome
 from rem2d_mj.encodings.templates import MutationRates, random_templates
 from rem2d_mj.errors import GenomeError
 from rem2d_mj.modules import Rectangle, Site
+from tests.encodings._helpers import DELETE, edit
 
-LIMITS = (DEFAULT_LIMITS, Limits(3, 5), Limits(1, 1), Limits(2, 3), Limits(8, 40))
-UNIT = st.floats(0.0, 1.0)
-RATES = st.builds(MutationRates, controller=UNIT, morphology=UNIT, sigma=UNIT)
 STRUCTURE_ONLY = MutationRates(controller=0.0, morphology=1.0, sigma=0.0)
 
 # (parent, site) of nodes 1.. of a hand-made tree, in pre-order:
@@ -47,45 +44,6 @@ def _tag(node: Node) -> int | None:
     if isinstance(module, Rectangle) and module.height == 0.6 and module.angle == 1.0:
         return round((module.width - 0.6) / 0.01)
     return None
-
-
-def _roundtrip(encoding: DirectEncoding, genome: DirectGenome) -> DirectGenome:
-    return encoding.from_json(json.loads(json.dumps(encoding.to_json(genome))))
-
-
-@settings(max_examples=60, deadline=None)
-@given(seed=st.integers(0, 2**32 - 1), limits=st.sampled_from(LIMITS), steps=st.lists(RATES, max_size=50))
-def test_any_mutation_sequence_develops_within_limits(
-    seed: int, limits: Limits, steps: list[MutationRates]
-) -> None:
-    encoding = DirectEncoding(limits)
-    rng = np.random.default_rng(seed)
-    genome = encoding.random_genome(rng)
-    for rates in steps:
-        before = encoding.to_json(genome)
-        child = encoding.mutate(genome, rates, rng)
-        assert encoding.to_json(genome) == before
-        blueprint = encoding.develop(child)
-        assert isinstance(blueprint, Blueprint)
-        assert len(blueprint) <= limits.max_modules
-        assert blueprint.depth <= limits.max_depth
-        genome = child
-    assert encoding.develop(genome).to_dict() == encoding.develop(genome).to_dict()
-    again = _roundtrip(encoding, genome)
-    assert again == genome
-    assert encoding.develop(again).to_dict() == encoding.develop(genome).to_dict()
-    assert encoding.from_json(encoding.to_json(genome)) == genome
-
-
-@settings(max_examples=20, deadline=None)
-@given(seed=st.integers(0, 2**32 - 1), rates=RATES)
-def test_same_seed_gives_same_genome_and_mutation(seed: int, rates: MutationRates) -> None:
-    encoding = DirectEncoding()
-    first = encoding.random_genome(np.random.default_rng(seed))
-    assert first == encoding.random_genome(np.random.default_rng(seed))
-    assert encoding.mutate(first, rates, np.random.default_rng(seed)) == encoding.mutate(
-        first, rates, np.random.default_rng(seed)
-    )
 
 
 def test_random_genome_starts_from_template_zero() -> None:
@@ -160,15 +118,6 @@ def test_every_node_is_visited(seed: int) -> None:
         assert new.controller != old.controller
 
 
-@settings(max_examples=30, deadline=None)
-@given(seed=st.integers(0, 2**32 - 1), sigma=UNIT)
-def test_zero_rates_return_an_equal_genome(seed: int, sigma: float) -> None:
-    encoding = DirectEncoding()
-    rng = np.random.default_rng(seed)
-    genome = encoding.random_genome(rng)
-    assert encoding.mutate(genome, MutationRates(0.0, 0.0, sigma), rng) == genome
-
-
 def test_random_genomes_vary_in_size() -> None:
     encoding = DirectEncoding()
     rng = np.random.default_rng(2020)
@@ -184,27 +133,20 @@ def test_describe_names_the_size() -> None:
     assert text.startswith("direct: 8 modules, depth 4")
 
 
-_DELETE = object()
-
-
 @pytest.mark.parametrize(
     ("path", "value", "field"),
     [
-        (("encoding",), "lsystem", "direct.encoding"),
-        (("version",), 2, "direct.version"),
-        (("node",), [], "direct: unknown key 'node'; did you mean 'nodes'?"),
-        (("templates",), _DELETE, "direct.templates"),
-        (("templates", 7), _DELETE, "direct.templates"),
+        (("templates", 7), DELETE, "direct.templates"),
         (("templates", 2, "module", "width"), 3.0, "direct.templates[2].module.width"),
         (("templates", 5, "module", "type"), "rectangle", "direct.templates[5].module"),
         (("templates", 1, "module", "angle"), 0.2, "direct.templates[1].controller.offset"),
         (("templates", 1, "colour"), "red", "direct.templates[1]: unknown key 'colour'"),
-        (("nodes",), _DELETE, "direct.nodes"),
+        (("nodes",), DELETE, "direct.nodes"),
         (("nodes",), [], "direct.nodes"),
         (("nodes", 1, "site"), "lft", "direct.nodes[1].site"),
         (("nodes", 2, "parent"), 5, "direct.nodes[2].parent"),
         (("nodes", 4, "site"), "left", "direct.nodes[4].site: site 'left' of node 1 is already taken"),
-        (("nodes", 0, "controller", "amplitude"), _DELETE, "direct.nodes[0].controller.amplitude"),
+        (("nodes", 0, "controller", "amplitude"), DELETE, "direct.nodes[0].controller.amplitude"),
         (("nodes", 4, "controller", "offset"), 0.9, "direct.nodes[4].controller.offset"),
         (("nodes", 4, "module", "type"), "disk", "direct.nodes[4].module.type"),
     ],
@@ -212,23 +154,12 @@ _DELETE = object()
 def test_bad_json_names_the_field(path: tuple[str | int, ...], value: object, field: str) -> None:
     encoding = DirectEncoding()
     data = json.loads(json.dumps(encoding.to_json(_tagged_genome())))
-    target = data
-    for key in path[:-1]:
-        target = target[key]
-    if value is _DELETE:
-        del target[path[-1]]
-    else:
-        target[path[-1]] = value
+    edit(data, path, value)
     with pytest.raises(GenomeError) as info:
         encoding.from_json(data)
     message = str(info.value)
     assert message.startswith(field)
     assert "\n" not in message
-
-
-def test_non_object_json_is_rejected() -> None:
-    with pytest.raises(GenomeError, match=r"^direct: expected a JSON object"):
-        DirectEncoding().from_json([])  # type: ignore[arg-type]
 
 
 def test_json_beyond_the_limits_is_rejected() -> None:

@@ -9,7 +9,6 @@ from dataclasses import replace
 import numpy as np
 import pytest
 from hypothesis import given, settings
-from hypothesis import strategies as st
 
 from rem2d_mj.blueprint import DEFAULT_LIMITS, Blueprint, Limits
 from rem2d_mj.encodings import get_encoding
@@ -35,11 +34,9 @@ from rem2d_mj.encodings.templates import (
 )
 from rem2d_mj.errors import ConfigError, GenomeError
 from rem2d_mj.modules import SITES, Site
+from tests.encodings._helpers import DELETE, edit, roundtrip
+from tests.strategies import limit_choices, seeds
 
-LIMITS = (DEFAULT_LIMITS, Limits(3, 5), Limits(1, 1), Limits(2, 3), Limits(8, 40))
-UNIT = st.floats(0.0, 1.0)
-RATES = st.builds(MutationRates, controller=UNIT, morphology=UNIT, sigma=UNIT)
-SEEDS = st.integers(0, 2**32 - 1)
 UNLIMITED_SIZE = Limits(4, 64)  # the module cap; 3 rewrites: at most 1 + 3 + 9 + 27 = 40 nodes
 FULL = Rule(tuple(Product(site, 1) for site in SITES))
 
@@ -48,10 +45,6 @@ def _genome(rules: dict[int, Rule], seed: int = 0) -> LSystemGenome:
     """Random templates; rule ``k`` from ``rules`` (empty when absent)."""
     templates = random_templates(np.random.default_rng(seed))
     return LSystemGenome(templates, tuple(rules.get(k, Rule()) for k in range(8)))
-
-
-def _roundtrip(encoding: LSystemEncoding, genome: LSystemGenome) -> LSystemGenome:
-    return encoding.from_json(json.loads(json.dumps(encoding.to_json(genome))))
 
 
 def _assert_follows_rules(genome: LSystemGenome, blueprint: Blueprint) -> None:
@@ -65,48 +58,12 @@ def _assert_follows_rules(genome: LSystemGenome, blueprint: Blueprint) -> None:
             assert grown == [(p.site, p.symbol) for p in genome.rules[node.template].products]
 
 
-@settings(max_examples=50, deadline=None)
-@given(seed=SEEDS, limits=st.sampled_from(LIMITS), steps=st.lists(RATES, max_size=50))
-def test_any_mutation_sequence_develops_within_limits(
-    seed: int, limits: Limits, steps: list[MutationRates]
-) -> None:
-    encoding = LSystemEncoding(limits)
-    rng = np.random.default_rng(seed)
-    genome = encoding.random_genome(rng)
-    for rates in steps:
-        before = encoding.to_json(genome)
-        child = encoding.mutate(genome, rates, rng)
-        assert encoding.to_json(genome) == before
-        blueprint = encoding.develop(child)
-        assert isinstance(blueprint, Blueprint)
-        assert len(blueprint) <= limits.max_modules
-        assert blueprint.depth <= limits.max_depth
-        assert blueprint[0].template == 0
-        genome = child
-    assert encoding.develop(genome).to_dict() == encoding.develop(genome).to_dict()
-    again = _roundtrip(encoding, genome)
-    assert again == genome
-    assert encoding.develop(again).to_dict() == encoding.develop(genome).to_dict()
-    assert encoding.from_json(encoding.to_json(genome)) == genome
-
-
 @settings(max_examples=40, deadline=None)
-@given(seed=SEEDS)
+@given(seed=seeds)
 def test_development_follows_the_rules(seed: int) -> None:
     encoding = LSystemEncoding(UNLIMITED_SIZE)
     genome = encoding.random_genome(np.random.default_rng(seed))
     _assert_follows_rules(genome, encoding.develop(genome))
-
-
-@settings(max_examples=20, deadline=None)
-@given(seed=SEEDS, rates=RATES)
-def test_same_seed_gives_same_genome_and_mutation(seed: int, rates: MutationRates) -> None:
-    encoding = LSystemEncoding()
-    first = encoding.random_genome(np.random.default_rng(seed))
-    assert first == encoding.random_genome(np.random.default_rng(seed))
-    assert encoding.mutate(first, rates, np.random.default_rng(seed)) == encoding.mutate(
-        first, rates, np.random.default_rng(seed)
-    )
 
 
 @pytest.mark.parametrize("seed", range(10))
@@ -213,15 +170,6 @@ def test_random_rules_have_zero_to_three_products() -> None:
     assert counts == {0, 1, 2, 3}
 
 
-@settings(max_examples=30, deadline=None)
-@given(seed=SEEDS, sigma=UNIT)
-def test_zero_rates_return_an_equal_genome(seed: int, sigma: float) -> None:
-    encoding = LSystemEncoding()
-    rng = np.random.default_rng(seed)
-    genome = encoding.random_genome(rng)
-    assert encoding.mutate(genome, MutationRates(0.0, 0.0, sigma), rng) == genome
-
-
 def test_random_genomes_vary_in_size() -> None:
     encoding = LSystemEncoding()
     rng = np.random.default_rng(2020)
@@ -236,27 +184,21 @@ def test_describe_lists_the_rules() -> None:
     assert text.startswith("lsystem: 3 modules, depth 2; rules 0>L3T1 1>- ")
 
 
-_DELETE = object()
-
-
 @pytest.mark.parametrize(
     ("path", "value", "field"),
     [
-        (("encoding",), "direct", "lsystem.encoding"),
-        (("version",), 0, "lsystem.version"),
-        (("rule",), [], "lsystem: unknown key 'rule'; did you mean 'rules'?"),
-        (("templates",), _DELETE, "lsystem.templates: expected a list of 8 templates, got nothing"),
-        (("templates", 0), _DELETE, "lsystem.templates: expected a list of 8 templates, got a list of 7"),
+        (("templates",), DELETE, "lsystem.templates: expected a list of 8 templates, got nothing"),
+        (("templates", 0), DELETE, "lsystem.templates: expected a list of 8 templates, got a list of 7"),
         (("templates", 3, "module", "height"), 0.1, "lsystem.templates[3].module.height"),
         (("templates", 6, "controller", "phase"), "x", "lsystem.templates[6].controller.phase"),
         (("rules",), {}, "lsystem.rules: expected a list of 8 rules, got a dict"),
-        (("rules", 7), _DELETE, "lsystem.rules"),
+        (("rules", 7), DELETE, "lsystem.rules"),
         (("rules", 2), "L3", "lsystem.rules[2]: expected a list of products"),
         (("rules", 0, 0, "site"), "lefft", "lsystem.rules[0][0].site"),
         (("rules", 0, 1, "site"), "left", "lsystem.rules[0][1].site: site 'left' already has a product"),
         (("rules", 0, 1, "symbol"), 8, "lsystem.rules[0][1].symbol"),
         (("rules", 0, 1, "symbol"), True, "lsystem.rules[0][1].symbol"),
-        (("rules", 0, 1, "symbol"), _DELETE, "lsystem.rules[0][1].symbol"),
+        (("rules", 0, 1, "symbol"), DELETE, "lsystem.rules[0][1].symbol"),
         (("rules", 0, 1, "theta"), 2, "lsystem.rules[0][1]: unknown key 'theta'"),
         (("rules", 0, 3), {"site": "top", "symbol": 1}, "lsystem.rules[0]: 4 products exceed the 3 sites"),
     ],
@@ -264,25 +206,12 @@ _DELETE = object()
 def test_bad_json_names_the_field(path: tuple[str | int, ...], value: object, field: str) -> None:
     encoding = LSystemEncoding()
     data = json.loads(json.dumps(encoding.to_json(_genome({0: FULL}))))
-    target = data
-    for key in path[:-1]:
-        target = target[key]
-    if value is _DELETE:
-        del target[path[-1]]
-    elif isinstance(target, list) and path[-1] == len(target):
-        target.append(value)
-    else:
-        target[path[-1]] = value
+    edit(data, path, value)
     with pytest.raises(GenomeError) as info:
         encoding.from_json(data)
     message = str(info.value)
     assert message.startswith(field)
     assert "\n" not in message
-
-
-def test_non_object_json_is_rejected() -> None:
-    with pytest.raises(GenomeError, match=r"^lsystem: expected a JSON object"):
-        LSystemEncoding().from_json("lsystem")  # type: ignore[arg-type]
 
 
 def test_rules_validate_themselves() -> None:
@@ -417,7 +346,7 @@ def _develops_equal(a: LSystemGenome, b: LSystemGenome) -> bool:
 
 
 @settings(max_examples=25, deadline=None)
-@given(seed=SEEDS, limits=st.sampled_from(LIMITS))
+@given(seed=seeds, limits=limit_choices)
 def test_mutation_with_splitting_stays_within_limits_and_round_trips(seed: int, limits: Limits) -> None:
     encoding = LSystemEncoding(limits, split_rate=0.5)
     rng = np.random.default_rng(seed)
@@ -432,7 +361,7 @@ def test_mutation_with_splitting_stays_within_limits_and_round_trips(seed: int, 
         assert all(node.template is not None and 0 <= node.template < N_TEMPLATES for node in blueprint)
         genome = child
     _assert_follows_split_rules(genome, LSystemEncoding(UNLIMITED_SIZE).develop(genome))
-    again = _roundtrip(encoding, genome)
+    again = roundtrip(encoding, genome)
     assert again == genome
     assert encoding.develop(again) == encoding.develop(genome)
 
