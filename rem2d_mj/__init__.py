@@ -24,6 +24,7 @@ from rem2d_mj.blueprint import (  # noqa: E402
 )
 from rem2d_mj.config import RunConfig, load_config  # noqa: E402
 from rem2d_mj.controller import SineController, sine_targets  # noqa: E402
+from rem2d_mj.creature_file import creature_xml, write_creature  # noqa: E402
 from rem2d_mj.encodings import ENCODING_NAMES, Encoding, MutationRates, get_encoding  # noqa: E402
 from rem2d_mj.errors import (  # noqa: E402
     BlueprintError,
@@ -35,7 +36,6 @@ from rem2d_mj.errors import (  # noqa: E402
     StoreError,
 )
 from rem2d_mj.evaluation import EvalConfig, EvaluationResult, Evaluator, evaluate, prepare  # noqa: E402
-from rem2d_mj.creature_file import creature_xml, write_creature  # noqa: E402
 from rem2d_mj.fitness import FAILURE_FITNESS, fitness  # noqa: E402
 from rem2d_mj.mjcf import build_model, build_spec  # noqa: E402
 from rem2d_mj.modules import Disc, ModuleType, Rectangle, Site  # noqa: E402

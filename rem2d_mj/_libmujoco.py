@@ -111,7 +111,9 @@ def copy_raw(dest: int | None, src: int) -> int:
     With ``dest`` ``None`` a new model is made (owned by the caller, or handed to a wrapper with
     ``mujoco.MjModel._from_model_ptr``); returns the address of the copy.
     """
-    return _library().mj_copyModel(dest, src)
+    lib = _library()
+    assert lib is not None, "copy_raw needs the fast path (AVAILABLE)"
+    return lib.mj_copyModel(dest, src)
 
 
 def raw_deleter() -> Callable[[int], None]:
@@ -119,7 +121,9 @@ def raw_deleter() -> Callable[[int], None]:
 
     The C function itself, so that a finalizer can hold it while the interpreter shuts down.
     """
-    return _library().mj_deleteModel
+    lib = _library()
+    assert lib is not None, "raw_deleter needs the fast path (AVAILABLE)"
+    return lib.mj_deleteModel
 
 
 def raw_sizes(raw: int) -> bytes:
@@ -169,6 +173,7 @@ def compile_into(
         model = spec.compile()  # without the fast path; or raises the bindings' error for this spec
         key = sizes(model)
     else:
+        assert lib is not None  # raw came from it
         try:
             key = _raw_sizes(raw, _N_SIZES).tobytes()
             model = pool.get(key)

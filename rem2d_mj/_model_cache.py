@@ -30,6 +30,7 @@ from __future__ import annotations
 import logging
 from collections import OrderedDict
 from collections.abc import Callable
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -86,7 +87,7 @@ class _Entry:
     def locate(self, model: mujoco.MjModel, morphology: Morphology) -> None:
         """Find the modules' elements by name in ``model``, a copy of this entry's model."""
 
-        def ids(kind: mujoco.mjtObj, field: str, modules: tuple) -> np.ndarray:
+        def ids(kind: mujoco.mjtObj, field: str, modules: tuple[Any, ...]) -> np.ndarray:
             found = [mujoco.mj_name2id(model, kind, names(m.index)[field]) for m in modules]
             return np.array(found, dtype=np.int64)
 
@@ -232,6 +233,8 @@ class ModelCache:
 
     def __del__(self) -> None:
         delete = getattr(self, "_delete", None)
+        if delete is None:  # __init__ stopped before binding it: nothing was compiled
+            return
         for entry in getattr(self, "_entries", {}).values():
             delete(entry.raw)
 

@@ -334,7 +334,7 @@ class RunConfig:
                 lines.extend(f"{k} = {_toml_value(v)}" for k, v in values.items())
         return "\n".join(lines) + "\n"
 
-    def replace(self, **tables: dict[str, Any]) -> RunConfig:
+    def replace(self, **tables: object) -> RunConfig:
         """A copy with some keys changed: ``replace(ea={"population": 20}, seed=...)`` style."""
         return from_dict(_merge(self.to_dict(), tables))
 

@@ -70,7 +70,7 @@ import dataclasses
 import math
 import os
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, TypeAlias
 
 import gymnasium as gym
 import mujoco
@@ -114,6 +114,7 @@ MAX_JOINTS = 20  # joints Rem2dMorph-v0 has room for (the default module limit, 
 JOINT_FEATURES = ("mask", "angle", "speed", "x", "z", "disc", "width", "height", "site", "depth", "parent")
 ROOT_FEATURES = ("disc", "width", "height")
 TERRAIN_SEEDS = 2**31  # per-episode terrain seeds are drawn from [0, TERRAIN_SEEDS)
+BlueprintSource: TypeAlias = Blueprint | str | os.PathLike[str]  # a blueprint, or its file
 
 
 def default_blueprint() -> Blueprint:
@@ -149,7 +150,7 @@ class Rem2dEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def __init__(
         self,
-        blueprint: Blueprint | str | os.PathLike[str] | None = None,
+        blueprint: BlueprintSource | Sequence[BlueprintSource] | None = None,
         config: EvalConfig | None = None,
         render_mode: str | None = None,
         width: int = 480,
@@ -356,7 +357,7 @@ class Rem2dMorphEnv(Rem2dEnv):
 
     def __init__(
         self,
-        blueprint: Blueprint | str | os.PathLike[str] | Sequence[Blueprint | str | os.PathLike[str]] | None = None,
+        blueprint: BlueprintSource | Sequence[BlueprintSource] | None = None,
         config: EvalConfig | None = None,
         render_mode: str | None = None,
         width: int = 480,

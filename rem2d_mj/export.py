@@ -23,6 +23,7 @@ import math
 import os
 from functools import lru_cache
 from pathlib import Path
+from typing import Final, cast
 
 import mujoco
 import numpy as np
@@ -54,7 +55,7 @@ _DISC_AXIS_TO_Y = np.array(  # trimesh's cylinders lie along z; a disc's axis is
 Z_UP_TO_Y_UP = np.array(  # the simulation's frame (z up) to glTF's (y up): (x, y, z) -> (x, z, -y)
     [[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, -1.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]]
 )
-BOOLEAN_ENGINE = "manifold"  # trimesh's engine for the STL union (the manifold3d package)
+BOOLEAN_ENGINE: Final = "manifold"  # trimesh's engine for the STL union (the manifold3d package)
 
 
 @lru_cache(maxsize=1)
@@ -116,8 +117,8 @@ def creature_solid(blueprint: Blueprint, *, union: bool = True) -> trimesh.Trime
     """
     solids = [module_mesh(p).apply_transform(_pose(p)) for p in place(blueprint).modules]
     if union and len(solids) > 1:
-        return trimesh.boolean.union(solids, engine=BOOLEAN_ENGINE)
-    return trimesh.util.concatenate(solids)
+        return cast(trimesh.Trimesh, trimesh.boolean.union(solids, engine=BOOLEAN_ENGINE))
+    return cast(trimesh.Trimesh, trimesh.util.concatenate(solids))
 
 
 def mesh_format(path: str | os.PathLike[str]) -> str:
@@ -147,4 +148,4 @@ def export_mesh(blueprint: Blueprint, path: str | os.PathLike[str], *, union: bo
     else:
         data = creature_scene(blueprint, y_up=True).export(file_type="glb")
     with atomic_path(path) as tmp:
-        tmp.write_bytes(data)
+        tmp.write_bytes(cast(bytes, data))

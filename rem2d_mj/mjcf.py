@@ -108,7 +108,7 @@ def _add_ground(spec: mujoco.MjSpec, terrain: Terrain) -> None:
     """
     ground = spec.find_default("terrain")
     corners = terrain.corners()
-    runs = [(terrain.x[a], terrain.z[a], terrain.x[b], terrain.z[b]) for a, b in zip(corners[:-1], corners[1:])]
+    runs = [(terrain.x[a], terrain.z[a], terrain.x[b], terrain.z[b]) for a, b in zip(corners[:-1], corners[1:], strict=True)]
     angles = [math.atan2(zb - za, xb - xa) for xa, za, xb, zb in runs]
     lengths = [math.hypot(xb - xa, zb - za) for xa, za, xb, zb in runs]
 
@@ -191,7 +191,7 @@ def creature_parameters(morphology: Morphology) -> CreatureParameters:
         module = placed.node.module
         if placed.parent is None:
             pos.append((placed.x, 0.0, placed.z))
-            quat.append((1.0, 0.0, 0.0, 0.0))
+            quat.append([1.0, 0.0, 0.0, 0.0])
             joint_pos.append((0.0, 0.0, 0.0))
         else:
             px, pz, pangle = frames[placed.parent]

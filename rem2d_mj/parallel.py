@@ -873,7 +873,7 @@ def _initializer_plugin(
 ) -> distributed.WorkerPlugin:
     """A worker plugin that calls ``initializer`` on every worker, including ones that join later."""
 
-    class _Initializer(distributed_module.WorkerPlugin):  # type: ignore[misc, name-defined]
+    class _Initializer(distributed_module.WorkerPlugin):  # type: ignore[name-defined]
         name = "rem2d-mj-initializer"
 
         def setup(self, worker: distributed.Worker) -> None:

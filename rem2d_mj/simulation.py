@@ -273,7 +273,7 @@ def _step_loop(
             chunk_start = step
             chunk = targets(step, min(TARGET_CHUNK, max_steps - step + 1))
             chunk_end = step + len(chunk) - 1
-        if feedback is not None:
+        if feedback is not None and drive is not None:  # drive is not None whenever feedback is not
             drive(feedback(chunk[step - chunk_start]))
         elif drive is not None:
             drive(chunk[step - chunk_start])

@@ -17,8 +17,10 @@ from __future__ import annotations
 
 import hashlib
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import Any
 
 import numpy as np
 
@@ -115,8 +117,8 @@ def generate_terrain(config: TerrainConfig = TerrainConfig()) -> Terrain:
     """Generate the course for ``config`` (cached: the same config always gives the same course)."""
     if config.mode == "legacy":
         state = _legacy_state(config.seed)
-        uniform = state.uniform
-        randint = state.randint
+        uniform: Callable[..., Any] = state.uniform
+        randint: Callable[..., Any] = state.randint
     else:
         gen = np.random.default_rng(config.seed)
         uniform = gen.uniform

@@ -17,13 +17,13 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import statistics
-from collections.abc import Callable
 import json
 import multiprocessing as mp
 import os
+import statistics
 import sys
 import time
+from collections.abc import Callable
 
 import mujoco
 
@@ -31,8 +31,8 @@ sys.path.insert(0, os.path.dirname(__file__))
 from bench import developed, small_set  # noqa: E402
 
 from rem2d_mj import EvalConfig  # noqa: E402
-from rem2d_mj.evolution._worker import evaluate_task  # noqa: E402
 from rem2d_mj.evaluation import prepare  # noqa: E402
+from rem2d_mj.evolution._worker import evaluate_task  # noqa: E402
 from rem2d_mj.parallel import make_backend  # noqa: E402
 
 

@@ -87,7 +87,7 @@ def main(argv: list[str] | None = None) -> int:
                         timed[reuse].append(seconds)
                 row["seconds_reuse"] = [round(t, 2) for t in timed[True]]
                 row["seconds_compile"] = [round(t, 2) for t in timed[False]]
-                row["speedup"] = round(statistics.median(c / r for c, r in zip(timed[False], timed[True])), 3)
+                row["speedup"] = round(statistics.median(c / r for c, r in zip(timed[False], timed[True], strict=False)), 3)
             out[name] = row
             print(json.dumps({name: row}), flush=True)
     if args.json:

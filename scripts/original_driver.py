@@ -441,7 +441,7 @@ def _write_population(out, gen, population, fits, steps):
     os.makedirs(folder, exist_ok=True)
     path = os.path.join(folder, f"gen_{gen:04d}.jsonl")
     with open(path + ".tmp", "w") as fh:
-        for ind, f, s in zip(population, fits, steps):
+        for ind, f, s in zip(population, fits, steps, strict=False):
             bp, clamped, _ = tree_to_blueprint(ind.genome.create(ind.tree_depth))
             fh.write(json.dumps({"fitness": f, "steps": s, "clamped": clamped, "blueprint": bp}) + "\n")
     os.replace(path + ".tmp", path)
@@ -503,7 +503,7 @@ def cmd_evolve(args):
             results = pool.map(
                 _evaluate_ind, population, chunksize=max(1, math.ceil(len(population) / args.workers))
             )
-            for ind, (f, _) in zip(population, results):
+            for ind, (f, _) in zip(population, results, strict=False):
                 ind.fitness = f
             dt = time.perf_counter() - t0
             fits = [f for f, _ in results]

@@ -206,7 +206,7 @@ def main(argv: list[str] | None = None) -> int:
                 creatures += [Creature(encoding, seed, e["generation"], e["blueprint"], e["fitness"]) for e in elites]
     if args.source == "original" and original is not None:  # the blueprint as written (clamped widths)
         rescored = original.score([c.blueprint for c in creatures])
-        creatures = [Creature(c.encoding, c.seed, c.generation, c.blueprint, f) for c, f in zip(creatures, rescored)]
+        creatures = [Creature(c.encoding, c.seed, c.generation, c.blueprint, f) for c, f in zip(creatures, rescored, strict=False)]
 
     # 2. the same blueprints in the other engine
     blueprints = [c.blueprint for c in creatures]
@@ -216,7 +216,7 @@ def main(argv: list[str] | None = None) -> int:
     else:
         finer = stored_finer if stored_finer and args.source == "original" else [float("nan")] * len(creatures)
     creatures = [Creature(c.encoding, c.seed, c.generation, c.blueprint, c.source, t, f)
-                 for c, t, f in zip(creatures, other, finer)]
+                 for c, t, f in zip(creatures, other, finer, strict=False)]
 
     target = "rem2d-mj" if args.source == "original" else "original"
     text, summary = table(creatures, "original" if args.source == "original" else "rem2d-mj", target)

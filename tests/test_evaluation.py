@@ -10,10 +10,9 @@ import pytest
 
 from rem2d_mj.blueprint import Blueprint, Node
 from rem2d_mj.controller import SineController, sine_targets
-from rem2d_mj.evaluation import EvalConfig, Evaluator, evaluate
+from rem2d_mj.evaluation import EvalConfig, Evaluator, evaluate, prepare
 from rem2d_mj.fitness import FAILURE_FITNESS, fitness
 from rem2d_mj.modules import Disc, Rectangle, Site
-from rem2d_mj.evaluation import prepare
 from rem2d_mj.servo import Servo
 from rem2d_mj.simulation import SimConfig, Trajectory, substeps_for
 from tests.strategies import random_blueprint

@@ -9,11 +9,10 @@ from pathlib import Path
 
 import pytest
 
-from tests._scripts import load_script
-
 from rem2d_mj.config import RunConfig
 from rem2d_mj.encodings import ENCODING_NAMES
 from rem2d_mj.evolution.loop import evolve
+from tests._scripts import load_script
 
 VERDICTS = {"reproduced", "not reproduced", "partly", "not testable"}
 

@@ -32,9 +32,10 @@ def test_stability_criteria_on_a_sample() -> None:
     terrain = generate_terrain()
     rng = np.random.default_rng(99)
     ev = Evaluator(EvalConfig())
+    worst = {"below": 0.0, "speed": 0.0}  # of the current blueprint
     for _ in range(40):
         bp = random_blueprint(rng)
-        worst = {"below": 0.0, "speed": 0.0}
+        worst.update(below=0.0, speed=0.0)
 
         def check(step: int, d: mujoco.MjData, wall: float) -> None:
             xyz = d.xpos[2:]  # world and the wall come first

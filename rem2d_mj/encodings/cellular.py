@@ -67,8 +67,8 @@ from rem2d_mj.encodings._network import (
 from rem2d_mj.encodings.compat import Compat
 from rem2d_mj.encodings.templates import (
     MutationRates,
-    TemplateSource,
     Template,
+    TemplateSource,
     mutate_templates,
 )
 from rem2d_mj.errors import GenomeError
@@ -253,7 +253,7 @@ class _CellNetwork:
         shape = (self.n_passes, len(inputs))
         activity: list[NDArray[np.float64]] = []
         with np.errstate(all="ignore"):
-            for channels, links in zip(self.inputs, self.links):
+            for channels, links in zip(self.inputs, self.links, strict=True):
                 net = np.zeros(shape)
                 for ch in channels:
                     net = net + x[ch]

@@ -69,8 +69,8 @@ from rem2d_mj.encodings._network import (
 from rem2d_mj.encodings.compat import Compat
 from rem2d_mj.encodings.templates import (
     MutationRates,
-    TemplateSource,
     Template,
+    TemplateSource,
     mutate_templates,
 )
 from rem2d_mj.errors import GenomeError

@@ -38,12 +38,12 @@ from rem2d_mj.encodings.compat import Compat
 from rem2d_mj.encodings.templates import (
     N_TEMPLATES,
     MutationRates,
-    TemplateSource,
     Template,
+    TemplateSource,
+    check_offset,
     mutate_controller,
     mutate_module,
     random_controller,
-    check_offset,
     template_from_json,
     template_kind,
 )
@@ -99,7 +99,7 @@ class _Branch:
 
 def _to_branches(nodes: tuple[Node, ...]) -> _Branch:
     branches = [_Branch(n.module, n.controller, n.template, n.site, []) for n in nodes]
-    for node, branch in zip(nodes, branches):
+    for node, branch in zip(nodes, branches, strict=True):
         if node.parent is not None:
             branches[node.parent].children.append(branch)
     return branches[0]

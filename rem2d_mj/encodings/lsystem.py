@@ -45,8 +45,8 @@ from rem2d_mj.encodings.compat import Compat
 from rem2d_mj.encodings.templates import (
     N_TEMPLATES,
     MutationRates,
-    TemplateSource,
     Template,
+    TemplateSource,
     mutate_template,
     mutate_templates,
     template_from_json,
@@ -330,16 +330,16 @@ class LSystemEncoding:
         rules = []
         if self.compat.lsystem_rules:
             # the original: each rule mutates its template again, then add (below 2 products), remove
-            templates = list(templates)
+            mutable = list(templates)
             for k, old in enumerate(genome.rules):
-                templates[k] = mutate_template(templates[k], rates, rng, feedback=self.closed_loop, doubling=doubling)
+                mutable[k] = mutate_template(mutable[k], rates, rng, feedback=self.closed_loop, doubling=doubling)
                 rule = old
                 if rng.random() < rate and len(rule.products) < ORIGINAL_ADD_BELOW:
                     rule = add_product(rule, rng)
                 if rng.random() < rate:
                     rule = remove_product(rule, rng)
                 rules.append(rule)
-            templates = tuple(templates)
+            templates = tuple(mutable)
         else:
             for old in genome.rules:
                 rule = old
@@ -355,7 +355,7 @@ class LSystemEncoding:
 
     def develop(self, genome: LSystemGenome) -> Blueprint:
         """Rewrite the axiom level by level, stopping at the depth and module limits."""
-        leaves = frozenset()
+        leaves: frozenset[int] = frozenset()
         if self.compat.disc_leaves:  # the original: a disc symbol's rule never grows anything
             leaves = frozenset(k for k in range(genome.n_symbols) if template_kind(genome.origin(k)) is Disc)
         symbols, parents, sites, children = _grow(genome.rules, self.limits, leaves)
@@ -473,7 +473,7 @@ def _rule_from_json(where: str, raw: Any, alphabet: int) -> Rule:
         for key in item:
             if key not in PRODUCT_KEYS:
                 raise GenomeError(f"{at}: unknown key {key!r}{suggest(str(key), PRODUCT_KEYS)}")
-        value = item.get("site")
+        value: Any = item.get("site")
         try:
             site = Site(value)
         except ValueError:

@@ -29,9 +29,9 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from rem2d_mj.errors import BlueprintError, ConfigError, GenomeError, suggest
-from rem2d_mj.encodings.compat import Compat
 from rem2d_mj.controller import AMPLITUDE_RANGE, FREQUENCY_RANGE, GAIN_RANGE, PHASE_RANGE, SineController
+from rem2d_mj.encodings.compat import Compat
+from rem2d_mj.errors import BlueprintError, ConfigError, GenomeError, suggest
 from rem2d_mj.modules import (
     DISC_ANGLE_RANGE,
     DISC_RADIUS_RANGE,

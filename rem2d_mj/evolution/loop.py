@@ -46,18 +46,17 @@ import numpy as np
 
 from rem2d_mj.blueprint import Blueprint
 from rem2d_mj.config import RunConfig, from_dict, load_config
+from rem2d_mj.creature_file import creature_xml
 from rem2d_mj.diversity import morphological_coordinates, population_ted
 from rem2d_mj.encodings import Encoding, MutationRates, get_encoding
+from rem2d_mj.encodings.direct import from_blueprint
 from rem2d_mj.errors import Rem2dError, StoreError
 from rem2d_mj.evaluation import EvaluationResult
 from rem2d_mj.evolution._worker import evaluate_task
-from rem2d_mj.encodings.direct import from_blueprint
 from rem2d_mj.evolution.presets import TABLE1, preset
 from rem2d_mj.evolution.toolbox import Individual, make_toolbox
 from rem2d_mj.fitness import FAILURE_FITNESS
 from rem2d_mj.genome_file import genome_document
-from rem2d_mj.creature_file import creature_xml
-from rem2d_mj.morphology import place
 from rem2d_mj.parallel import Backend, Outcome, make_backend
 from rem2d_mj.store import RunStore, is_run_dir, read_run_info
 

@@ -57,7 +57,7 @@ def run_sweep(
 ) -> list[dict[str, Any]]:
     """Run (or continue) every cell of the sweep; returns the manifest entries."""
     cells = sweep_cells(config, rates or SWEEP_RATES, seeds)
-    manifest = [
+    manifest: list[dict[str, Any]] = [
         {"controller_rate": c, "morphology_rate": m, "seed_index": k, "seed": cfg.seed,
          "run_dir": str(cell_dir(sweep_dir, c, m, k).relative_to(sweep_dir))}
         for c, m, k, cfg in cells

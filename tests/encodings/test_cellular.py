@@ -134,10 +134,10 @@ def test_controller_rate_changes_weights_and_activations_only() -> None:
     child = encoding.mutate(
         genome, MutationRates(controller=1.0, morphology=0.0, sigma=0.3), np.random.default_rng(2)
     )
-    for old, new in zip(genome.schemes, child.schemes):
+    for old, new in zip(genome.schemes, child.schemes, strict=False):
         assert new.division == old.division
         assert [p.symbol for p in new.products] == [p.symbol for p in old.products]
-        for a, b in zip(old.products, new.products):
+        for a, b in zip(old.products, new.products, strict=False):
             assert b.activation != a.activation  # rate 1 always picks another one
             assert b.weight != a.weight
             assert -1.0 <= b.weight <= 1.0
@@ -162,8 +162,8 @@ def test_morphological_rate_flips_divisions_and_replaces_products() -> None:
     child = encoding.mutate(
         genome, MutationRates(controller=0.0, morphology=1.0, sigma=0.0), np.random.default_rng(3)
     )
-    assert all(a.division != b.division for a, b in zip(genome.schemes, child.schemes))
-    assert sum(a.products != b.products for a, b in zip(genome.schemes, child.schemes)) >= 8
+    assert all(a.division != b.division for a, b in zip(genome.schemes, child.schemes, strict=False))
+    assert sum(a.products != b.products for a, b in zip(genome.schemes, child.schemes, strict=False)) >= 8
 
 
 def test_symbols_change_in_place() -> None:
@@ -174,11 +174,11 @@ def test_symbols_change_in_place() -> None:
     in_place = 0
     for _ in range(30):
         child = encoding.mutate(genome, rates, rng)
-        for old, new in zip(genome.schemes, child.schemes):
+        for old, new in zip(genome.schemes, child.schemes, strict=False):
             same_rest = [(p.weight, p.activation) for p in old.products] == [
                 (p.weight, p.activation) for p in new.products
             ]
-            changed = sum(a.symbol != b.symbol for a, b in zip(old.products, new.products))
+            changed = sum(a.symbol != b.symbol for a, b in zip(old.products, new.products, strict=False))
             if same_rest and changed:
                 assert changed == 1
                 in_place += 1

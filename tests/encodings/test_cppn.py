@@ -161,8 +161,8 @@ def test_controller_rate_changes_parameters_not_topology() -> None:
     )
     assert [n.key for n in child.nodes] == [n.key for n in genome.nodes]
     assert [c.key for c in child.connections] == [c.key for c in genome.connections]
-    assert any(a.activation != b.activation for a, b in zip(genome.nodes, child.nodes))
-    assert all(a.weight != b.weight for a, b in zip(genome.connections, child.connections))
+    assert any(a.activation != b.activation for a, b in zip(genome.nodes, child.nodes, strict=False))
+    assert all(a.weight != b.weight for a, b in zip(genome.connections, child.connections, strict=False))
     assert [t.module for t in child.templates] == [t.module for t in genome.templates]
 
 

@@ -86,7 +86,7 @@ def test_removal_takes_whole_subtrees(seed: int) -> None:
     child = encoding.mutate(genome, STRUCTURE_ONLY, np.random.default_rng(seed))
     tags = [_tag(node) for node in child.nodes]
     kept = {tag for tag in tags if tag is not None}
-    for tag, node in zip(tags, child.nodes):
+    for tag, node in zip(tags, child.nodes, strict=False):
         if tag is not None and tag > 0:
             parent, site = TREE[tag - 1]
             assert node.parent is not None and tags[node.parent] == parent
@@ -114,7 +114,7 @@ def test_every_node_is_visited(seed: int) -> None:
     rates = MutationRates(controller=1.0, morphology=0.0, sigma=0.5)
     child = encoding.mutate(genome, rates, np.random.default_rng(seed))
     assert [_tag(node) for node in child.nodes] == list(range(len(genome.nodes)))
-    for old, new in zip(genome.nodes, child.nodes):
+    for old, new in zip(genome.nodes, child.nodes, strict=False):
         assert new.controller != old.controller
 
 

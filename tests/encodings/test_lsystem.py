@@ -121,7 +121,7 @@ def test_retarget_changes_one_symbol(seed: int) -> None:
     while not rule.products:
         rule = random_rule(rng)
     new = retarget_product(rule, rng)
-    changed = [(a, b) for a, b in zip(rule.products, new.products) if a != b]
+    changed = [(a, b) for a, b in zip(rule.products, new.products, strict=False) if a != b]
     assert len(new.products) == len(rule.products)
     assert len(changed) == 1
     (before, after), = changed
