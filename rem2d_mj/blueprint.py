@@ -79,7 +79,9 @@ class Limits:
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
                 raise BlueprintError(f"limits.{name}: expected an int >= 1, got {value!r}")
             if value > cap:
-                raise BlueprintError(f"limits.{name}: {value} is above the hard cap of {cap}; use at most {cap}")
+                raise BlueprintError(
+                    f"limits.{name}: {value} is above the hard cap of {cap}; use at most {cap}"
+                )
 
 
 DEFAULT_LIMITS = Limits()
@@ -144,7 +146,8 @@ class Blueprint:
                 type(node.template) is int and 0 <= node.template < N_TEMPLATES
             ):
                 raise BlueprintError(
-                    f"{where}.template: expected null or an int in [0, {N_TEMPLATES - 1}], got {node.template!r}"
+                    f"{where}.template: expected null or an int in [0, {N_TEMPLATES - 1}], got "
+                    f"{node.template!r}"
                 )
             if i == 0:
                 if node.parent is not None or node.site is not None:
@@ -318,13 +321,16 @@ def _node_from_dict(where: str, data: Any) -> Node:
     module: Module
     if kind == ModuleType.RECTANGLE:
         _reject_unknown(f"{where}.module", module_data, {"type", "width", "height", "angle"})
-        module = Rectangle(*(_number(f"{where}.module", module_data, k) for k in ("width", "height", "angle")))
+        module = Rectangle(
+            *(_number(f"{where}.module", module_data, k) for k in ("width", "height", "angle"))
+        )
     elif kind == ModuleType.DISC:
         _reject_unknown(f"{where}.module", module_data, {"type", "radius", "angle"})
         module = Disc(*(_number(f"{where}.module", module_data, k) for k in ("radius", "angle")))
     else:
         raise BlueprintError(
-            f"{where}.module.type: expected 'rectangle' or 'disc', got {kind!r}{suggest(str(kind), ['rectangle', 'disc'])}"
+            f"{where}.module.type: expected 'rectangle' or 'disc', got "
+            f"{kind!r}{suggest(str(kind), ['rectangle', 'disc'])}"
         )
     ctrl_data = data.get("controller", {})
     if not isinstance(ctrl_data, Mapping):
@@ -342,7 +348,8 @@ def _node_from_dict(where: str, data: Any) -> Node:
             site = Site(site_value)
         except ValueError:
             raise BlueprintError(
-                f"{where}.site: expected 'left', 'right' or 'top', got {site_value!r}{suggest(str(site_value), [s.value for s in Site])}"
+                f"{where}.site: expected 'left', 'right' or 'top', got "
+                f"{site_value!r}{suggest(str(site_value), [s.value for s in Site])}"
             ) from None
     parent = data.get("parent")
     if parent is not None and (isinstance(parent, bool) or not isinstance(parent, int)):

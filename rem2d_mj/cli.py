@@ -112,14 +112,25 @@ def _parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     ev = sub.add_parser("evaluate", help="simulate a blueprint or genome file and print its fitness as JSON")
-    ev.add_argument("file", type=Path, help="a blueprint (rem2d-mj/blueprint) or genome (rem2d-mj/genome) JSON file")
+    ev.add_argument(
+        "file", type=Path, help="a blueprint (rem2d-mj/blueprint) or genome (rem2d-mj/genome) JSON file"
+    )
     ev.add_argument("--video", type=Path, help="also write an MP4 of the evaluation here")
-    ev.add_argument("--mjcf", type=Path, help="also write the creature file here (OUT.xml, or OUT.mjb for MuJoCo's binary model)")
-    ev.add_argument("--mesh", type=Path, help="also write the creature's mesh in the build pose here (.glb or .stl)")
+    ev.add_argument(
+        "--mjcf", type=Path,
+        help="also write the creature file here (OUT.xml, or OUT.mjb for MuJoCo's binary model)"
+    )
+    ev.add_argument(
+        "--mesh", type=Path, help="also write the creature's mesh in the build pose here (.glb or .stl)"
+    )
     ev.add_argument("--width", type=int, default=480, help="video width in pixels (default 480)")
     ev.add_argument("--height", type=int, default=360, help="video height in pixels (default 360)")
-    ev.add_argument("--terrain-seed", type=int, default=4, help="terrain seed (default 4, the paper's course)")
-    ev.add_argument("--terrain-mode", choices=("legacy", "modern"), default="legacy", help="terrain seeding mode")
+    ev.add_argument(
+        "--terrain-seed", type=int, default=4, help="terrain seed (default 4, the paper's course)"
+    )
+    ev.add_argument(
+        "--terrain-mode", choices=("legacy", "modern"), default="legacy", help="terrain seeding mode"
+    )
     ev.set_defaults(func=_cmd_evaluate)
 
     rnd = sub.add_parser("random", help="write a random genome file of an encoding")
@@ -136,13 +147,15 @@ def _parser() -> argparse.ArgumentParser:
     add_evolution_commands(sub)
     add_report_command(sub)
     for command in sub.choices.values():
-        command.add_argument("-v", "--verbose", action="count", default=0, help="more log: -v information, -vv debugging")
+        command.add_argument(
+            "-v", "--verbose", action="count", default=0, help="more log: -v information, -vv debugging"
+        )
         command.add_argument("-q", "--quiet", action="count", default=0, help="errors only, no progress")
     return parser
 
 
 def _log_handler(args: argparse.Namespace) -> logging.Handler:
-    """Send the ``rem2d_mj`` log to stderr at the level ``-v`` / ``-q`` ask for (removed after the command)."""
+    """Send the ``rem2d_mj`` log to stderr at the level ``-v`` / ``-q`` ask for (removed afterwards)."""
     handler = logging.StreamHandler(sys.stderr)
     handler.setFormatter(logging.Formatter(LOG_FORMAT))
     level = logging.ERROR if args.quiet else LOG_LEVELS[min(args.verbose, len(LOG_LEVELS) - 1)]

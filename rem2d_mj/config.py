@@ -1,7 +1,7 @@
 """Run configuration: one frozen dataclass per layer, composed into :class:`RunConfig`, read from TOML.
 
-A run file has two top-level keys and up to seven tables; every key is optional and validated (an unknown key or a bad
-value is a one-line :class:`~rem2d_mj.ConfigError` naming it)::
+A run file has two top-level keys and up to seven tables; every key is optional and validated (an
+unknown key or a bad value is a one-line :class:`~rem2d_mj.ConfigError` naming it)::
 
     encoding = "lsystem"        # direct | lsystem | cppn | ce
     seed = 0                    # the root seed of everything random in the run
@@ -102,15 +102,16 @@ def _int(where: str, value: Any, minimum: int) -> int:
 
 
 def _rate(where: str, value: Any, upper: float | None = 1.0) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0 or (
-        upper is not None and value > upper
+    if (
+        isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value)
+        or value < 0 or (upper is not None and value > upper)
     ):
         bound = f"in [0, {upper:g}]" if upper is not None else ">= 0"
         raise ConfigError(f"config {where}: expected a number {bound}, got {value!r}")
     return float(value)
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, kw_only=True)
 class EAConfig:
     """The evolutionary algorithm (paper, "Evolutionary Algorithm" and Table 1).
 
@@ -158,7 +159,9 @@ class EAConfig:
         _rate("[ea] sigma", self.sigma, None)
         _int("[ea] elitism", self.elitism, 0)
         if self.elitism >= self.population:
-            raise ConfigError(f"config [ea] elitism: {self.elitism} must be below the population {self.population}")
+            raise ConfigError(
+                f"config [ea] elitism: {self.elitism} must be below the population {self.population}"
+            )
         for name in ("plus_selection", "cache", "closed_loop"):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(f"config [ea] {name}: expected true or false, got {getattr(self, name)!r}")
@@ -178,7 +181,7 @@ class EAConfig:
         return 1000
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, kw_only=True)
 class EvaluationConfig:
     """Where evaluations run (see :mod:`rem2d_mj.parallel`)."""
 
@@ -192,15 +195,19 @@ class EvaluationConfig:
     def __post_init__(self) -> None:
         if self.backend not in BACKENDS:
             raise ConfigError(
-                f"config [evaluation] backend: unknown backend {self.backend!r}{suggest(str(self.backend), BACKENDS)}; "
+                f"config [evaluation] backend: unknown backend "
+                f"{self.backend!r}{suggest(str(self.backend), BACKENDS)}; "
                 f"choose from {', '.join(BACKENDS)}"
             )
         _int("[evaluation] workers", self.workers, 0)
         if not isinstance(self.scheduler, str):
-            raise ConfigError(f"config [evaluation] scheduler: expected an address string, got {self.scheduler!r}")
+            raise ConfigError(
+                f"config [evaluation] scheduler: expected an address string, got {self.scheduler!r}"
+            )
         if self.scheduler and self.backend != "dask":
             raise ConfigError(
-                f"config [evaluation] scheduler: a scheduler address needs backend = \"dask\", got {self.backend!r}"
+                "config [evaluation] scheduler: a scheduler address needs backend = \"dask\", "
+                f"got {self.backend!r}"
             )
         if _rate("[evaluation] timeout", self.timeout, None) <= 0:
             raise ConfigError(f"config [evaluation] timeout: expected a number > 0, got {self.timeout!r}")
@@ -263,7 +270,9 @@ def _bounds(value: Any) -> tuple[tuple[float, float], tuple[float, float]]:
         if not (
             isinstance(pair, (list, tuple))
             and len(pair) == 2
-            and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in pair)
+            and all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in pair
+            )
             and pair[0] < pair[1]
         ):
             raise ConfigError(f"config [qd] bounds[{axis}]: {expected}, got {pair!r}")
@@ -271,7 +280,7 @@ def _bounds(value: Any) -> tuple[tuple[float, float], tuple[float, float]]:
     return pairs[0], pairs[1]
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, kw_only=True)
 class RunConfig:
     """Everything that defines an evolution run."""
 
@@ -288,7 +297,8 @@ class RunConfig:
     def __post_init__(self) -> None:
         if self.encoding not in ENCODING_NAMES:
             raise ConfigError(
-                f"config encoding: unknown encoding {self.encoding!r}{suggest(str(self.encoding), ENCODING_NAMES)}; "
+                f"config encoding: unknown encoding "
+                f"{self.encoding!r}{suggest(str(self.encoding), ENCODING_NAMES)}; "
                 f"choose from {', '.join(ENCODING_NAMES)}"
             )
         if _int("seed", self.seed, 0) > MAX_SEED:

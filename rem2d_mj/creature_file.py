@@ -44,7 +44,8 @@ def creature_spec(blueprint: Blueprint, config: EvalConfig = EvalConfig()) -> mu
     spec = build_spec(morphology, config.terrain, timestep=sim.timestep)
     root_x0 = morphology.modules[0].x
     spec.add_numeric(
-        name=EPISODE_NUMERIC, data=[CONTROL_DT, SERVO_GAIN, sim.wall_speed, float(sim.max_steps), sim.bonus_x, root_x0]
+        name=EPISODE_NUMERIC,
+        data=[CONTROL_DT, SERVO_GAIN, sim.wall_speed, float(sim.max_steps), sim.bonus_x, root_x0]
     )
     for placed in morphology.modules[1:]:
         c = placed.node.controller
@@ -60,7 +61,9 @@ def creature_xml(blueprint: Blueprint, config: EvalConfig = EvalConfig()) -> str
     return to_xml(creature_spec(blueprint, config))
 
 
-def write_creature(path: str | os.PathLike[str], blueprint: Blueprint, config: EvalConfig = EvalConfig()) -> None:
+def write_creature(
+    path: str | os.PathLike[str], blueprint: Blueprint, config: EvalConfig = EvalConfig()
+) -> None:
     """Write the creature file to ``path`` atomically: MJCF, or MuJoCo's binary model for ``.mjb``."""
     path = Path(path)
     if path.suffix.lower() == ".mjb":

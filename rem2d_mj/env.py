@@ -122,8 +122,14 @@ def default_blueprint() -> Blueprint:
     return Blueprint(
         (
             Node(Rectangle(0.8, 0.6, math.pi / 2), template=0),
-            Node(Disc(0.35, math.pi / 2), SineController(0.8, 0.0, 3.0, 0.0), parent=0, site=Site.LEFT, template=4),
-            Node(Rectangle(0.7, 0.5, math.pi / 2), SineController(0.8, 1.0, 3.0, 0.0), parent=0, site=Site.RIGHT, template=1),
+            Node(
+                Disc(0.35, math.pi / 2), SineController(0.8, 0.0, 3.0, 0.0), parent=0, site=Site.LEFT,
+                template=4
+            ),
+            Node(
+                Rectangle(0.7, 0.5, math.pi / 2), SineController(0.8, 1.0, 3.0, 0.0), parent=0,
+                site=Site.RIGHT, template=1
+            ),
         )
     )
 
@@ -162,7 +168,9 @@ class Rem2dEnv(gym.Env[np.ndarray, np.ndarray]):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise Rem2dError(f"render_mode: expected None or 'rgb_array', got {render_mode!r}")
         if isinstance(reset_noise_scale, bool) or not (
-            isinstance(reset_noise_scale, (int, float)) and math.isfinite(reset_noise_scale) and reset_noise_scale >= 0
+            isinstance(
+                reset_noise_scale, (int, float)
+            ) and math.isfinite(reset_noise_scale) and reset_noise_scale >= 0
         ):
             raise Rem2dError(f"reset_noise_scale: expected a number >= 0, got {reset_noise_scale!r}")
         self.blueprints = self._blueprints(blueprint)
@@ -184,7 +192,10 @@ class Rem2dEnv(gym.Env[np.ndarray, np.ndarray]):
         if blueprint is None:
             return (default_blueprint(),)
         if isinstance(blueprint, (list, tuple)):
-            raise Rem2dError(f"{ENV_ID}: blueprint: expected one blueprint, got {len(blueprint)}; use {MORPH_ENV_ID} for several")
+            raise Rem2dError(
+                f"{ENV_ID}: blueprint: expected one blueprint, got {len(blueprint)}; use {MORPH_ENV_ID} for "
+                "several"
+            )
         return (_as_blueprint(blueprint),)
 
     def _spaces(self) -> tuple[gym.spaces.Box, gym.spaces.Box]:
@@ -197,7 +208,9 @@ class Rem2dEnv(gym.Env[np.ndarray, np.ndarray]):
         """Compile blueprint ``index`` on the terrain of ``terrain_seed`` and look up its elements."""
         config = self.config
         if terrain_seed != config.terrain.seed:
-            config = dataclasses.replace(config, terrain=dataclasses.replace(config.terrain, seed=terrain_seed))
+            config = dataclasses.replace(
+                config, terrain=dataclasses.replace(config.terrain, seed=terrain_seed)
+            )
         self.close()
         self.blueprint = self.blueprints[index]
         self._index, self._terrain_seed = index, terrain_seed
@@ -236,7 +249,9 @@ class Rem2dEnv(gym.Env[np.ndarray, np.ndarray]):
         root = data.xpos[self._root_body]
         relative = data.xpos[self._bodies][:, [0, 2]] - root[[0, 2]]
         x, z = self.root_x, float(root[2])
-        ground = np.interp(x + np.asarray(TERRAIN_PROBES), self._terrain.x, self._terrain.z, left=np.nan, right=np.nan)
+        ground = np.interp(
+            x + np.asarray(TERRAIN_PROBES), self._terrain.x, self._terrain.z, left=np.nan, right=np.nan
+        )
         ground = np.where(np.isnan(ground), -OFF_COURSE_DEPTH, ground - z)
         angle = float(q[self._root_qpos[2]])
         dx, dz, dangle = (float(v[i]) for i in self._root_dof)
@@ -249,7 +264,9 @@ class Rem2dEnv(gym.Env[np.ndarray, np.ndarray]):
         return np.nan_to_num(obs, nan=0.0, posinf=0.0, neginf=0.0).astype(np.float32)
 
     def _info(self, flags: list[str]) -> dict[str, Any]:
-        return {"root_x": self.root_x, "wall_x": self._wall, "flags": flags, "terrain_seed": self._terrain_seed}
+        return {
+            "root_x": self.root_x, "wall_x": self._wall, "flags": flags, "terrain_seed": self._terrain_seed
+        }
 
     def _choose(self, options: dict[str, Any] | None) -> tuple[int, int]:
         """The blueprint index and terrain seed of a new episode (drawn from ``np_random``)."""
@@ -263,7 +280,9 @@ class Rem2dEnv(gym.Env[np.ndarray, np.ndarray]):
         index = int(self.np_random.integers(len(self.blueprints))) if len(self.blueprints) > 1 else 0
         return index, int(seed)
 
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
         """Back to the build pose (with noise, terrain and blueprint drawn as configured)."""
         super().reset(seed=seed)
         index, terrain_seed = self._choose(options)
@@ -281,7 +300,7 @@ class Rem2dEnv(gym.Env[np.ndarray, np.ndarray]):
         return self._observation(), self._info([])
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        """One control step towards the joint targets ``action * MAX_TARGET`` (``action`` clipped to [-1, 1])."""
+        """One control step towards the joint targets ``action * MAX_TARGET`` (``action`` clipped to ±1)."""
         action = np.clip(np.asarray(action, dtype=np.float64).reshape(-1), -1.0, 1.0)
         return self.step_targets(MAX_TARGET * self._motor_values(action))
 
@@ -392,7 +411,8 @@ class Rem2dMorphEnv(Rem2dEnv):
         super()._build(index, terrain_seed)
         if self._servo.n > self.max_joints:
             raise Rem2dError(
-                f"{MORPH_ENV_ID}: blueprint {index} has {self._servo.n} joints; max_joints is {self.max_joints}"
+                f"{MORPH_ENV_ID}: blueprint {index} has {self._servo.n} joints; max_joints is "
+                f"{self.max_joints}"
             )
         modules = self._prepared.morphology.modules
         slot = {m.index: k for k, m in enumerate(modules)}  # 0 = the root, k = motor k - 1

@@ -43,7 +43,7 @@ class EvalConfig:
     simulation: SimConfig = field(default_factory=SimConfig)
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, kw_only=True)
 class EvaluationResult:
     """The outcome of one evaluation.
 

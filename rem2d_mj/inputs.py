@@ -53,7 +53,9 @@ def _kind(mode: int) -> str:
     return "not a regular file"
 
 
-def read_bytes(path: str | os.PathLike[str], *, error: type[Rem2dError], limit: int = MAX_INPUT_BYTES) -> bytes:
+def read_bytes(
+    path: str | os.PathLike[str], *, error: type[Rem2dError], limit: int = MAX_INPUT_BYTES
+) -> bytes:
     """The contents of the regular file ``path``, at most ``limit`` bytes.
 
     Raises:
@@ -106,7 +108,9 @@ class _LongInteger(ValueError):
 
 def _bounded_int(text: str) -> int:
     if len(text.lstrip("-")) > MAX_INT_DIGITS:
-        raise _LongInteger(f"an integer of {len(text.lstrip('-'))} digits; at most {MAX_INT_DIGITS} are allowed")
+        raise _LongInteger(
+            f"an integer of {len(text.lstrip('-'))} digits; at most {MAX_INT_DIGITS} are allowed"
+        )
     return int(text)
 
 

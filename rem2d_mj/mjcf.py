@@ -56,7 +56,8 @@ TERRAIN_BASE = 1.0  # m: depth of the heightfield's solid base below its lowest 
 GROUND_DEPTH = 0.5  # m: half-thickness of the ground boxes (below the surface; deeper than any step's travel)
 VALLEY_OVERLAP = 0.2  # m: how far neighbouring ground boxes reach into each other at a valley
 CLOCK_MASS = 1.0  # kg: a clock body's mass (it only turns about its own axis)
-CLOCK_INERTIA = 1000.0  # kg m^2: a clock's inertia; the motor's reaction (<= 50 N m for 0.02 s) changes its speed by < 1e-3 rad/s
+# kg m^2: a clock's inertia; the motor's reaction (<= 50 N m for 0.02 s) changes its speed by < 1e-3 rad/s
+CLOCK_INERTIA = 1000.0
 SCENE_FILE = "scene.xml"
 DISC_QUAT = [math.sqrt(0.5), math.sqrt(0.5), 0.0, 0.0]  # a disc's cylinder: its axis (local z) along y
 
@@ -108,7 +109,10 @@ def _add_ground(spec: mujoco.MjSpec, terrain: Terrain) -> None:
     """
     ground = spec.find_default("terrain")
     corners = terrain.corners()
-    runs = [(terrain.x[a], terrain.z[a], terrain.x[b], terrain.z[b]) for a, b in zip(corners[:-1], corners[1:], strict=True)]
+    runs = [
+        (terrain.x[a], terrain.z[a], terrain.x[b], terrain.z[b]) for a,
+        b in zip(corners[:-1], corners[1:], strict=True)
+    ]
     angles = [math.atan2(zb - za, xb - xa) for xa, za, xb, zb in runs]
     lengths = [math.hypot(xb - xa, zb - za) for xa, za, xb, zb in runs]
 
@@ -268,7 +272,9 @@ def build_spec(
     return spec
 
 
-def _add_motor(spec: mujoco.MjSpec, n: dict[str, str], clock_class: mujoco.MjsDefault, servo_class: mujoco.MjsDefault) -> None:
+def _add_motor(
+    spec: mujoco.MjSpec, n: dict[str, str], clock_class: mujoco.MjsDefault, servo_class: mujoco.MjsDefault
+) -> None:
     """The clock body and the friction tendon that make the hinge ``n["joint"]`` a velocity motor."""
     clock = spec.worldbody.add_body(default=clock_class)
     clock.name = n["clock"]
@@ -354,7 +360,9 @@ def _exact_numbers(root: ElementTree.Element, spec: mujoco.MjSpec) -> None:
         tag = element.tag
         if tag == "default":
             default_class = element.get("class", "main")
-        elif default_class is not None and tag in ("geom", "joint", "tendon", "site", "mesh", "material", "pair"):
+        elif default_class is not None and tag in (
+            "geom", "joint", "tendon", "site", "mesh", "material", "pair"
+        ):
             patch(element, getattr(spec.find_default(default_class), tag))
         elif tag == "option":
             patch(element, spec.option)

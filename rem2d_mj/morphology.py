@@ -23,7 +23,7 @@ ROOT_Z = HEIGHT + 2.0  # m: 7.0, two metres above the flat start
 CULL_HEIGHT = HEIGHT  # m: the original culls against the constant terrain height
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, kw_only=True)
 class PlacedModule:
     """A blueprint node in its build pose (world frame, x–z plane)."""
 
@@ -61,7 +61,10 @@ def place(blueprint: Blueprint) -> Morphology:
     placed: dict[int, PlacedModule] = {}
     culled: list[int] = []
     root = blueprint.nodes[0]
-    placed[0] = PlacedModule(0, root, None, ROOT_X, ROOT_Z, 0.0, ROOT_X, ROOT_Z - root.module.half_height)
+    placed[0] = PlacedModule(
+        index=0, node=root, parent=None, x=ROOT_X, z=ROOT_Z, angle=0.0,
+        joint_x=ROOT_X, joint_z=ROOT_Z - root.module.half_height,
+    )
     for i in range(1, len(blueprint)):
         node = blueprint.nodes[i]
         parent = placed.get(node.parent)  # type: ignore[arg-type]
@@ -78,5 +81,7 @@ def place(blueprint: Blueprint) -> Morphology:
         if cz - node.module.cull_margin < CULL_HEIGHT:
             culled.append(i)
             continue
-        placed[i] = PlacedModule(i, node, node.parent, cx, cz, angle, jx, jz)
+        placed[i] = PlacedModule(
+            index=i, node=node, parent=node.parent, x=cx, z=cz, angle=angle, joint_x=jx, joint_z=jz
+        )
     return Morphology(blueprint, tuple(placed[k] for k in sorted(placed)), tuple(culled))

@@ -233,7 +233,8 @@ def capped_workers(kind: str, workers: int | None) -> int:
         return usable_cores()
     if workers > cap:
         logger.warning(
-            "%s backend: %d workers is far more than the %d usable cores; using %d", kind, workers, usable_cores(), cap
+            "%s backend: %d workers is far more than the %d usable cores; using %d", kind, workers,
+            usable_cores(), cap
         )
         return cap
     return workers
@@ -390,7 +391,9 @@ def _die_with_parent(parent_alive: Connection) -> None:
     if sys.platform.startswith("linux"):  # the forkserver is the parent: killing it ends its workers too
         with contextlib.suppress(OSError, AttributeError):
             ctypes.CDLL(None).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
-    threading.Thread(target=_exit_when_closed, args=(parent_alive,), name="rem2d-mj-parent-watch", daemon=True).start()
+    threading.Thread(
+        target=_exit_when_closed, args=(parent_alive,), name="rem2d-mj-parent-watch", daemon=True
+    ).start()
 
 
 def _init_worker(
@@ -614,7 +617,8 @@ class _WorkerPool:
         def expire() -> None:
             self.expired = True
             logger.warning(
-                "process backend: %s blocked for %g s; killing the pool and its forkserver and starting afresh",
+                "process backend: %s blocked for %g s; killing the pool and its forkserver and starting "
+                "afresh",
                 operation, self._wait_s,
             )
             _kill(list(self._pids))
@@ -742,7 +746,9 @@ class _ProcessMap(Generic[T, R]):
         return True
 
     def _submit(self, indices: list[int]) -> bool:
-        future = self._backend._get_pool().submit(self._fn, [(index, self._items[index]) for index in indices])
+        future = self._backend._get_pool().submit(
+            self._fn, [(index, self._items[index]) for index in indices]
+        )
         if future is None:
             return False
         self._chunks[future] = indices

@@ -52,7 +52,9 @@ class VideoConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 2 or value % 2:
                 hint = f"; use {value - 1} or {value + 1}" if isinstance(value, int) and value > 2 else ""
-                raise RenderError(f"video {name}: expected an even number of pixels >= 2 (H.264), got {value!r}{hint}")
+                raise RenderError(
+                    f"video {name}: expected an even number of pixels >= 2 (H.264), got {value!r}{hint}"
+                )
         for name in ("every", "max_frames"):
             value = getattr(self, name)
             if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
@@ -60,7 +62,7 @@ class VideoConfig:
 
 
 def make_renderer(model: mujoco.MjModel, width: int, height: int) -> mujoco.Renderer:
-    """A ``mujoco.Renderer`` of ``width`` x ``height`` pixels, or a :class:`RenderError` that says why none can be made.
+    """A ``mujoco.Renderer`` of ``width`` x ``height`` pixels, or a :class:`RenderError` that says why not.
 
     The model's off-screen buffer is enlarged to the frame first (a visual setting only: the
     simulation does not read it).

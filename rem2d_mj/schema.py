@@ -55,17 +55,26 @@ GENOME_KEYS = {  # each encoding's genome: the keys its to_json writes (the load
     "cppn": ("encoding", "version", "network", "templates"),
     "ce": ("encoding", "version", "schemes", "templates"),
 }
-SCHEMA_FILES = {"blueprint": "blueprint.schema.json", "genome": "genome.schema.json", "run-config": "run-config.schema.json"}
+SCHEMA_FILES = {
+    "blueprint": "blueprint.schema.json", "genome": "genome.schema.json",
+    "run-config": "run-config.schema.json"
+}
 _TYPES = {"int": "integer", "float": "number", "bool": "boolean", "str": "string"}  # annotation -> JSON type
 _SWITCH = "|".join(COMPAT_SWITCHES)
 # what the tables' validators allow beyond the field's type, by (table, field)
 _FIELDS: dict[tuple[str, str], dict[str, Any]] = {
     ("ea", "population"): {"minimum": 2},
     ("ea", "generations"): {"minimum": 1, "description": "including the initial population (generation 0)"},
-    ("ea", "evaluations"): {"minimum": 1, "description": "a budget in evaluations (= generations x population)"},
+    (
+        "ea", "evaluations"
+    ): {"minimum": 1, "description": "a budget in evaluations (= generations x population)"},
     ("ea", "tournament_size"): {"minimum": 1},
-    ("ea", "controller_rate"): {"minimum": 0, "maximum": 1, "description": "default: the encoding's Table 1 preset"},
-    ("ea", "morphology_rate"): {"minimum": 0, "maximum": 1, "description": "default: the encoding's Table 1 preset"},
+    (
+        "ea", "controller_rate"
+    ): {"minimum": 0, "maximum": 1, "description": "default: the encoding's Table 1 preset"},
+    (
+        "ea", "morphology_rate"
+    ): {"minimum": 0, "maximum": 1, "description": "default: the encoding's Table 1 preset"},
     ("ea", "sigma"): {"minimum": 0},
     ("ea", "elitism"): {"minimum": 0, "description": "below the population"},
     ("ea", "switch_to_direct"): {"minimum": 1},
@@ -77,7 +86,10 @@ _FIELDS: dict[tuple[str, str], dict[str, Any]] = {
             {"type": "string", "pattern": f"^\\s*({_SWITCH})?\\s*(,\\s*({_SWITCH})?\\s*)*$"},
             {"type": "array", "items": {"enum": list(COMPAT_SWITCHES)}},
         ],
-        "description": f"a profile ({', '.join(PROFILES)}) or switch names joined by commas ({', '.join(COMPAT_SWITCHES)})",
+        "description": (
+            f"a profile ({', '.join(PROFILES)}) or switch names joined by commas "
+            f"({', '.join(COMPAT_SWITCHES)})"
+        ),
     },
     ("limits", "max_depth"): {"minimum": 1, "description": "levels (a lone root has depth 1)"},
     ("limits", "max_modules"): {"minimum": 1},
@@ -85,14 +97,17 @@ _FIELDS: dict[tuple[str, str], dict[str, Any]] = {
     ("terrain", "mode"): {"enum": list(MODES)},
     ("terrain", "roughness"): {"minimum": 0},
     ("simulation", "timestep"): {
-        "exclusiveMinimum": 0, "maximum": CONTROL_DT, "description": f"s, a divisor of the control step {CONTROL_DT} s"
+        "exclusiveMinimum": 0, "maximum": CONTROL_DT,
+        "description": f"s, a divisor of the control step {CONTROL_DT} s"
     },
     ("simulation", "max_steps"): {"minimum": 1, "description": "control steps"},
     ("simulation", "wall_speed"): {"description": "m per control step"},
     ("simulation", "bonus_x"): {"description": "m"},
     ("evaluation", "backend"): {"enum": list(BACKENDS)},
     ("evaluation", "workers"): {"minimum": 0, "description": "0 = one per core"},
-    ("evaluation", "scheduler"): {"description": "a Dask scheduler address (backend = \"dask\"); \"\" = a local cluster"},
+    (
+        "evaluation", "scheduler"
+    ): {"description": "a Dask scheduler address (backend = \"dask\"); \"\" = a local cluster"},
     ("evaluation", "timeout"): {"exclusiveMinimum": 0, "description": "s per evaluation"},
     ("evaluation", "retries"): {"minimum": 0},
     ("store", "save_every"): {"minimum": 1},
@@ -127,7 +142,9 @@ def _shared_definitions() -> dict[str, Any]:
         "frequency": _number(FREQUENCY_RANGE, "rad/s"),
         "offset": _number(OFFSET_RANGE, "rad"),
     }
-    gains = {name: _number(GAIN_RANGE, "closed-loop feedback gain (0 when left out)") for name in FEEDBACK_GAINS}
+    gains = {
+        name: _number(GAIN_RANGE, "closed-loop feedback gain (0 when left out)") for name in FEEDBACK_GAINS
+    }
     return {
         "rectangle": _closed(
             {
@@ -150,7 +167,8 @@ def _shared_definitions() -> dict[str, Any]:
         "controller": _closed(sine | gains, list(sine)),
         "limits": _closed(
             {
-                "max_depth": {"type": "integer", "minimum": 1, "description": "levels (a lone root has depth 1)"},
+                "max_depth": {"type": "integer", "minimum": 1, "description": "levels (a lone root has "
+                "depth 1)"},
                 "max_modules": {"type": "integer", "minimum": 1},
             },
             [],
@@ -204,8 +222,10 @@ def genome_schema() -> dict[str, Any]:
     The encodings' own structures (rules, networks, schemes, nodes) are checked on loading; the
     schema checks the file around them and their templates.
     """
-    template = _closed({"module": {"$ref": "#/definitions/module"}, "controller": {"$ref": "#/definitions/controller"}},
-                       ["module", "controller"])
+    template = _closed(
+        {"module": {"$ref": "#/definitions/module"}, "controller": {"$ref": "#/definitions/controller"}},
+        ["module", "controller"],
+    )
     genome = {
         "type": "object",
         "required": ["encoding", "version"],
@@ -218,7 +238,11 @@ def genome_schema() -> dict[str, Any]:
     per_encoding = [
         {
             "if": {"properties": {"encoding": {"const": name}}},
-            "then": {"properties": {"genome": {"properties": {"encoding": {"const": name}}, "required": list(keys)}}},
+            "then": {
+                "properties": {
+                    "genome": {"properties": {"encoding": {"const": name}}, "required": list(keys)}
+                }
+            },
         }
         for name, keys in GENOME_KEYS.items()
     ]
@@ -246,7 +270,9 @@ def _field_schema(table: str, field: dataclasses.Field[Any]) -> dict[str, Any]:
     annotation = str(field.type).replace(" | None", "")
     if "type" not in extra and "enum" not in extra:
         if annotation not in _TYPES:
-            raise TypeError(f"schema: config [{table}] {field.name}: no JSON type for {field.type!r}; add it to _FIELDS")
+            raise TypeError(
+                f"schema: config [{table}] {field.name}: no JSON type for {field.type!r}; add it to _FIELDS"
+            )
         extra["type"] = _TYPES[annotation]
     if "enum" in extra:
         extra["type"] = "string"
@@ -260,7 +286,8 @@ def _tables() -> dict[str, type]:
     """The run file's tables: the fields of :class:`RunConfig` that hold a configuration dataclass."""
     tables = {}
     for field in dataclasses.fields(RunConfig):
-        default = field.default_factory() if field.default_factory is not dataclasses.MISSING else field.default
+        factory = field.default_factory
+        default = factory() if factory is not dataclasses.MISSING else field.default
         if dataclasses.is_dataclass(default):
             tables[field.name] = type(default)
     return tables
@@ -271,7 +298,9 @@ def run_config_schema() -> dict[str, Any]:
     table_types = _tables()
     unknown = {
         key for key in _FIELDS
-        if key[0] not in table_types or key[1] not in {f.name for f in dataclasses.fields(table_types[key[0]])}
+        if key[0] not in table_types or key[1] not in {
+            f.name for f in dataclasses.fields(table_types[key[0]])
+        }
     }
     if unknown:
         raise TypeError(f"schema: _FIELDS names keys no configuration has: {sorted(unknown)}")
@@ -294,7 +323,8 @@ def run_config_schema() -> dict[str, Any]:
         "additionalProperties": False,
         "properties": {
             "encoding": {"type": "string", "enum": list(ENCODING_NAMES), "default": "lsystem"},
-            "seed": {"type": "integer", "minimum": 0, "default": 0, "description": "the root seed of the run"},
+            "seed": {"type": "integer", "minimum": 0, "default": 0, "description": "the root seed of the "
+            "run"},
             **tables,
         },
     }

@@ -92,11 +92,15 @@ class SimConfig:
     def __post_init__(self) -> None:
         if self.timestep is not None:
             if not (isinstance(self.timestep, (int, float)) and 0 < self.timestep <= CONTROL_DT):
-                raise ConfigError(f"config [simulation] timestep: expected a number in (0, {CONTROL_DT}], got {self.timestep!r}")
+                raise ConfigError(
+                    f"config [simulation] timestep: expected a number in (0, {CONTROL_DT}], got "
+                    f"{self.timestep!r}"
+                )
             ratio = CONTROL_DT / self.timestep
             if abs(ratio - round(ratio)) > 1e-9:
                 raise ConfigError(
-                    f"config [simulation] timestep: {self.timestep!r} must divide the control step {CONTROL_DT} s"
+                    f"config [simulation] timestep: {self.timestep!r} must divide the control step "
+                    f"{CONTROL_DT} s"
                 )
         if isinstance(self.max_steps, bool) or not isinstance(self.max_steps, int) or self.max_steps < 1:
             raise ConfigError(f"config [simulation] max_steps: expected an int >= 1, got {self.max_steps!r}")
@@ -196,7 +200,7 @@ def state_flag(
 
 
 def is_caught(x: float, wall_x: float) -> bool:
-    """Whether the wall of death at ``wall_x`` has passed the root at ``x`` (or the root fell off the start)."""
+    """Whether the wall of death at ``wall_x`` has passed the root at ``x`` (or it fell off the start)."""
     return wall_x > x or x < 0.0
 
 

@@ -271,7 +271,8 @@ class RunStore:
 
     @classmethod
     def create(
-        cls, path: str | os.PathLike[str], config_dict: dict[str, Any], config_toml: str, *, overwrite: bool = False
+        cls, path: str | os.PathLike[str], config_dict: dict[str, Any], config_toml: str, *,
+        overwrite: bool = False
     ) -> RunStore:
         """Start a new run directory and lock it.
 
@@ -291,7 +292,8 @@ class RunStore:
             if _check_replaceable(store.path, entries, overwrite=overwrite):
                 _clear_run(store.path)
             write_text_atomic(store.path / "config.toml", config_toml)
-            write_json_atomic(store.path / "run.json", _run_info(config_dict))  # last: it marks a run directory
+            # last: it marks a run directory
+            write_json_atomic(store.path / "run.json", _run_info(config_dict))
         except BaseException:
             store.close()
             raise

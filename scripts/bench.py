@@ -251,12 +251,16 @@ def time_original(blueprints: list[Blueprint], folder: str, python: str) -> floa
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--quick", action="store_true", help="smaller sets, one repeat")
     parser.add_argument("--repeats", type=int, default=5, help="repetitions of every path (default 5)")
     parser.add_argument("--pieces", action="store_true", help="also time each piece of an evaluation")
     parser.add_argument("--json", help="also write the figures to this JSON file")
-    parser.add_argument("--original", help="the original's ModularER_2D folder: time it on the same blueprints")
+    parser.add_argument(
+        "--original", help="the original's ModularER_2D folder: time it on the same blueprints"
+    )
     parser.add_argument("--original-python", default=sys.executable, help="the original's interpreter")
     args = parser.parse_args(argv)
     repeats = 1 if args.quick else args.repeats
@@ -264,8 +268,8 @@ def main(argv: list[str] | None = None) -> int:
     large = large_set(3 if args.quick else 10)
     original = (args.original, args.original_python) if args.original else None
     if original is None:
-        print("bench: the original was not timed (give --original DIR --original-python PY to compare side by side)",
-              file=sys.stderr)
+        print("bench: the original was not timed (give --original DIR --original-python PY to compare "
+              "side by side)", file=sys.stderr)
     out: dict[str, Any] = {
         "mujoco": mujoco.__version__,
         "machine": f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}",

@@ -36,7 +36,9 @@ from rem2d_mj.simulation import simulate
 
 def with_random_gains(blueprint: Blueprint, rng: np.random.Generator) -> Blueprint:
     nodes = [blueprint[0]] + [
-        replace(n, controller=n.controller.with_gains(tuple(rng.uniform(-1.0, 1.0, 3)))) for n in blueprint.nodes[1:]
+        replace(
+            n, controller=n.controller.with_gains(tuple(rng.uniform(-1.0, 1.0, 3)))
+        ) for n in blueprint.nodes[1:]
     ]
     return Blueprint(tuple(nodes), blueprint.limits)
 
@@ -98,7 +100,9 @@ def measure(blueprints: list[Blueprint], config: EvalConfig, repeats: int) -> di
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--quick", action="store_true", help="smaller sets, one repeat")
     parser.add_argument("--json", help="also write the figures to this JSON file")
     args = parser.parse_args(argv)
@@ -107,7 +111,8 @@ def main(argv: list[str] | None = None) -> int:
         "mujoco": mujoco.__version__,
         "small": measure(developed(small_set(10 if args.quick else 50)), EvalConfig(), repeats),
         "large": measure(
-            developed(large_set(3 if args.quick else 10)), EvalConfig(simulation=SimConfig(wall_speed=0.0, max_steps=2500)), repeats
+            developed(large_set(3 if args.quick else 10)),
+            EvalConfig(simulation=SimConfig(wall_speed=0.0, max_steps=2500)), repeats
         ),
     }
     print(json.dumps(out, indent=1))

@@ -53,7 +53,9 @@ def _timed(fn: Callable[[], object]) -> float:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 2)
     parser.add_argument("--rounds", type=int, default=5, help="interleaved rounds (the median is reported)")
     parser.add_argument("--no-dask", action="store_true")
@@ -68,7 +70,11 @@ def main(argv: list[str] | None = None) -> int:
     ctx = mp.get_context("spawn")
     rounds: list[dict[str, float]] = []
     with contextlib.ExitStack() as stack:
-        backends = {k: stack.enter_context(make_backend(k, workers=1 if k == "serial" else n, timeout=600)) for k in kinds}
+        backends = {
+            k: stack.enter_context(
+                make_backend(k, workers=1 if k == "serial" else n, timeout=600)
+            ) for k in kinds
+        }
         one, many = stack.enter_context(ctx.Pool(1)), stack.enter_context(ctx.Pool(n))
         for backend in backends.values():
             backend.map(evaluate_task, tasks[: 2 * n])  # warm up workers and their caches

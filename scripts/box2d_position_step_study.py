@@ -41,7 +41,9 @@ LINEAR_SLOP = 0.005  # m: Box2D stops projecting once every anchor is this close
 def chain(joints: int) -> Blueprint:
     """A vertical chain of ``joints`` boxes on a 1 m root, every motor saturating."""
     nodes = [Node(Rectangle(1.0, 1.0))] + [
-        Node(Rectangle(1.0, 0.8), SineController(1.0, 1.0, 5.0, 1.0), parent=i, site=Site.TOP) for i in range(joints)
+        Node(
+            Rectangle(1.0, 0.8), SineController(1.0, 1.0, 5.0, 1.0), parent=i, site=Site.TOP
+        ) for i in range(joints)
     ]
     return Blueprint(tuple(nodes))
 
@@ -139,7 +141,9 @@ def original_root_angles(blueprints: list[Blueprint], folder: str, python: str, 
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--original", help="the original's ModularER_2D folder")
     parser.add_argument("--original-python", default=sys.executable)
     args = parser.parse_args(argv)
@@ -150,7 +154,9 @@ def main(argv: list[str] | None = None) -> int:
     }
     if args.original:
         columns["original"] = original_root_angles(blueprints, args.original, args.original_python, 1)
-        columns["original, step / 4"] = original_root_angles(blueprints, args.original, args.original_python, 4)
+        columns["original, step / 4"] = original_root_angles(
+            blueprints, args.original, args.original_python, 4
+        )
     print(f"root angle (rad) after {STEPS} control steps in the air")
     print(f"{'joints':>6}  " + "  ".join(f"{name:>30}" for name in columns))
     for i, n in enumerate(CHAINS):

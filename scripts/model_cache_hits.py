@@ -52,12 +52,16 @@ def _run(cfg: RunConfig, folder: Path, reuse: bool) -> tuple[dict, float, Evalua
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--generations", type=int, default=10)
     parser.add_argument("--population", type=int, default=100)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--encodings", nargs="+", default=list(ENCODING_NAMES), choices=ENCODING_NAMES)
-    parser.add_argument("--compare", action="store_true", help="also run with the model cache off, and time both")
+    parser.add_argument(
+        "--compare", action="store_true", help="also run with the model cache off, and time both"
+    )
     parser.add_argument("--repeats", type=int, default=1, help="with --compare: pairs of runs per encoding")
     parser.add_argument("--json", help="also write the figures to this JSON file")
     args = parser.parse_args(argv)
@@ -87,7 +91,9 @@ def main(argv: list[str] | None = None) -> int:
                         timed[reuse].append(seconds)
                 row["seconds_reuse"] = [round(t, 2) for t in timed[True]]
                 row["seconds_compile"] = [round(t, 2) for t in timed[False]]
-                row["speedup"] = round(statistics.median(c / r for c, r in zip(timed[False], timed[True], strict=False)), 3)
+                row["speedup"] = round(
+                    statistics.median(c / r for c, r in zip(timed[False], timed[True], strict=False)), 3
+                )
             out[name] = row
             print(json.dumps({name: row}), flush=True)
     if args.json:

@@ -565,10 +565,12 @@ def main(argv=None):
     ev.add_argument("--trajectory", action="store_true")
     ev.add_argument("--workers", type=int, default=1)
     ev.add_argument(
-        "--substeps", type=int, default=1, help="split each Box2D step into this many (a timestep study of the original)"
+        "--substeps", type=int, default=1,
+        help="split each Box2D step into this many (a timestep study of the original)"
     )
     ev.add_argument(
-        "--velocity-iterations", type=int, default=None, help="Box2D velocity iterations instead of the original's 180"
+        "--velocity-iterations", type=int, default=None,
+        help="Box2D velocity iterations instead of the original's 180"
     )
     eo = sub.add_parser("evolve", help="run the original's EA with Table 1 settings")
     eo.add_argument("--encoding", choices=sorted(TABLE1_RATES), required=True)

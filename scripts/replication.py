@@ -1,4 +1,6 @@
-"""The paper's claims, three columns each: the paper, the original at equal budget, rem2d-mj (docs/replication.md).
+"""The paper's claims, three columns each: the paper, the original at equal budget, rem2d-mj.
+
+The method and the results: docs/replication.md.
 
 Two subcommands:
 
@@ -21,7 +23,8 @@ Usage::
     python scripts/replication.py original --original-dir ORIG --original-python ORIG_VENV/bin/python \
         --out results/original --seeds 10 --generations 20
     python scripts/replication.py summarize --original results/original \
-        --rem2d rem2d-mj=results/default --rem2d compat-original=results/original-profile --out docs/replication
+        --rem2d rem2d-mj=results/default --rem2d compat-original=results/original-profile \
+        --out docs/replication
 """
 
 from __future__ import annotations
@@ -204,7 +207,10 @@ def pairwise(summary: dict[str, Any]) -> dict[str, float]:
 
 
 def faithfulness(profile: dict[str, Any], original: dict[str, Any]) -> dict[str, Any]:
-    """Per encoding: is the profile indistinguishable from the original (best: MWU p > 0.05; TED within 20 %)?"""
+    """Per encoding: is the profile indistinguishable from the original?
+
+    Indistinguishable: the best's Mann-Whitney p > 0.05 and every TED within 20 %.
+    """
     out = {}
     for encoding in ENCODING_NAMES:
         if encoding not in profile or encoding not in original:
@@ -227,7 +233,8 @@ def faithfulness(profile: dict[str, Any], original: dict[str, Any]) -> dict[str,
 
 PAPER = {
     "C1": "the morphological rate affects L-System fitness more than direct (Fig. 4a-b)",
-    "C2": "controller rate changes only the CPPN's TED; morphological rate only direct, L-System, CE's (Fig. 4c-d)",
+    "C2": "controller rate changes only the CPPN's TED; morphological rate only direct, L-System, CE's "
+    "(Fig. 4c-d)",
     "C3": "direct vs L-System: no significant difference (p > 0.2)",
     "C4": "direct vs CPPN: p < 0.001",
     "C5": "direct vs CE: p < 0.001",
@@ -238,7 +245,8 @@ PAPER = {
     "C10": "direct and CPPN spread less across runs; L-System and CE have more outliers",
     "C11": "population TED: L-System > CE > CPPN > direct",
     "C12": "elites change most over time in direct and L-System; the networks' converge sooner (Fig. 8)",
-    "C13": "direct moves locally in the morphological map, L-System and the networks jump; the networks find few unique morphologies (Fig. 9)",
+    "C13": "direct moves locally in the morphological map, L-System and the networks jump; the networks "
+    "find few unique morphologies (Fig. 9)",
 }
 PAIRS = {"C3": ("direct", "lsystem", None), "C4": ("direct", "cppn", 0.001), "C5": ("direct", "ce", 0.001),
          "C6": ("lsystem", "cppn", 0.001), "C7": ("lsystem", "ce", 0.001), "C8": ("cppn", "ce", 0.002)}
@@ -422,7 +430,9 @@ def plot(columns: list[Column], out: Path) -> list[str]:
     import matplotlib.pyplot as plt
 
     colours = {ENGINE: "black", "rem2d-mj": "tab:blue"}
-    extra = itertools.cycle(["tab:red", "tab:orange", "tab:green", "tab:purple", "tab:brown", "tab:pink", "tab:olive"])
+    extra = itertools.cycle(
+        ["tab:red", "tab:orange", "tab:green", "tab:purple", "tab:brown", "tab:pink", "tab:olive"]
+    )
     for c in columns:
         colours.setdefault(c.name, next(extra))
     written = []
@@ -506,14 +516,19 @@ def cmd_original(args: argparse.Namespace) -> int:
             if (run / "done").exists():
                 continue
             command = [
-                str(args.original_python), "-W", "ignore", str(driver), "--original-dir", str(args.original_dir),
-                "evolve", "--encoding", encoding, "--generations", str(args.generations), "--population", "100",
+                str(args.original_python), "-W", "ignore", str(driver), "--original-dir",
+                str(args.original_dir),
+                "evolve", "--encoding", encoding, "--generations", str(args.generations), "--population",
+                "100",
                 "--seed", str(seed), "--population-every", str(TED_EVERY), "--out", str(run),
             ]
             with open(args.out / f"{encoding}_s{seed}.log", "w") as log:
                 status = subprocess.run(command, stdout=log, stderr=subprocess.STDOUT, check=False).returncode
             if status != 0:
-                print(f"replication: the original's run {run.name} failed (exit {status}); see its .log", file=sys.stderr)
+                print(
+                    f"replication: the original's run {run.name} failed (exit {status}); see its .log",
+                    file=sys.stderr
+                )
                 return 1
             (run / "done").touch()
             print(f"{run.name}: done", flush=True)
@@ -528,7 +543,10 @@ def cmd_summarize(args: argparse.Namespace) -> int:
     for item in args.rem2d:
         name, _, folder = item.partition("=")
         if not folder or name == ENGINE or name in {c.name for c in columns}:
-            print(f"replication: --rem2d {item!r}: expected NAME=DIR with a new NAME (not {ENGINE})", file=sys.stderr)
+            print(
+                f"replication: --rem2d {item!r}: expected NAME=DIR with a new NAME (not {ENGINE})",
+                file=sys.stderr
+            )
             return 2
         columns.append(read_rem2d(name, Path(folder)))
         sweeps[name] = read_sweep(Path(folder))
@@ -540,7 +558,9 @@ def cmd_summarize(args: argparse.Namespace) -> int:
         "pairwise_p": {name: pairwise(s) for name, s in summaries.items() if len(s) == len(ENCODING_NAMES)},
         "faithfulness": {c.name: faithfulness(summaries[c.name], summaries[ENGINE]) for c in columns[1:]},
         "sweep": {name: sweep_effects(s) for name, s in sweeps.items() if s},
-        "claims": {name: {k: {"value": v, "agrees": a} for k, (v, a) in c.items()} for name, c in claims.items()},
+        "claims": {
+            name: {k: {"value": v, "agrees": a} for k, (v, a) in c.items()} for name, c in claims.items()
+        },
         "figures": plot(columns, args.out),
     }
     for name, sweep in sweeps.items():
@@ -553,19 +573,23 @@ def cmd_summarize(args: argparse.Namespace) -> int:
     with open(args.out / "claims.csv", "w", newline="") as fh:
         writer = csv.writer(fh)
         extra = [c.name for c in columns[2:]]  # further profiles get a column each, after the verdict
-        writer.writerow(["claim", "paper", "original", "rem2d_mj", "verdict", *(f"rem2d_mj_{n}" for n in extra)])
+        writer.writerow(
+            ["claim", "paper", "original", "rem2d_mj", "verdict", *(f"rem2d_mj_{n}" for n in extra)]
+        )
         for claim in sorted(PAPER, key=lambda c: int(c[1:])):
             orig_text, orig_ok = claims[ENGINE][claim]
             mj_text, mj_ok = claims[default][claim] if default else ("not run", None)
-            writer.writerow([claim, PAPER[claim], _column_text(orig_text, orig_ok), _column_text(mj_text, mj_ok),
-                             verdict(mj_ok), *(_column_text(*claims[n][claim]) for n in extra)])
+            writer.writerow([claim, PAPER[claim], _column_text(orig_text, orig_ok),
+                             _column_text(mj_text, mj_ok), verdict(mj_ok),
+                             *(_column_text(*claims[n][claim]) for n in extra)])
     print(json.dumps({"out": str(args.out), "faithfulness": result["faithfulness"]}, indent=1, default=str))
     return 0
 
 
 def tables_markdown(result: dict[str, Any]) -> str:
     """The summary's numbers as Markdown tables (``tables.md``), for the replication page."""
-    lines = ["| encoding | column | runs | accumulated best: median (IQR) | population TED at generation 0 / 10 / 20 "
+    lines = ["| encoding | column | runs | accumulated best: median (IQR) "
+             "| population TED at generation 0 / 10 / 20 "
              "| elite turnover | map step | distinct shapes |", "|---|---|---|---|---|---|---|---|"]
     for encoding in ENCODING_NAMES:
         for name, column in result["columns"].items():
@@ -574,23 +598,34 @@ def tables_markdown(result: dict[str, Any]) -> str:
                 continue
             ted = " / ".join(f"{d['ted'][g]:.0f}" for g in sorted(d["ted"], key=int))
             lines.append(
-                f"| {LABELS[encoding]} | {name} | {d['runs']} | {d['best_median']:.1f} ({d['best_iqr']:.1f}) | {ted} "
+                f"| {LABELS[encoding]} | {name} | {d['runs']} | {d['best_median']:.1f} "
+                f"({d['best_iqr']:.1f}) | {ted} "
                 f"| {d['elite_turnover']:.1f} | {d['map_jump']:.1f} | {d['unique_shapes']:.0f} |"
             )
-    lines += ["", f"Against {ENGINE} (Mann-Whitney p of the accumulated best; relative difference of the mean "
-              "population TED at generations 0 / 10 / 20; indistinguishable: p > 0.05 and every TED within 20 %):", "",
+    lines += ["", f"Against {ENGINE} (Mann-Whitney p of the accumulated best; relative difference of the "
+              "mean population TED at generations 0 / 10 / 20; indistinguishable: p > 0.05 and every TED "
+              "within 20 %):",
+              "",
               "| profile | encoding | p | TED difference | indistinguishable |", "|---|---|---|---|---|"]
     for name, per_encoding in result["faithfulness"].items():
         for encoding, f in per_encoding.items():
-            ted = " / ".join(f"{f['ted_relative_difference'][g]:+.0%}" for g in sorted(f["ted_relative_difference"], key=int))
-            lines.append(f"| {name} | {LABELS[encoding]} | {_fmt(f['best_p'])} | {ted} | {'yes' if f['indistinguishable'] else 'no'} |")
+            ted = " / ".join(
+                f"{f['ted_relative_difference'][g]:+.0%}" for g in sorted(
+                    f["ted_relative_difference"], key=int
+                )
+            )
+            same = "yes" if f["indistinguishable"] else "no"
+            lines.append(f"| {name} | {LABELS[encoding]} | {_fmt(f['best_p'])} | {ted} | {same} |")
     return "\n".join(lines) + "\n"
 
 
 def _column_text(text: str, agrees: Agreement) -> str:
     if agrees is None:
         return text
-    word = "as the paper" if agrees == 1 else "unlike the paper" if agrees == 0 else f"{agrees:.0%} of it as the paper"
+    if agrees in (0, 1):
+        word = "as the paper" if agrees == 1 else "unlike the paper"
+    else:
+        word = f"{agrees:.0%} of it as the paper"
     return f"{text} ({word})"
 
 
@@ -609,7 +644,9 @@ def main(argv: list[str] | None = None) -> int:
     o.add_argument("--original-python", type=Path, required=True, help="the Python of the original's venv")
     o.add_argument("--out", type=Path, required=True)
     o.add_argument("--seeds", type=int, default=10)
-    o.add_argument("--generations", type=int, default=20, help="generations after the initial one (default 20)")
+    o.add_argument(
+        "--generations", type=int, default=20, help="generations after the initial one (default 20)"
+    )
     s = sub.add_parser("summarize", help="three columns per claim, figures, claims.csv")
     s.add_argument("--original", type=Path, required=True, help="the folder of `replication.py original`")
     s.add_argument("--rem2d", action="append", default=[], metavar="NAME=DIR",

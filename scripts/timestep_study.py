@@ -54,7 +54,9 @@ def random_creatures(n_per_encoding: int, seed: int = 11) -> list[Blueprint]:
     return out
 
 
-def evolved_creatures(per_encoding: int, generations: int, population: int, timestep: float) -> list[Blueprint]:
+def evolved_creatures(
+    per_encoding: int, generations: int, population: int, timestep: float
+) -> list[Blueprint]:
     """The best distinct blueprints of a short run per encoding, evolved at ``timestep``."""
     out: list[Blueprint] = []
     with tempfile.TemporaryDirectory() as tmp:
@@ -125,7 +127,9 @@ def summarise(rows: list[dict[str, float]]) -> dict[str, float]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--json")
     parser.add_argument("--candidates", type=float, nargs="+", default=list(CANDIDATES), help="timesteps (s)")
@@ -133,7 +137,9 @@ def main(argv: list[str] | None = None) -> int:
     rand = random_creatures(10 if args.quick else 250)
     out: dict[str, object] = {"random": len(rand), "candidates": {}}
     for dt in args.candidates:
-        evolved = evolved_creatures(5 if args.quick else 25, 8 if args.quick else 25, 20 if args.quick else 40, dt)
+        evolved = evolved_creatures(
+            5 if args.quick else 25, 8 if args.quick else 25, 20 if args.quick else 40, dt
+        )
         r_rows, e_rows, fine_rows = study(rand, dt), study(evolved, dt), study(evolved, dt / 4)
         nudged = study(evolved, dt, NUDGE)
         out["candidates"][str(dt)] = {  # type: ignore[index]

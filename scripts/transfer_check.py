@@ -84,7 +84,9 @@ class Original:
     def _run(self, *args: str) -> str:
         """Run the driver; its stderr (the driver's one-line summary) is returned."""
         cmd = [self.python, "-W", "ignore", str(DRIVER), "--original-dir", self.folder, *args]
-        return subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True).stderr
+        return subprocess.run(
+            cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
+        ).stderr
 
     def evolve(self, encoding: str, seed: int, generations: int, population: int, out: Path) -> list[dict]:
         if not (out / "elites.jsonl").is_file():
@@ -126,7 +128,10 @@ def evolve_in_rem2d(encoding: str, seed: int, generations: int, population: int,
 def table(creatures: list[Creature], source: str, target: str) -> tuple[str, dict]:
     """The per-encoding table and its numbers."""
     rows, summary = [], {}
-    head = f"{'encoding':9} {'n':>4}  {source + ' mean/median':>22}  {target + ' mean/median':>22}  {'rank corr':>9}  {'keep >= 80 %':>12}"
+    head = (
+        f"{'encoding':9} {'n':>4}  {source + ' mean/median':>22}  {target + ' mean/median':>22}  "
+        f"{'rank corr':>9}  {'keep >= 80 %':>12}"
+    )
     finer = not all(np.isnan(c.finer) for c in creatures)
     if finer:
         head += f"  {'original at 1/K step: corr, keep':>33}  {'step-robust: n, keep':>20}"
@@ -151,7 +156,9 @@ def table(creatures: list[Creature], source: str, target: str) -> tuple[str, dic
             # creatures whose fitness in the original survives its own finer step (within 0.8-1.25x)
             robust = (f >= KEEP * orig) & (f <= orig / KEEP)
             rkeep = float(np.mean(b[robust] >= KEEP * a[robust])) if robust.any() else float("nan")
-            entry.update(finer_rank_correlation=frho, finer_keep=fkeep, robust_n=int(robust.sum()), robust_keep=rkeep)
+            entry.update(
+                finer_rank_correlation=frho, finer_keep=fkeep, robust_n=int(robust.sum()), robust_keep=rkeep
+            )
             line += f"  {frho:>23.2f}, {fkeep:>6.0%}  {int(robust.sum()):>13}, {rkeep:>4.0%}"
         summary[name] = entry
         rows.append(line)
@@ -178,8 +185,9 @@ def main(argv: list[str] | None = None) -> int:
     original = None
     if needs_original:
         if not has_original:
-            print("transfer_check: the original is not installed here (give --original and --original-python, "
-                  "see shared/reference/running_the_original.md); only --elites FILE --from original runs without it",
+            print("transfer_check: the original is not installed here (give --original and --original-python,"
+                  " see shared/reference/running_the_original.md); only --elites FILE --from original runs "
+                  "without it",
                   file=sys.stderr)
             return 2
     if has_original:
@@ -193,7 +201,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.elites:
         for path in args.elites:
             for r in read_jsonl(path):
-                creatures.append(Creature(r["encoding"], r.get("seed"), r.get("generation"), r["blueprint"], r["fitness"]))
+                creatures.append(
+                    Creature(r["encoding"], r.get("seed"), r.get("generation"), r["blueprint"], r["fitness"])
+                )
                 stored_finer.append(float(r.get("original_finer") or "nan"))
     else:
         for encoding in args.encodings:
@@ -203,18 +213,25 @@ def main(argv: list[str] | None = None) -> int:
                     elites = original.evolve(encoding, seed, args.generations, args.population, where)  # type: ignore[union-attr]
                 else:
                     elites = evolve_in_rem2d(encoding, seed, args.generations, args.population, where)
-                creatures += [Creature(encoding, seed, e["generation"], e["blueprint"], e["fitness"]) for e in elites]
+                creatures += [
+                    Creature(encoding, seed, e["generation"], e["blueprint"], e["fitness"]) for e in elites
+                ]
     if args.source == "original" and original is not None:  # the blueprint as written (clamped widths)
         rescored = original.score([c.blueprint for c in creatures])
-        creatures = [Creature(c.encoding, c.seed, c.generation, c.blueprint, f) for c, f in zip(creatures, rescored, strict=False)]
+        creatures = [
+            Creature(c.encoding, c.seed, c.generation, c.blueprint, f) for c,
+            f in zip(creatures, rescored, strict=False)
+        ]
 
     # 2. the same blueprints in the other engine
     blueprints = [c.blueprint for c in creatures]
     other = score_in_rem2d(blueprints) if args.source == "original" else original.score(blueprints)  # type: ignore[union-attr]
     if args.finer:
         finer = original.score(blueprints, args.finer)  # type: ignore[union-attr]
+    elif stored_finer and args.source == "original":
+        finer = stored_finer
     else:
-        finer = stored_finer if stored_finer and args.source == "original" else [float("nan")] * len(creatures)
+        finer = [float("nan")] * len(creatures)
     creatures = [Creature(c.encoding, c.seed, c.generation, c.blueprint, c.source, t, f)
                  for c, t, f in zip(creatures, other, finer, strict=False)]
 
@@ -228,8 +245,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.save_elites:
         with open(args.save_elites, "w") as fh:
             for c in creatures:
-                row = {"encoding": c.encoding, "seed": c.seed, "generation": c.generation, "fitness": c.source,
-                       target.replace("-", "_"): c.target, "blueprint": c.blueprint}
+                row = {"encoding": c.encoding, "seed": c.seed, "generation": c.generation,
+                       "fitness": c.source, target.replace("-", "_"): c.target, "blueprint": c.blueprint}
                 if not np.isnan(c.finer):
                     row["original_finer"] = c.finer
                 fh.write(json.dumps(row) + "\n")

@@ -28,7 +28,8 @@ rectangles = st.builds(Rectangle, _in(RECT_SIZE_RANGE), _in(RECT_SIZE_RANGE), _i
 discs = st.builds(Disc, _in(DISC_RADIUS_RANGE), _in(DISC_ANGLE_RANGE))
 modules = st.one_of(rectangles, discs)
 controllers = st.builds(
-    SineController, _in(AMPLITUDE_RANGE), _in(PHASE_RANGE), _in(FREQUENCY_RANGE), _in((-math.pi / 2, math.pi / 2))
+    SineController, _in(AMPLITUDE_RANGE), _in(PHASE_RANGE), _in(FREQUENCY_RANGE),
+    _in((-math.pi / 2, math.pi / 2))
 )
 
 seeds = st.integers(0, 2**32 - 1)
@@ -67,7 +68,11 @@ def blueprints(draw: st.DrawFn, max_modules: int = 20, max_depth: int = 8) -> Bl
     for old in order:
         parent, site, node = tree[old]
         nodes.append(
-            Node(node.module, node.controller, None if parent is None else new_index[parent], site, node.template)  # type: ignore[arg-type]
+            # type: ignore[arg-type]
+            Node(
+                node.module, node.controller, None if parent is None else new_index[parent], site,
+                node.template
+            )
         )
     return Blueprint(tuple(nodes), Limits(max_depth, max_modules))
 
@@ -81,7 +86,9 @@ def random_blueprint(rng, max_modules: int = 20, max_depth: int = 8) -> Blueprin
 
     def module():
         if rng.random() < 0.5:
-            return Rectangle(*rng.uniform(RECT_SIZE_RANGE[0], RECT_SIZE_RANGE[1], 2), rng.uniform(*RECT_ANGLE_RANGE))
+            return Rectangle(
+                *rng.uniform(RECT_SIZE_RANGE[0], RECT_SIZE_RANGE[1], 2), rng.uniform(*RECT_ANGLE_RANGE)
+            )
         return Disc(rng.uniform(*DISC_RADIUS_RANGE), rng.uniform(*DISC_ANGLE_RANGE))
 
     def controller():

@@ -18,7 +18,9 @@ MODULES = sorted(
 
 # module (prefix) -> modules (prefixes) it must never import
 FORBIDDEN = {
-    "rem2d_mj.encodings": ("mujoco", "rem2d_mj.mjcf", "rem2d_mj.simulation", "rem2d_mj.evaluation", "rem2d_mj.evolution"),
+    "rem2d_mj.encodings": (
+        "mujoco", "rem2d_mj.mjcf", "rem2d_mj.simulation", "rem2d_mj.evaluation", "rem2d_mj.evolution"
+    ),
     "rem2d_mj.modules": ("mujoco", "rem2d_mj.encodings"),
     "rem2d_mj.blueprint": ("mujoco", "rem2d_mj.encodings"),
     "rem2d_mj.morphology": ("mujoco", "rem2d_mj.encodings", "rem2d_mj.evolution"),

@@ -51,7 +51,9 @@ def test_structure_errors() -> None:
     with pytest.raises(BlueprintError, match="at least the root"):
         Blueprint(())
     with pytest.raises(BlueprintError, match=r"nodes\[2\].site: site 'top' of node 0 is already taken"):
-        Blueprint((Node(Rectangle()), Node(Disc(), parent=0, site=Site.TOP), Node(Disc(), parent=0, site=Site.TOP)))
+        Blueprint(
+            (Node(Rectangle()), Node(Disc(), parent=0, site=Site.TOP), Node(Disc(), parent=0, site=Site.TOP))
+        )
     with pytest.raises(BlueprintError, match=r"nodes\[1\].parent"):
         Blueprint((Node(Rectangle()), Node(Disc(), parent=1, site=Site.TOP)))
     with pytest.raises(BlueprintError, match="pre-order"):
@@ -70,11 +72,23 @@ def test_structure_errors() -> None:
     [
         (lambda d: d.update(format="other"), "blueprint.format"),
         (lambda d: d.update(version=7), "blueprint.version: unsupported version 7"),
-        (lambda d: d["nodes"][1]["module"].update(width=1.4), r"blueprint.nodes\[1\].module.width: 1.4 is outside \[0.5, 1\]"),
-        (lambda d: d["nodes"][1]["module"].update(type="triangle"), r"nodes\[1\].module.type: expected 'rectangle' or 'disc'"),
+        (
+            lambda d: d["nodes"][1]["module"].update(width=1.4),
+            r"blueprint.nodes\[1\].module.width: 1.4 is outside \[0.5, 1\]"
+        ),
+        (
+            lambda d: d["nodes"][1]["module"].update(type="triangle"),
+            r"nodes\[1\].module.type: expected 'rectangle' or 'disc'"
+        ),
         (lambda d: d["nodes"][1].update(site="lefft"), "did you mean 'left'"),
-        (lambda d: d["nodes"][1]["controller"].update(amplitude="big"), r"controller.amplitude: expected a finite number"),
-        (lambda d: d["nodes"][1]["controller"].update(frequency=9.0), r"controller.frequency: 9.0 is outside"),
+        (
+            lambda d: d["nodes"][1]["controller"].update(amplitude="big"),
+            r"controller.amplitude: expected a finite number"
+        ),
+        (
+            lambda d: d["nodes"][1]["controller"].update(frequency=9.0),
+            r"controller.frequency: 9.0 is outside"
+        ),
         (lambda d: d["nodes"][1].update(colour=3), r"nodes\[1\]: unknown key 'colour'"),
         (lambda d: d["nodes"][1]["module"].pop("height"), r"module.height: missing"),
         (lambda d: d.update(nodes="x"), "blueprint.nodes: expected a list"),

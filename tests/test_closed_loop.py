@@ -42,7 +42,8 @@ OPEN_LOOP_DIGESTS = {"direct": "186d7632fcf3d172", "lsystem": "e818decf43ec07b6"
 
 def _with_gains(blueprint: Blueprint, gains: tuple[tuple[float, float, float], ...]) -> Blueprint:
     nodes = [blueprint[0]] + [
-        replace(node, controller=node.controller.with_gains(g)) for node, g in zip(blueprint.nodes[1:], gains, strict=True)
+        replace(node, controller=node.controller.with_gains(g)) for node,
+        g in zip(blueprint.nodes[1:], gains, strict=True)
     ]
     return Blueprint(tuple(nodes), blueprint.limits)
 
@@ -99,7 +100,11 @@ def test_zero_gains_on_the_closed_loop_path_are_bit_identical_to_open_loop() -> 
 
 
 def test_open_loop_json_is_unchanged_and_gains_round_trip() -> None:
-    assert all(set(n["controller"]) == {"amplitude", "phase", "frequency", "offset"} for n in WALKER.to_dict()["nodes"])
+    assert all(
+        set(
+            n["controller"]
+        ) == {"amplitude", "phase", "frequency", "offset"} for n in WALKER.to_dict()["nodes"]
+    )
     closed = _with_gains(WALKER, ((0.0, 0.25, 0.0), GAINS[1]))
     nodes = closed.to_dict()["nodes"]
     assert nodes[1]["controller"]["contact_gain"] == 0.25 and "angle_gain" not in nodes[1]["controller"]
@@ -108,9 +113,13 @@ def test_open_loop_json_is_unchanged_and_gains_round_trip() -> None:
     assert hash(Blueprint.from_json(WALKER.to_json())) == hash(WALKER)
     bad = closed.to_dict()
     bad["nodes"][1]["controller"]["orientation_gain"] = 1.5
-    with pytest.raises(BlueprintError, match=r"^blueprint.nodes\[1\].controller.orientation_gain: 1.5 is outside"):
+    with pytest.raises(
+        BlueprintError, match=r"^blueprint.nodes\[1\].controller.orientation_gain: 1.5 is outside"
+    ):
         Blueprint.from_dict(bad)
-    bad["nodes"][1]["controller"] = {**bad["nodes"][1]["controller"], "orientation_gain": 0.0, "contact_gian": 1}
+    bad["nodes"][1]["controller"] = {
+        **bad["nodes"][1]["controller"], "orientation_gain": 0.0, "contact_gian": 1
+    }
     with pytest.raises(BlueprintError, match="did you mean 'contact_gain'"):
         Blueprint.from_dict(bad)
 
@@ -197,7 +206,9 @@ def test_render_and_hooks_see_the_same_closed_loop_run(tmp_path: Path) -> None:
 def test_closed_loop_controllers_get_and_mutate_gains_within_range() -> None:
     rng = np.random.default_rng(0)
     module = Rectangle()
-    assert random_controller(np.random.default_rng(1), module) == random_controller(np.random.default_rng(1), module)
+    assert random_controller(
+        np.random.default_rng(1), module
+    ) == random_controller(np.random.default_rng(1), module)
     controllers = [random_controller(rng, module, feedback=True) for _ in range(200)]
     gains = np.array([c.gains for c in controllers])
     assert gains.min() >= -1.0 and gains.max() <= 1.0 and gains.std() > 0.4
@@ -224,7 +235,9 @@ def test_every_encoding_evolves_gains_when_closed_loop(name: str) -> None:
     blueprint = encoding.develop(genome)
     assert len(blueprint) > 1 and all(n.controller.has_feedback for n in blueprint.nodes[1:])
     if name in ("cppn", "ce", "lsystem"):  # these nodes take their gains from their template
-        assert all(n.controller.gains == genome.templates[n.template].controller.gains for n in blueprint.nodes[1:])
+        assert all(
+            n.controller.gains == genome.templates[n.template].controller.gains for n in blueprint.nodes[1:]
+        )
     assert encoding.from_json(json.loads(json.dumps(encoding.to_json(genome)))) == genome
 
 
@@ -235,7 +248,9 @@ def test_config_options_round_trip_and_are_validated(tmp_path: Path) -> None:
     assert (RunConfig().ea.closed_loop, RunConfig().ea.lsystem_split_rate) == (False, 0.0)
     with pytest.raises(ConfigError, match=r"^config \[ea\] closed_loop: expected true or false"):
         EAConfig(closed_loop="yes")  # type: ignore[arg-type]
-    with pytest.raises(ConfigError, match=r"^config \[ea\] lsystem_split_rate: expected a number in \[0, 1\]"):
+    with pytest.raises(
+        ConfigError, match=r"^config \[ea\] lsystem_split_rate: expected a number in \[0, 1\]"
+    ):
         EAConfig(lsystem_split_rate=1.5)
 
 
@@ -254,8 +269,9 @@ def test_a_short_closed_loop_evolution_run_completes(tmp_path: Path) -> None:
 
 def test_cli_flags_reach_the_run_config(tmp_path: Path) -> None:
     run = tmp_path / "cli"
-    assert main(["evolve", "--encoding", "direct", "--generations", "2", "--population", "4", "--backend", "serial",
-                 "--closed-loop", "--split-rate", "0.3", "--quiet", "-o", str(run)]) == 0
+    assert main(["evolve", "--encoding", "direct", "--generations", "2", "--population", "4",
+                 "--backend", "serial", "--closed-loop", "--split-rate", "0.3", "--quiet",
+                 "-o", str(run)]) == 0
     saved = read_run_info(run)["config"]["ea"]
     assert saved["closed_loop"] is True and saved["lsystem_split_rate"] == 0.3
     best = Blueprint.from_json((run / "best_blueprint.json").read_text())

@@ -25,7 +25,9 @@ def test_toml_round_trip(tmp_path: Path) -> None:
 
 def test_defaults_are_the_papers() -> None:
     cfg = RunConfig()
-    assert (cfg.ea.population, cfg.ea.tournament_size, cfg.ea.sigma, cfg.ea.n_generations) == (100, 4, 0.2, 1000)
+    assert (
+        cfg.ea.population, cfg.ea.tournament_size, cfg.ea.sigma, cfg.ea.n_generations
+    ) == (100, 4, 0.2, 1000)
     assert (cfg.limits.max_depth, cfg.limits.max_modules) == (8, 20)
     assert (cfg.terrain.seed, cfg.terrain.mode) == (4, "legacy")
 

@@ -54,7 +54,9 @@ def test_settings_and_controllers_are_in_the_file() -> None:
     model = mujoco.MjModel.from_xml_string(creature_xml(bp, config))
     assert model.opt.timestep == 0.005
     assert list(model.numeric("rem2d_episode").data) == [0.02, 1.9, 0.03, 10000.0, 100.0, 5.0]
-    controllers = [model.numeric(i).name for i in range(model.nnumeric) if model.numeric(i).name.endswith("_controller")]
+    controllers = [
+        model.numeric(i).name for i in range(model.nnumeric) if model.numeric(i).name.endswith("_controller")
+    ]
     assert len(controllers) == model.ntendon > 0  # one sine per motor
     first = model.tendon(0).name.removesuffix("_servo")
     c = bp.nodes[int(first[1:])].controller
@@ -62,7 +64,9 @@ def test_settings_and_controllers_are_in_the_file() -> None:
 
 
 def _replayed(paths: list[Path]) -> list[float]:
-    out = subprocess.run([sys.executable, str(REPLAY), *map(str, paths)], capture_output=True, text=True, check=True)
+    out = subprocess.run(
+        [sys.executable, str(REPLAY), *map(str, paths)], capture_output=True, text=True, check=True
+    )
     return [float(line) for line in out.stdout.split()]
 
 
@@ -91,7 +95,9 @@ def test_binary_model_and_the_cli(tmp_path: Path, capsys) -> None:
     row = json.loads(ELITES.read_text().splitlines()[0])
     bp = Blueprint.from_dict(row["blueprint"])
     write_creature(tmp_path / "c.mjb", bp)
-    a, b = _arrays(mujoco.MjModel.from_binary_path(str(tmp_path / "c.mjb"))), _arrays(creature_spec(bp).compile())
+    a, b = _arrays(
+        mujoco.MjModel.from_binary_path(str(tmp_path / "c.mjb"))
+    ), _arrays(creature_spec(bp).compile())
     assert all(np.array_equal(a[k], b[k]) for k in a)
     (tmp_path / "bp.json").write_text(bp.to_json())
     assert main(["evaluate", str(tmp_path / "bp.json"), "--mjcf", str(tmp_path / "out.xml")]) == 0

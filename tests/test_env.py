@@ -55,7 +55,8 @@ def run_episode(env: Rem2dEnv, act) -> tuple[list[float], list[float]]:  # noqa:
 
 
 @pytest.mark.parametrize("env", [Rem2dEnv(render_mode="rgb_array"), Rem2dMorphEnv(render_mode="rgb_array"),
-                                 Rem2dMorphEnv([chain(2), chain(4)], reset_noise_scale=0.1, random_terrain=True)],
+                                 Rem2dMorphEnv([chain(2), chain(4)], reset_noise_scale=0.1,
+                                               random_terrain=True)],
                          ids=["Rem2d", "Rem2dMorph", "Rem2dMorph-noise-terrain"])
 def test_gymnasium_env_checker_passes(env: Rem2dEnv) -> None:
     with warnings.catch_warnings():
@@ -70,10 +71,20 @@ def test_make_works_in_a_fresh_interpreter_and_import_stays_cheap() -> None:
         "morph = gym.make('rem2d_mj:Rem2dMorph-v0'); m, _ = morph.reset(seed=0)\n"
         "print(obs.shape[0], m.shape[0], env.spec.id, morph.spec.id)\n"
     )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
-    assert out == [str(4 * 2 + N_ROOT_VALUES), str(len(JOINT_FEATURES) * MAX_JOINTS + 3 + N_ROOT_VALUES), ENV_ID, MORPH_ENV_ID]
-    lazy = "import sys, rem2d_mj, gymnasium as gym; print('rem2d_mj.env' in sys.modules, 'Rem2d-v0' in gym.registry)"
-    assert subprocess.run([sys.executable, "-c", lazy], capture_output=True, text=True, check=True).stdout.split() == ["False", "True"]
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True
+    ).stdout.split()
+    assert out == [
+        str(4 * 2 + N_ROOT_VALUES), str(len(JOINT_FEATURES) * MAX_JOINTS + 3 + N_ROOT_VALUES), ENV_ID,
+        MORPH_ENV_ID
+    ]
+    lazy = (
+        "import sys, rem2d_mj, gymnasium as gym; "
+        "print('rem2d_mj.env' in sys.modules, 'Rem2d-v0' in gym.registry)"
+    )
+    assert subprocess.run(
+        [sys.executable, "-c", lazy], capture_output=True, text=True, check=True
+    ).stdout.split() == ["False", "True"]
 
 
 def test_makes_from_a_blueprint_file(tmp_path: Path) -> None:
@@ -175,7 +186,10 @@ def test_morph_env_pads_masks_and_describes_the_joints() -> None:
 
 def test_one_vector_env_holds_different_blueprints() -> None:
     vec = gym.vector.SyncVectorEnv(
-        [lambda: gym.make(MORPH_ENV_ID, blueprint=chain(1)), lambda: gym.make(MORPH_ENV_ID, blueprint=chain(4))]
+        [
+            lambda: gym.make(MORPH_ENV_ID, blueprint=chain(1)),
+            lambda: gym.make(MORPH_ENV_ID, blueprint=chain(4))
+        ]
     )
     obs, info = vec.reset(seed=0)
     assert obs.shape == (2, vec.single_observation_space.shape[0]) and info["joints"].tolist() == [1, 4]
@@ -223,4 +237,5 @@ def test_stable_baselines3_checker_and_the_ppo_example() -> None:
         sb3_check_env(Rem2dEnv(chain(2)))
         sb3_check_env(Rem2dMorphEnv([chain(1), chain(3)], reset_noise_scale=0.05))
     example = runpy.run_path(str(EXAMPLE), run_name="example")
-    assert isinstance(example["main"](timesteps=128, n_envs=2), float)  # trains end to end (nan: no episode ended)
+    # trains end to end (nan: no episode ended)
+    assert isinstance(example["main"](timesteps=128, n_envs=2), float)

@@ -52,7 +52,8 @@ def test_sine_targets_are_the_originals_unclipped() -> None:
     c = SineController(amplitude=1.0, phase=0.3, frequency=2.5, offset=1.2)
     t = sine_targets([c], 200)
     k = np.arange(1, 201)
-    expected = np.sin(k * 0.05 + 0.3) + 1.2  # 2.5 rad/s = 0.05 rad/step; past pi/2 the joint limit stops the joint
+    # 2.5 rad/s = 0.05 rad/step; past pi/2 the joint limit stops the joint
+    expected = np.sin(k * 0.05 + 0.3) + 1.2
     assert np.allclose(t[:, 0], expected)
     assert t.max() > math.pi / 2
 
@@ -80,7 +81,9 @@ def test_servo_torque_is_limited_to_50_newton_metres() -> None:
     # an anchored root turning a long arm fast: the motor saturates at its 50 N m limit, so the arm
     # gains 50 N m x 0.02 s of angular momentum per step instead of the commanded speed
     arm = Blueprint(
-        (Node(Rectangle(1.0, 1.0)),) + tuple(Node(Rectangle(1.0, 1.0), parent=i, site=Site.TOP) for i in range(4))
+        (
+            Node(Rectangle(1.0, 1.0)),
+        ) + tuple(Node(Rectangle(1.0, 1.0), parent=i, site=Site.TOP) for i in range(4))
     )
     model = prepare(arm).model
     model.opt.gravity[:] = 0
@@ -120,7 +123,9 @@ def test_numerical_trouble_is_flagged_not_raised() -> None:
     cfg = EvalConfig()
     heavy = Blueprint(
         (Node(Rectangle(1.0, 1.0)),)
-        + tuple(Node(Disc(0.25), SineController(1.0, 0.0, 5.0, 0.0), parent=i, site=Site.TOP) for i in range(7))
+        + tuple(
+            Node(Disc(0.25), SineController(1.0, 0.0, 5.0, 0.0), parent=i, site=Site.TOP) for i in range(7)
+        )
     )
     prepared = prepare(heavy, cfg)
     model = prepared.model

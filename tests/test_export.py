@@ -31,7 +31,8 @@ STACK = Blueprint(
     )
 )
 DISC_VOLUME_FACTOR = DISC_SECTIONS / (2 * math.pi) * math.sin(2 * math.pi / DISC_SECTIONS)  # polygon / circle
-POLYGON_GAP = 0.5 * (1 - math.cos(math.pi / DISC_SECTIONS))  # m: how far a 0.5 m disc's polygon may fall short
+# m: how far a 0.5 m disc's polygon may fall short
+POLYGON_GAP = 0.5 * (1 - math.cos(math.pi / DISC_SECTIONS))
 
 
 def _random_blueprints(n: int, seed: int = 8) -> list[Blueprint]:
@@ -110,7 +111,9 @@ def test_stl_is_the_watertight_union_of_overlapping_modules(tmp_path: Path) -> N
 
 
 def test_glb_has_one_named_coloured_body_per_expressed_module(tmp_path: Path) -> None:
-    blueprint = next(b for b in _random_blueprints(200, seed=2) if place(b).culled and len(place(b).modules) > 3)
+    blueprint = next(
+        b for b in _random_blueprints(200, seed=2) if place(b).culled and len(place(b).modules) > 3
+    )
     morphology = place(blueprint)
     export_mesh(blueprint, tmp_path / "c.glb")
     scene = trimesh.load(tmp_path / "c.glb")

@@ -29,8 +29,10 @@ KEEP = 0.8  # a creature keeps its gait when it keeps 80 % of its fitness
 # the world that makes transfer worse fails here
 MIN_RANK_CORRELATION = 0.50  # reached: 0.55
 MIN_KEEP = 0.70  # reached: 73 %
-MIN_KEEP_STEP_ROBUST = 0.80  # elites whose fitness in the original survives its own 4x finer step; reached: 84 %
-MIN_KEEP_STEP_ROBUST_PER_ENCODING = {"direct": 0.85, "lsystem": 0.50, "cppn": 0.85, "ce": 0.85}  # reached: 90, 57, 89, 90 %
+# elites whose fitness in the original survives its own 4x finer step; reached: 84 %
+MIN_KEEP_STEP_ROBUST = 0.80
+# reached: 90, 57, 89, 90 %
+MIN_KEEP_STEP_ROBUST_PER_ENCODING = {"direct": 0.85, "lsystem": 0.50, "cppn": 0.85, "ce": 0.85}
 
 
 @lru_cache(maxsize=1)
@@ -46,7 +48,9 @@ def test_the_shipped_elites_cover_every_encoding() -> None:
     assert all(r["fitness"] > 0 and r["original_finer"] > 0 for r in rows)
 
 
-@pytest.mark.skipif(mujoco.__version__ != RECORDED_WITH, reason=f"scores recorded with MuJoCo {RECORDED_WITH}")
+@pytest.mark.skipif(
+    mujoco.__version__ != RECORDED_WITH, reason=f"scores recorded with MuJoCo {RECORDED_WITH}"
+)
 def test_the_world_scores_them_as_recorded_bit_for_bit() -> None:
     # any change to the simulated world shows here first (and then needs the transfer re-measured)
     rows, fits = _scored()
@@ -71,4 +75,6 @@ def test_each_encoding_keeps_its_step_robust_gaits(encoding: str) -> None:
     original = np.array([r["fitness"] for r in rows])[mine]
     finer = np.array([r["original_finer"] for r in rows])[mine]
     robust = (finer >= KEEP * original) & (finer <= original / KEEP)
-    assert np.mean(fits[mine][robust] >= KEEP * original[robust]) >= MIN_KEEP_STEP_ROBUST_PER_ENCODING[encoding]
+    assert np.mean(
+        fits[mine][robust] >= KEEP * original[robust]
+    ) >= MIN_KEEP_STEP_ROBUST_PER_ENCODING[encoding]

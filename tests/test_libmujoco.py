@@ -56,7 +56,9 @@ def test_compile_into_adds_one_wrapper_per_size() -> None:
 
 
 def test_compile_errors_are_the_bindings_errors() -> None:
-    spec = mujoco.MjSpec.from_string("<mujoco><worldbody><body><joint/><geom size='.1'/></body></worldbody></mujoco>")
+    spec = mujoco.MjSpec.from_string(
+        "<mujoco><worldbody><body><joint/><geom size='.1'/></body></worldbody></mujoco>"
+    )
     actuator = spec.add_actuator()
     actuator.target, actuator.trntype = "no_such_joint", mujoco.mjtTrn.mjTRN_JOINT
     with pytest.raises(ValueError):

@@ -79,19 +79,25 @@ def test_ground_boxes_and_drawn_heightfield_follow_the_terrain_polyline() -> Non
         groups = np.zeros(6, dtype=np.uint8)
         groups[group] = 1
         ray_z = [
-            40.0 - mujoco.mj_ray(model, data, np.array([x, 0.0, 40.0]), np.array([0.0, 0.0, -1.0]), groups, 1, -1, geomid)
+            40.0 - mujoco.mj_ray(
+                model, data, np.array([x, 0.0, 40.0]), np.array([0.0, 0.0, -1.0]), groups, 1, -1, geomid
+            )
             for x in xs
         ]
         assert np.allclose(ray_z, np.interp(xs, terrain.x, terrain.z), atol=1e-4 if group == 0 else 1e-9)
     boxes = [i for i in range(model.ngeom) if model.geom(i).name.startswith("terrain_")]
     assert len(boxes) == len(terrain.corners()) - 1  # one per straight run: the flat start is one box
-    assert all(model.geom_contype[i] == 1 for i in boxes) and model.geom_contype[model.geom("terrain").id] == 0
+    assert all(
+        model.geom_contype[i] == 1 for i in boxes
+    ) and model.geom_contype[model.geom("terrain").id] == 0
 
 
 def test_lone_modules_rest_flat_on_the_start() -> None:
     # dropped from the start height with a still controller, every lone module lands flat, stays
     # where it fell and scores 5.0 (the original: exactly 5.0); a heightfield pushed some sideways
-    shapes = [Rectangle(w, h) for w in (0.5, 0.75, 1.0) for h in (0.5, 0.76, 1.0)] + [Disc(r) for r in (0.25, 0.375, 0.5)]
+    shapes = [
+        Rectangle(w, h) for w in (0.5, 0.75, 1.0) for h in (0.5, 0.76, 1.0)
+    ] + [Disc(r) for r in (0.25, 0.375, 0.5)]
     for shape in shapes:
         bp = Blueprint((Node(shape),))
         model = prepare(bp).model

@@ -240,7 +240,9 @@ def test_outcome_rejects_inconsistent_attempts() -> None:
         Outcome(value=None, error="x", attempts=2, retried=False)
 
 
-@pytest.mark.parametrize("n, workers, smallest", [(100, 2, 1), (100, 2, 8), (7, 4, 1), (1, 8, 1), (0, 2, 1), (250, 16, 3)])
+@pytest.mark.parametrize(
+    "n, workers, smallest", [(100, 2, 1), (100, 2, 8), (7, 4, 1), (1, 8, 1), (0, 2, 1), (250, 16, 3)]
+)
 def test_chunks_cover_the_items_in_order_and_shrink(n: int, workers: int, smallest: int) -> None:
     from rem2d_mj.parallel import _chunked
 

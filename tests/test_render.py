@@ -42,10 +42,15 @@ def test_frames_wider_than_the_template_buffer_render_at_their_size(tmp_path: Pa
     env.close()
 
 
-def test_even_video_sizes_are_kept_and_odd_ones_are_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_even_video_sizes_are_kept_and_odd_ones_are_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     render_video(default_blueprint(), tmp_path / "v.mp4", video=VideoConfig(width=90, height=62, every=40))
     assert next(iter(imageio.get_reader(tmp_path / "v.mp4"))).shape == (62, 90, 3)  # not rounded to 8
-    with pytest.raises(RenderError, match=r"^video width: expected an even number of pixels >= 2 \(H.264\), got 481; use 480 or 482$"):
+    with pytest.raises(
+        RenderError,
+        match=r"^video width: expected an even number of pixels >= 2 \(H.264\), got 481; use 480 or 482$"
+    ):
         VideoConfig(width=481)
     save_blueprint(default_blueprint(), tmp_path / "b.json")
     args = ["evaluate", str(tmp_path / "b.json"), "--video", str(tmp_path / "odd.mp4"), "--height", "361"]

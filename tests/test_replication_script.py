@@ -29,7 +29,9 @@ def _as_original(run: Path, out: Path) -> None:
     with open(out / "log.csv", "w", newline="") as fh:
         writer = csv.writer(fh)
         writer.writerow(["generation", "best", "mean", "median", "mean_steps", "seconds"])
-        writer.writerows([r["generation"], r["fitness_max"], r["fitness_mean"], r["fitness_median"], 0, 0] for r in rows)
+        writer.writerows(
+            [r["generation"], r["fitness_max"], r["fitness_mean"], r["fitness_median"], 0, 0] for r in rows
+        )
     (out / "elites.jsonl").write_text((run / "elites.jsonl").read_text())
     (out / "population").mkdir()
     for generation in (0, len(rows) - 1):
@@ -54,11 +56,16 @@ def protocol(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return root
 
 
-def test_summary_has_every_claim_and_the_same_numbers_for_the_same_runs(protocol: Path, tmp_path: Path) -> None:
+def test_summary_has_every_claim_and_the_same_numbers_for_the_same_runs(
+    protocol: Path, tmp_path: Path
+) -> None:
     script = _script()
     out = tmp_path / "out"
     status = script.main(
-        ["summarize", "--original", str(protocol / "original"), "--rem2d", f"rem2d-mj={protocol / 'rem2d'}", "--out", str(out)]
+        [
+            "summarize", "--original", str(protocol / "original"), "--rem2d",
+            f"rem2d-mj={protocol / 'rem2d'}", "--out", str(out)
+        ]
     )
     assert status == 0
     with open(out / "claims.csv", newline="") as fh:

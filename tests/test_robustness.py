@@ -259,7 +259,9 @@ def test_population_files_are_gzipped_reproducibly(reference: Path) -> None:
     assert gzip.decompress(data).startswith(b'{"generation": 0')
 
 
-def test_resume_never_cuts_a_run_back(tmp_path: Path, reference: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_resume_never_cuts_a_run_back(
+    tmp_path: Path, reference: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     run = tmp_path / "run"
     shutil.copytree(reference, run)
     before = run_files(run)
@@ -316,7 +318,8 @@ def test_a_dying_parent_leaves_no_worker_and_sigterm_keeps_the_run_resumable(tmp
         for sig, proc in procs.items():
             assert len(families[sig]) >= 3, "expected a forkserver, workers and a resource tracker"
             proc.send_signal(sig)
-        errors = {sig: proc.communicate(timeout=30)[1] for sig, proc in procs.items()}  # nothing holds the pipes
+        # nothing holds the pipes
+        errors = {sig: proc.communicate(timeout=30)[1] for sig, proc in procs.items()}
     finally:
         for proc in procs.values():
             proc.kill()
@@ -394,7 +397,8 @@ def test_a_raising_evaluation_stops_the_run_with_its_traceback(
     assert "TypeError: a bug on call 10" in message and "in evaluate_task" in message
     assert "tolerate_errors = 0" in message
     state = read_checkpoint(run)  # intact: the last committed generation
-    assert state is not None and not state["finished"] and f"stopped at generation {state['generation']}," in message
+    assert state is not None and not state["finished"]
+    assert f"stopped at generation {state['generation']}," in message
     monkeypatch.undo()
     resume(run)  # the bug fixed
     assert run_files(run) == run_files(reference)
@@ -411,7 +415,9 @@ def test_tolerated_errors_score_the_failure_fitness_until_the_limit(
         evolve(small().replace(evaluation={"tolerate_errors": 1}), tmp_path / "one")
 
 
-def test_the_traceback_comes_back_from_a_worker_process(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_the_traceback_comes_back_from_a_worker_process(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     from tests._fault_helpers import buggy_evaluate_task
 
     monkeypatch.setattr(loop, "evaluate_task", buggy_evaluate_task)
@@ -446,7 +452,8 @@ CREATURE_FILES: dict[str, tuple[Callable[[Path], Path], str]] = {
     "Latin-1": (lambda tmp: _write(tmp, '{"format": "caf\xe9"}'.encode("latin-1")), "not UTF-8 text"),
     "nested 100,000 deep": (lambda tmp: _write(tmp, b"[" * 100_000), "nested too deeply"),
     "a 5,000-digit integer": (lambda tmp: _write(tmp, b'{"version": ' + b"9" * 5000 + b"}"), "5000 digits"),
-    "over 1 MiB": (lambda tmp: _write(tmp, json.dumps(_blueprint()).encode() + b" " * (1 << 20)), "larger than"),
+    "over 1 MiB": (lambda tmp: _write(tmp, json.dumps(_blueprint()).encode() + b" " * (1 << 20)), "larger "
+    "than"),
     "version true": (lambda tmp: _json(tmp, _with(version=True)()), "unsupported version True"),
     "version 1.0": (lambda tmp: _json(tmp, _with(version=1.0)()), "unsupported version 1.0"),
     "template true": (lambda tmp: _json(tmp, _template_true()), "nodes[0].template"),
@@ -514,9 +521,13 @@ CONFIG_FILES = {
     "UTF-16": ('encoding = "direct"\n'.encode("utf-16"), "is UTF-16 text"),
     "nested arrays": (b"a = " + b"[" * 100_000 + b"]" * 100_000, "nested too deeply"),
     "a 5,000-digit seed": (b"seed = " + b"9" * 5000, "5000 digits"),
-    "a seed past 64 bits": (b'encoding = "direct"\nseed = 18446744073709551616', "seed: expected an int <= 2**64 - 1"),
+    "a seed past 64 bits": (
+        b'encoding = "direct"\nseed = 18446744073709551616', "seed: expected an int <= 2**64 - 1"
+    ),
     "a negative seed": (b'encoding = "direct"\nseed = -1', "seed: expected an int >= 0"),
-    "limits past the caps": (b'encoding = "direct"\n[limits]\nmax_modules = 100', "[limits] max_modules: 100 is above"),
+    "limits past the caps": (
+        b'encoding = "direct"\n[limits]\nmax_modules = 100', "[limits] max_modules: 100 is above"
+    ),
 }
 
 
@@ -544,7 +555,10 @@ def creature(tmp_path: Path) -> Path:
     ("args", "message"),
     [
         (["--video", "{tmp}/v.mp4", "--width", "0"], "video width: expected an even number of pixels >= 2"),
-        (["--video", "{tmp}/v.mp4", "--height", "-5"], "video height: expected an even number of pixels >= 2"),
+        (
+            ["--video", "{tmp}/v.mp4", "--height", "-5"],
+            "video height: expected an even number of pixels >= 2"
+        ),
         (["--video", "{tmp}/v.mp4", "--width", "641"], "video width: expected an even number of pixels >= 2"),
         (["--terrain-seed", "-1"], "[terrain] seed: expected an int in [0, 2**64 - 1], got -1"),
         (["--mjcf", "{tmp}"], "is a directory"),
@@ -566,7 +580,9 @@ def test_bad_evaluate_options_fail_before_simulating(
 def test_other_bad_values_are_one_line_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["random", "--encoding", "direct", "--seed", "-1", "-o", str(tmp_path / "g.json")]) == 2
     assert "--seed: expected an int in [0, 2**64 - 1], got -1" in one_line_error(capsys)
-    assert main(["random", "--encoding", "direct", "--max-modules", "100", "-o", str(tmp_path / "g.json")]) == 2
+    assert main(
+        ["random", "--encoding", "direct", "--max-modules", "100", "-o", str(tmp_path / "g.json")]
+    ) == 2
     assert "max_modules: 100 is above the hard cap of 64" in one_line_error(capsys)
     assert main(["evolve", *ARGS, "--seed", "-1", "--backend", "serial", "-o", str(tmp_path / "run")]) == 2
     assert "seed: expected an int >= 0" in one_line_error(capsys)
@@ -634,7 +650,9 @@ def small_disk(tmp_path: Path) -> Iterator[Path]:
         pytest.skip("mounting a tmpfs needs root on Linux")
     disk = tmp_path / "disk"
     disk.mkdir()
-    mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=96k", "tmpfs", str(disk)], capture_output=True)
+    mounted = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", "size=96k", "tmpfs", str(disk)], capture_output=True
+    )
     if mounted.returncode != 0:
         pytest.skip(f"cannot mount a tmpfs here ({mounted.stderr.decode().strip()})")
     try:

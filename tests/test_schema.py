@@ -140,7 +140,9 @@ def _genomes() -> list[dict[str, Any]]:
     found = []
     for name in ENCODING_NAMES:
         encoding = get_encoding(name)
-        found += [json.loads(json.dumps(genome_document(encoding, encoding.random_genome(rng)))) for _ in range(5)]
+        found += [
+            json.loads(json.dumps(genome_document(encoding, encoding.random_genome(rng)))) for _ in range(5)
+        ]
     return found
 
 
@@ -165,7 +167,9 @@ BAD_GENOMES = {
 @pytest.mark.parametrize("case", BAD_GENOMES)
 def test_a_genome_file_the_loader_rejects_the_schema_rejects(case: str) -> None:
     document = next(g for g in _genomes() if g["encoding"] == "lsystem")
-    document["genome"]["templates"][0]["module"] = {"type": "rectangle", "width": 0.7, "height": 0.7, "angle": 1.0}
+    document["genome"]["templates"][0]["module"] = {
+        "type": "rectangle", "width": 0.7, "height": 0.7, "angle": 1.0
+    }
     parse_genome_document(document)
     BAD_GENOMES[case](document)
     with pytest.raises(Rem2dError):
@@ -186,7 +190,10 @@ GOOD_CONFIGS = {
     "map-elites": tomllib.loads(
         RunConfig(encoding="cppn").replace(qd={"algorithm": "map-elites", "resolution": [8, 8]}).to_toml()
     ),
-    "a few keys": {"encoding": "ce", "ea": {"evaluations": 500, "compat": "doubling_mutation"}, "simulation": {"timestep": 0.005}},
+    "a few keys": {
+        "encoding": "ce", "ea": {"evaluations": 500, "compat": "doubling_mutation"},
+        "simulation": {"timestep": 0.005}
+    },
     "dask with a scheduler": {"evaluation": {"backend": "dask", "scheduler": "tcp://localhost:8786"}},
 }
 

@@ -13,7 +13,8 @@ from tests.strategies import random_blueprint
 CHOSEN_TIMESTEP = 0.02  # s: the original's Box2D step (docs/fidelity.md)
 CHOSEN_SUBSTEPS = 1
 MOTOR_TORQUE = 50.0  # N m
-CONTACT_MARGIN = {int(mujoco.mjtGeom.mjGEOM_BOX): 0.015, int(mujoco.mjtGeom.mjGEOM_CYLINDER): 0.005}  # m: Box2D's skin less its slop
+# m: Box2D's skin less its slop
+CONTACT_MARGIN = {int(mujoco.mjtGeom.mjGEOM_BOX): 0.015, int(mujoco.mjtGeom.mjGEOM_CYLINDER): 0.005}
 
 
 def test_the_scene_uses_the_chosen_settings() -> None:
@@ -21,7 +22,8 @@ def test_the_scene_uses_the_chosen_settings() -> None:
     assert model.opt.timestep == CHOSEN_TIMESTEP and substeps_for(model) == CHOSEN_SUBSTEPS
     assert model.opt.integrator == mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     assert np.all(model.tendon_frictionloss == MOTOR_TORQUE)
-    assert not model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_REFSAFE  # "1e-6" time constants mean 2 timesteps
+    # "1e-6" time constants mean 2 timesteps
+    assert not model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_REFSAFE
     for g in range(model.ngeom):
         if model.geom(g).name.startswith("m"):
             assert model.geom_margin[g] == CONTACT_MARGIN[int(model.geom_type[g])]

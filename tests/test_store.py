@@ -49,5 +49,7 @@ def test_the_documented_pandas_recipes_skip_torn_lines_and_keep_every_digit(torn
         assert log[column].tolist() == [r[column] for r in rows], column  # exact, not approximately
     assert elites["fitness"].tolist() == [e["fitness"] for e in read_elites(torn_run)]
     assert elites["blueprint"].tolist() == [e["blueprint"] for e in read_elites(torn_run)]
-    assert population["fitness"].tolist() == [r["fitness"] for r in read_jsonl(torn_run / "population" / "gen_000002.jsonl.gz")]
+    assert population["fitness"].tolist() == [
+        r["fitness"] for r in read_jsonl(torn_run / "population" / "gen_000002.jsonl.gz")
+    ]
     assert len(names["timing"]) == 3 and names["run"]["format"] == "rem2d-mj/run"

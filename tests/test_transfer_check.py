@@ -16,13 +16,17 @@ def _script():
     return load_script("transfer_check")
 
 
-def test_stored_elites_need_no_original(tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch) -> None:
+def test_stored_elites_need_no_original(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch
+) -> None:
     monkeypatch.delenv("REM2D_ORIGINAL", raising=False)
     rows = ELITES.read_text().splitlines()[::15]
     sample = tmp_path / "sample.jsonl"
     sample.write_text("\n".join(rows) + "\n")
     saved = tmp_path / "scored.jsonl"
-    assert _script().main(["--from", "original", "--elites", str(sample), "--out", str(tmp_path), "--save-elites", str(saved)]) == 0
+    assert _script().main(
+        ["--from", "original", "--elites", str(sample), "--out", str(tmp_path), "--save-elites", str(saved)]
+    ) == 0
     table = capsys.readouterr().out
     assert table.splitlines()[0].startswith("encoding") and table.splitlines()[-1].startswith("all")
     summary = json.loads((tmp_path / "summary_from_original.json").read_text())["summary"]
@@ -32,7 +36,9 @@ def test_stored_elites_need_no_original(tmp_path: Path, capsys: pytest.CaptureFi
     assert "step-robust" in table.splitlines()[0]  # the stored finer-step fitness is used
 
 
-def test_without_the_original_it_says_so(tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch) -> None:
+def test_without_the_original_it_says_so(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch
+) -> None:
     monkeypatch.delenv("REM2D_ORIGINAL", raising=False)
     monkeypatch.delenv("REM2D_ORIGINAL_PYTHON", raising=False)
     assert _script().main(["--from", "rem2d", "--out", str(tmp_path)]) == 2

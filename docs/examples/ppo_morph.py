@@ -38,7 +38,9 @@ def vector_env(creatures: list, seed: int):  # noqa: ANN201 (stable-baselines3's
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     def make(blueprint):  # noqa: ANN001, ANN202
-        return lambda: Monitor(gym.make("rem2d_mj:Rem2dMorph-v0", blueprint=blueprint, reset_noise_scale=0.05))
+        return lambda: Monitor(
+            gym.make("rem2d_mj:Rem2dMorph-v0", blueprint=blueprint, reset_noise_scale=0.05)
+        )
 
     env = DummyVecEnv([make(b) for b in creatures])
     env.seed(seed)

@@ -21,7 +21,9 @@ __all__ = ["plot_hybrid"]
 
 
 @styled
-def plot_hybrid(runs: Sequence[Run], stem: str | os.PathLike[str], *, formats: Sequence[str] = FORMATS) -> list[Path]:
+def plot_hybrid(
+    runs: Sequence[Run], stem: str | os.PathLike[str], *, formats: Sequence[str] = FORMATS
+) -> list[Path]:
     """Best-so-far and mean fitness (left) and mean TED (right) of hybrid runs, the switch marked.
 
     Raises:

@@ -72,7 +72,9 @@ def read_archive(run_dir: str | os.PathLike[str]) -> dict[str, Any]:
     """
     path = Path(run_dir) / ARCHIVE_FILE
     if not path.exists():
-        raise NotEnoughData(f"{run_dir}: no {ARCHIVE_FILE} (not a MAP-Elites run, or no generation committed)")
+        raise NotEnoughData(
+            f"{run_dir}: no {ARCHIVE_FILE} (not a MAP-Elites run, or no generation committed)"
+        )
     doc = load_json(path, error=StoreError, limit=MAX_RUN_FILE_BYTES)
     if not isinstance(doc, dict) or doc.get("format") != ARCHIVE_FORMAT:
         raise StoreError(f"{path}: not a rem2d-mj archive file")

@@ -197,8 +197,9 @@ def _sweep_figures(b: _Builder, sweeps: dict[str, list[Run]]) -> None:
             f"fig4_{name}",
             f"Fig 4 ({name})",
             f"Figure 4: {encoding_label(name)} sweep",
-            f"Mutation-rate sweep of the {encoding_label(name)} encoding ({len(cells)} runs): accumulated best "
-            "fitness (a, b) and mean TED (c, d) grouped by the controller (a, c) and the morphological (b, d) "
+            f"Mutation-rate sweep of the {encoding_label(name)} encoding ({len(cells)} runs): accumulated "
+            "best fitness (a, b) and mean TED (c, d) grouped by the controller (a, c) and the morphological "
+            "(b, d) "
             "mutation rate; median over cells with 25-75 % band.",
             functools.partial(plot_rate_sweep, cells, b.out_dir / f"fig4_sweep_{name}"),
         )
@@ -260,8 +261,8 @@ def _beyond_figures(b: _Builder, runset: RunSet) -> None:
             "qd_progress",
             "MAP-Elites progress",
             "MAP-Elites: coverage, QD-score and best fitness",
-            f"Quality-diversity progress of {len(qd_runs)} MAP-Elites run(s): archive coverage, QD-score (sum of "
-            "elite fitness) and best fitness per generation.",
+            f"Quality-diversity progress of {len(qd_runs)} MAP-Elites run(s): archive coverage, QD-score "
+            "(sum of elite fitness) and best fitness per generation.",
             functools.partial(plot_qd_progress, [r.path for r in qd_runs], b.out_dir),
         )
         for run in qd_runs[:MAX_ARCHIVES]:
@@ -278,8 +279,8 @@ def _beyond_figures(b: _Builder, runset: RunSet) -> None:
             "hybrid",
             "Hybrid",
             "Hybrid encodings: switching to the direct encoding",
-            f"{len(hybrid)} run(s) that switched from an indirect encoding to the direct one at the dashed line: "
-            "best fitness so far (solid) and mean fitness (dotted), and the population's mean TED.",
+            f"{len(hybrid)} run(s) that switched from an indirect encoding to the direct one at the dashed "
+            "line: best fitness so far (solid) and mean fitness (dotted), and the population's mean TED.",
             functools.partial(plot_hybrid, hybrid, b.out_dir / "hybrid_switch"),
         )
 
@@ -344,7 +345,8 @@ def make_report(
         "Fig 3",
         "Figure 3: generator-network patterns",
         "Patterns of random generator networks (one per seed): inputs x and y in [-1, 1] and a constant 0; "
-        "outputs 0-2 shown as red, green and blue, each scaled over the image (grey: the output is constant).",
+        "outputs 0-2 shown as red, green and blue, each scaled over the image (grey: the output is "
+        "constant).",
         functools.partial(plot_patterns, out / "fig3_patterns"),
     )
     _sweep_figures(b, runset.by_encoding(sweep=True))
@@ -394,7 +396,8 @@ def _link(report: Report, path: Path) -> str:
 def _figure_html(report: Report, artifact: Artifact) -> str:
     parts = [f'<figure id="{html.escape(artifact.key)}"><h3>{html.escape(artifact.title)}</h3>']
     still = next((p for p in artifact.files if p.suffix == ".png"), None)
-    poster = f' poster="{_link(report, still)}"' if still is not None else ""  # the build pose: the video's start
+    # the build pose: the video's start
+    poster = f' poster="{_link(report, still)}"' if still is not None else ""
     for path in artifact.files:
         if path.suffix == ".png":
             parts.append(f'<img src="{_link(report, path)}" alt="{html.escape(artifact.title)}">')
@@ -410,7 +413,8 @@ def _tests_html(tests: Sequence[PairwiseTest]) -> str:
     if not tests:
         return ""
     rows = "\n".join(
-        f"<tr><td>{html.escape(encoding_label(t.a))} vs {html.escape(encoding_label(t.b))}</td><td>{t.n_a} / {t.n_b}</td>"
+        f"<tr><td>{html.escape(encoding_label(t.a))} vs {html.escape(encoding_label(t.b))}</td><td>{t.n_a} "
+        f"/ {t.n_b}</td>"
         f"<td>{t.median_a:.2f} / {t.median_b:.2f}</td><td>{t.u_statistic:g}</td><td>{t.p_value:.4g}</td>"
         f"<td>{t.p_holm:.4g}</td><td>{html.escape(format_p(t.p_value))}</td></tr>"
         for t in tests

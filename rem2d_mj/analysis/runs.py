@@ -19,8 +19,9 @@ table) and what was stored (``[store]``) do not change results, so they do not c
 This module reads ``run.json``, ``log.csv``, ``elites.jsonl``, ``best.json``, ``sweep.json`` and
 the population files, nothing else. The store's readers parse every line whole; the population
 and elite readers here can parse only a record's head (its scalar fields) or a sample of the
-elites, because at the paper's scale the genomes make the files hundreds of megabytes. A run whose ``run.json`` leaves the mutation rates out used its
-encoding's Table 1 preset, which is taken from :mod:`rem2d_mj.evolution.presets` (plain data).
+elites, because at the paper's scale the genomes make the files hundreds of megabytes. A run whose
+``run.json`` leaves the mutation rates out used its encoding's Table 1 preset, which is taken from
+:mod:`rem2d_mj.evolution.presets` (plain data).
 """
 
 from __future__ import annotations
@@ -259,7 +260,8 @@ def load_run(path: str | os.PathLike[str], sweep: SweepCell | None = None) -> Ru
         algorithm=str((config.get("qd") or {}).get("algorithm", "ea")),
         switch_to_direct=None if ea.get("switch_to_direct") is None else int(ea["switch_to_direct"]),
         fingerprint=json.dumps(
-            {k: v for k, v in config.items() if k not in NEUTRAL_TABLES} | {"seed": info.get("seed")}, sort_keys=True
+            {k: v for k, v in config.items() if k not in NEUTRAL_TABLES} | {"seed": info.get("seed")},
+            sort_keys=True
         ) if config else "",
     )
 
@@ -354,7 +356,10 @@ def _drop_duplicates(runs: Sequence[Run]) -> tuple[tuple[Run, ...], list[Skip]]:
             kept[run.fingerprint] = run
     chosen = set(map(id, kept.values()))
     skips = [
-        Skip(what=str(r.path), reason=f"same configuration and seed as {kept[r.fingerprint].path}; counted once")
+        Skip(
+            what=str(r.path),
+            reason=f"same configuration and seed as {kept[r.fingerprint].path}; counted once"
+        )
         for r in runs
         if id(r) not in chosen
     ]

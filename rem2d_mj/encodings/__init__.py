@@ -102,7 +102,9 @@ def get_encoding(
     """
     factories = _factories()
     if name not in factories:
-        raise ConfigError(f"unknown encoding {name!r}{suggest(name, factories)}; choose from {', '.join(ENCODING_NAMES)}")
+        raise ConfigError(
+            f"unknown encoding {name!r}{suggest(name, factories)}; choose from {', '.join(ENCODING_NAMES)}"
+        )
     if name == "lsystem":
         return factories[name](limits, closed_loop=closed_loop, split_rate=split_rate, compat=compat)
     return factories[name](limits, closed_loop=closed_loop, compat=compat)

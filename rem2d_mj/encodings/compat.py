@@ -34,7 +34,7 @@ from rem2d_mj.errors import ConfigError, suggest
 __all__ = ["COMPAT_SWITCHES", "PROFILES", "Compat", "parse_compat"]
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, kw_only=True)
 class Compat:
     """Which of the original's search behaviours to restore (all off: rem2d-mj's fixes)."""
 

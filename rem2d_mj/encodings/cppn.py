@@ -99,7 +99,7 @@ NODE_KEYS = frozenset({"key", "bias", "response", "activation", "aggregation"})
 CONNECTION_KEYS = frozenset({"key", "weight", "enabled", "innovation"})
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, kw_only=True)
 class CppnNode:
     """A neat node gene: output ``act(bias + response * sum(w x))``."""
 
@@ -239,7 +239,10 @@ def _to_neat(genome: CppnGenome) -> DefaultGenome:
 
 def _from_neat(neat_genome: DefaultGenome, templates: tuple[Template, ...]) -> CppnGenome:
     nodes = tuple(
-        CppnNode(g.key, float(g.bias), float(g.response), g.activation, g.aggregation)
+        CppnNode(
+            key=g.key, bias=float(g.bias), response=float(g.response), activation=g.activation,
+            aggregation=g.aggregation,
+        )
         for g in neat_genome.nodes.values()
     )
     connections = tuple(

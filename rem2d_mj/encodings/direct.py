@@ -83,7 +83,7 @@ class DirectGenome:
             )
 
 
-@dataclass(slots=True)
+@dataclass(slots=True, kw_only=True)
 class _Branch:
     """A mutable node with its children: the working form of the tree during one mutation."""
 
@@ -98,7 +98,10 @@ class _Branch:
 
 
 def _to_branches(nodes: tuple[Node, ...]) -> _Branch:
-    branches = [_Branch(n.module, n.controller, n.template, n.site, []) for n in nodes]
+    branches = [
+        _Branch(module=n.module, controller=n.controller, template=n.template, site=n.site, children=[])
+        for n in nodes
+    ]
     for node, branch in zip(nodes, branches, strict=True):
         if node.parent is not None:
             branches[node.parent].children.append(branch)
@@ -156,7 +159,9 @@ class _Mutation:
                 self.visit(child, depth + 1)
                 kept.append(child)
         branch.children = kept
-        if depth < self.limits.max_depth and not (self.compat.disc_leaves and isinstance(branch.module, Disc)):
+        if depth < self.limits.max_depth and not (
+            self.compat.disc_leaves and isinstance(branch.module, Disc)
+        ):
             taken = {child.site for child in kept}
             skip = False
             for site in SITES:
@@ -169,7 +174,10 @@ class _Mutation:
                     index = int(rng.integers(N_TEMPLATES))
                     module = self.templates[index].module
                     controller = random_controller(rng, module, feedback=self.feedback)
-                    branch.children.append(_Branch(module, controller, index, site, []))
+                    child = _Branch(
+                        module=module, controller=controller, template=index, site=site, children=[]
+                    )
+                    branch.children.append(child)
                     self.n += 1
                     skip = self.compat.direct_iteration
         branch.module = mutate_module(branch.module, rate, self.rates.sigma, rng)
@@ -235,7 +243,9 @@ class DirectEncoding:
             rng: the only source of randomness.
         """
         root = _to_branches(genome.nodes)
-        _Mutation(root, genome.templates, rates, self.limits, rng, self.closed_loop, self.compat).visit(root, 1)
+        _Mutation(
+            root, genome.templates, rates, self.limits, rng, self.closed_loop, self.compat
+        ).visit(root, 1)
         return DirectGenome(_to_nodes(root), genome.templates)
 
     def develop(self, genome: DirectGenome) -> Blueprint:

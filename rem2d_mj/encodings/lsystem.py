@@ -325,14 +325,18 @@ class LSystemEncoding:
             rng: the only source of randomness.
         """
         doubling = self.compat.doubling_mutation
-        templates = mutate_templates(genome.templates, rates, rng, feedback=self.closed_loop, doubling=doubling)
+        templates = mutate_templates(
+            genome.templates, rates, rng, feedback=self.closed_loop, doubling=doubling
+        )
         rate = rates.morphology
         rules = []
         if self.compat.lsystem_rules:
             # the original: each rule mutates its template again, then add (below 2 products), remove
             mutable = list(templates)
             for k, old in enumerate(genome.rules):
-                mutable[k] = mutate_template(mutable[k], rates, rng, feedback=self.closed_loop, doubling=doubling)
+                mutable[k] = mutate_template(
+                    mutable[k], rates, rng, feedback=self.closed_loop, doubling=doubling
+                )
                 rule = old
                 if rng.random() < rate and len(rule.products) < ORIGINAL_ADD_BELOW:
                     rule = add_product(rule, rng)

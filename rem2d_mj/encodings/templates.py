@@ -113,7 +113,9 @@ def max_offset(module: Module) -> float:
 def random_module(kind: type[Rectangle] | type[Disc], rng: np.random.Generator) -> Module:
     """A module of ``kind`` with every parameter uniform in its range."""
     if kind is Rectangle:
-        return Rectangle(_uniform(rng, RECT_SIZE_RANGE), _uniform(rng, RECT_SIZE_RANGE), _uniform(rng, RECT_ANGLE_RANGE))
+        return Rectangle(
+            _uniform(rng, RECT_SIZE_RANGE), _uniform(rng, RECT_SIZE_RANGE), _uniform(rng, RECT_ANGLE_RANGE)
+        )
     return Disc(_uniform(rng, DISC_RADIUS_RANGE), _uniform(rng, DISC_ANGLE_RANGE))
 
 
@@ -138,7 +140,9 @@ def random_controller(rng: np.random.Generator, module: Module, *, feedback: boo
     return replace(controller, angle_gain=angle, contact_gain=contact, orientation_gain=orientation)
 
 
-def _perturb(value: float, rate: float, scale: float, rng: np.random.Generator, doubling: bool = False) -> float:
+def _perturb(
+    value: float, rate: float, scale: float, rng: np.random.Generator, doubling: bool = False
+) -> float:
     # One draw decides the hit and, if hit, one more the Gaussian: the stream is the same whatever
     # the value, so a given rng state always mutates the same genes. ``doubling`` is the original's
     # x + N(x, scale) (compat switch ``doubling_mutation``): the same draws, centred on x.
@@ -299,7 +303,8 @@ def template_from_json(where: str, item: object) -> Template:
     return template
 
 
-NETWORK_TEMPLATE_RATES = MutationRates(controller=0.5, morphology=0.5, sigma=0.5)  # the original's CPPN/CE start
+# the original's CPPN/CE start
+NETWORK_TEMPLATE_RATES = MutationRates(controller=0.5, morphology=0.5, sigma=0.5)
 
 
 class TemplateSource:

@@ -46,7 +46,10 @@ class Progress:
             if self._bar is None:
                 from tqdm import tqdm
 
-                self._bar = tqdm(total=self._total, initial=self._initial, unit="gen", file=self._stream, dynamic_ncols=True)
+                self._bar = tqdm(
+                    total=self._total, initial=self._initial, unit="gen", file=self._stream,
+                    dynamic_ncols=True
+                )
             self._bar.set_postfix(**shown, refresh=False)
             self._bar.update(1)
             return

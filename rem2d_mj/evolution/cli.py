@@ -154,19 +154,37 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _add_run_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--encoding", choices=ENCODING_NAMES, help="the encoding (required unless --config names one)")
-    p.add_argument("--config", type=Path, help="a TOML run file (see docs/configuration.md); flags override it")
+    p.add_argument(
+        "--encoding", choices=ENCODING_NAMES, help="the encoding (required unless --config names one)"
+    )
+    p.add_argument(
+        "--config", type=Path, help="a TOML run file (see docs/configuration.md); flags override it"
+    )
     budget = p.add_mutually_exclusive_group()
-    budget.add_argument("--generations", type=int, help="generations, the initial population included (default 1000)")
+    budget.add_argument(
+        "--generations", type=int, help="generations, the initial population included (default 1000)"
+    )
     budget.add_argument("--evaluations", type=int, help="budget in evaluations (= generations x population)")
     p.add_argument("--population", type=int, help="population size (default 100)")
     p.add_argument("--seed", type=int, help="root seed of the run (default 0)")
-    p.add_argument("--controller-rate", dest="controller_rate", type=float, help="controller mutation rate (default: Table 1)")
-    p.add_argument("--morphology-rate", dest="morphology_rate", type=float, help="morphological mutation rate (default: Table 1)")
+    p.add_argument(
+        "--controller-rate", dest="controller_rate", type=float,
+        help="controller mutation rate (default: Table 1)"
+    )
+    p.add_argument(
+        "--morphology-rate", dest="morphology_rate", type=float,
+        help="morphological mutation rate (default: Table 1)"
+    )
     p.add_argument("--sigma", type=float, help="mutation sigma (default 0.2)")
-    p.add_argument("--elitism", type=int, help="parents copied unchanged into the next generation (default 0)")
-    p.add_argument("--plus", action="store_true", help="(mu + lambda) selection instead of generational replacement")
-    p.add_argument("--no-cache", dest="no_cache", action="store_true", help="re-simulate identical blueprints")
+    p.add_argument(
+        "--elitism", type=int, help="parents copied unchanged into the next generation (default 0)"
+    )
+    p.add_argument(
+        "--plus", action="store_true", help="(mu + lambda) selection instead of generational replacement"
+    )
+    p.add_argument(
+        "--no-cache", dest="no_cache", action="store_true", help="re-simulate identical blueprints"
+    )
     p.add_argument("--split-rate", dest="split_rate", type=float,
                    help="L-System rule splitting probability per mutation (default 0: the paper's L-System)")
     p.add_argument("--closed-loop", dest="closed_loop", action="store_true",
@@ -177,15 +195,25 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--backend", choices=BACKENDS, help="evaluation backend (default process)")
     p.add_argument("--workers", type=int, help="worker processes (default: one per core)")
     p.add_argument("--scheduler", help="Dask scheduler address (implies --backend dask)")
-    p.add_argument("--timeout", type=float, help="seconds per evaluation before a worker counts as hung (default 120)")
+    p.add_argument(
+        "--timeout", type=float, help="seconds per evaluation before a worker counts as hung (default 120)"
+    )
     p.add_argument("--tolerate-errors", dest="tolerate_errors", type=int, metavar="N",
-                   help="evaluations that may raise (a bug) before the run stops with the traceback (default 0)")
-    p.add_argument("--save-every", dest="save_every", type=int, help="save the whole population every k generations (default 1)")
-    p.add_argument("--algorithm", choices=ALGORITHMS, help="the optimiser (default ea; see docs/map-elites.md)")
+                   help="evaluations that may raise (a bug) before the run stops with the traceback "
+                   "(default 0)")
+    p.add_argument(
+        "--save-every", dest="save_every", type=int,
+        help="save the whole population every k generations (default 1)"
+    )
+    p.add_argument(
+        "--algorithm", choices=ALGORITHMS, help="the optimiser (default ea; see docs/map-elites.md)"
+    )
     p.add_argument("--descriptors", choices=DESCRIPTORS,
-                   help="MAP-Elites archive axes: morphology (x, y sums of the TED layout) or size (modules, leaves)")
+                   help="MAP-Elites archive axes: morphology (x, y sums of the TED layout) or size "
+                   "(modules, leaves)")
     p.add_argument("--resolution", type=int, nargs="+", metavar="CELLS",
-                   help="MAP-Elites cells per axis: one value for both axes or two (default: the descriptors')")
+                   help="MAP-Elites cells per axis: one value for both axes or two "
+                   "(default: the descriptors')")
     p.add_argument("--bounds", type=float, nargs=4, metavar=("LOW0", "HIGH0", "LOW1", "HIGH1"),
                    help="MAP-Elites archive bounds per axis (default: the descriptors')")
     p.add_argument("-o", "--output", type=Path, required=True, help="the run directory to create")
@@ -210,6 +238,8 @@ def add_evolution_commands(sub: Any) -> None:
 
     sw = sub.add_parser("sweep", help="the paper's mutation-rate sweep: a grid of runs, each a run directory")
     _add_run_options(sw)
-    sw.add_argument("--rates", type=float, nargs="+", help="rate values for both axes (default: 8 values 0.01 ... 1)")
+    sw.add_argument(
+        "--rates", type=float, nargs="+", help="rate values for both axes (default: 8 values 0.01 ... 1)"
+    )
     sw.add_argument("--seeds", type=int, default=4, help="runs per grid cell (default 4, as the paper)")
     sw.set_defaults(func=_cmd_sweep)

@@ -60,7 +60,10 @@ from rem2d_mj.genome_file import genome_document
 from rem2d_mj.parallel import Backend, Outcome, make_backend
 from rem2d_mj.store import RunStore, is_run_dir, read_run_info
 
-__all__ = ["EvaluationError", "RunSummary", "evaluation_backend", "evolve", "resolve_rates", "resume", "stored_config"]
+__all__ = [
+    "EvaluationError", "RunSummary", "evaluation_backend", "evolve", "resolve_rates", "resume",
+    "stored_config",
+]
 
 log = logging.getLogger("rem2d_mj.evolution")
 
@@ -78,7 +81,7 @@ class EvaluationError(RuntimeError):
     """
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, kw_only=True)
 class RunSummary:
     """What a finished (or stopped) run reached."""
 
@@ -125,7 +128,9 @@ class _Cache:
 class _Run:
     """One run's state between generations."""
 
-    def __init__(self, config: RunConfig, store: RunStore, backend: Backend, progress: ProgressFn | None) -> None:
+    def __init__(
+        self, config: RunConfig, store: RunStore, backend: Backend, progress: ProgressFn | None
+    ) -> None:
         self.config = config
         self.store = store
         self.backend = backend
@@ -321,10 +326,13 @@ class _Run:
         timing = {"generation": self.generation, **timing, "wall_seconds": round(wall, 4)}
         best_index = int(np.argmax(values))
         records = None
-        if self.generation % self.config.store.save_every == 0 or self.generation == self.config.ea.n_generations - 1:
+        last = self.generation == self.config.ea.n_generations - 1
+        if self.generation % self.config.store.save_every == 0 or last:
             records = [self._record(ind, i, t) for i, (ind, t) in enumerate(zip(pop, teds, strict=True))]
             self.store.write_population(self.generation, records)
-        elite = records[best_index] if records else self._record(pop[best_index], best_index, teds[best_index])
+        elite = records[best_index] if records else self._record(
+            pop[best_index], best_index, teds[best_index]
+        )
         self.store.append_elite(elite)
         self.store.append_log(row, timing)
         self.store.write_checkpoint(self.checkpoint())
@@ -375,8 +383,10 @@ class _Run:
             row = self.commit(timing, time.perf_counter() - started)
             if self.progress is not None:
                 self.progress({**row, "total": total})
-        return RunSummary(self.store.path, self.generation + 1, self.evaluations, self.best_so_far,
-                          self.simulated, self.cache_hits)
+        return RunSummary(
+            run_dir=self.store.path, generations=self.generation + 1, evaluations=self.evaluations,
+            best_fitness=self.best_so_far, simulated=self.simulated, cache_hits=self.cache_hits,
+        )
 
 
 def dump_individual(encoding: Encoding, ind: Individual) -> dict[str, Any]:
@@ -480,7 +490,9 @@ def _restore(run: _Run, state: dict[str, Any] | None) -> None:
     except Rem2dError:
         raise
     except (KeyError, TypeError, ValueError, IndexError) as exc:
-        raise StoreError(f"{run.store.path}/checkpoint.json: malformed ({type(exc).__name__}: {exc})") from None
+        raise StoreError(
+            f"{run.store.path}/checkpoint.json: malformed ({type(exc).__name__}: {exc})"
+        ) from None
 
 
 def resume(

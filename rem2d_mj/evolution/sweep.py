@@ -24,7 +24,9 @@ from rem2d_mj.store import is_run_dir, read_checkpoint
 __all__ = ["cell_dir", "run_sweep", "sweep_cells"]
 
 
-def cell_dir(sweep_dir: str | os.PathLike[str], controller: float, morphology: float, seed_index: int) -> Path:
+def cell_dir(
+    sweep_dir: str | os.PathLike[str], controller: float, morphology: float, seed_index: int
+) -> Path:
     """The run directory of one sweep cell and seed."""
     return Path(sweep_dir) / f"c{controller:g}_m{morphology:g}" / f"seed{seed_index}"
 
@@ -43,7 +45,12 @@ def sweep_cells(
     for c in rates:
         for m in rates:
             for k in range(seeds):
-                cells.append((c, m, k, config.replace(seed=config.seed + k, ea={"controller_rate": c, "morphology_rate": m})))
+                cells.append(
+                    (
+                        c, m, k,
+                        config.replace(seed=config.seed + k, ea={"controller_rate": c, "morphology_rate": m})
+                    )
+                )
     return cells
 
 

@@ -49,7 +49,9 @@ def _random_individual(encoding: Encoding, rng: np.random.Generator) -> Individu
     return Individual(genome, encoding.develop(genome))
 
 
-def _mutant(encoding: Encoding, parent: Individual, rates: MutationRates, rng: np.random.Generator) -> Individual:
+def _mutant(
+    encoding: Encoding, parent: Individual, rates: MutationRates, rng: np.random.Generator
+) -> Individual:
     genome = encoding.mutate(parent.genome, rates, rng)
     return Individual(genome, encoding.develop(genome))
 

@@ -136,8 +136,14 @@ def test_cli_report_without_runs(tmp_path: Path, capsys: pytest.CaptureFixture[s
 def test_a_video_has_the_still_as_its_poster(tmp_path: Path) -> None:
     from rem2d_mj.analysis.report import Artifact, _figure_html
 
-    report = Report(out_dir=tmp_path, index=tmp_path / "index.html", figures=(), tables=(), skipped=(), notes=(), runs=1)
-    artifact = Artifact(key="best_ce", title="Best", caption="c", files=(tmp_path / "best_ce.png", tmp_path / "best_ce.mp4"))
-    assert '<video controls preload="metadata" poster="best_ce.png" src="best_ce.mp4">' in _figure_html(report, artifact)
+    report = Report(
+        out_dir=tmp_path, index=tmp_path / "index.html", figures=(), tables=(), skipped=(), notes=(), runs=1
+    )
+    artifact = Artifact(
+        key="best_ce", title="Best", caption="c", files=(tmp_path / "best_ce.png", tmp_path / "best_ce.mp4")
+    )
+    assert '<video controls preload="metadata" poster="best_ce.png" src="best_ce.mp4">' in _figure_html(
+        report, artifact
+    )
     video_only = Artifact(key="best_ce", title="Best", caption="c", files=(tmp_path / "best_ce.mp4",))
     assert "poster" not in _figure_html(report, video_only)

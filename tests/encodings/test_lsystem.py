@@ -269,7 +269,9 @@ def test_split_rate_zero_keeps_the_papers_genomes_and_random_stream() -> None:
 @pytest.mark.parametrize("seed", range(5))
 def test_a_split_copies_a_symbol_named_twice_and_leaves_the_blueprint(seed: int) -> None:
     encoding = LSystemEncoding(UNLIMITED_SIZE)
-    genome = _genome({0: THREE_THREES, 3: Rule((Product(Site.TOP, 5),)), 5: Rule((Product(Site.LEFT, 1),))}, seed)
+    genome = _genome(
+        {0: THREE_THREES, 3: Rule((Product(Site.TOP, 5),)), 5: Rule((Product(Site.LEFT, 1),))}, seed
+    )
     split = split_symbol(genome, np.random.default_rng(seed))
     assert split.n_symbols == 9 and split.origins == (3,)
     assert split.templates[8] == split.templates[3]
@@ -308,7 +310,9 @@ def test_a_split_symbol_is_tuned_on_its_own() -> None:
 
 
 def test_split_needs_a_symbol_named_twice() -> None:
-    genome = _genome({0: Rule((Product(Site.LEFT, 1), Product(Site.TOP, 2))), 1: Rule((Product(Site.TOP, 3),))})
+    genome = _genome(
+        {0: Rule((Product(Site.LEFT, 1), Product(Site.TOP, 2))), 1: Rule((Product(Site.TOP, 3),))}
+    )
     assert split_symbol(genome, np.random.default_rng(0)) is genome
 
 
@@ -334,7 +338,9 @@ def test_at_the_cap_a_split_reuses_an_unnamed_split_symbol() -> None:
     copied = [
         k
         for k in range(MAX_SYMBOLS)
-        if k != 10 and (split.templates[k], split.rules[k].products) == (split.templates[10], split.rules[10].products)
+        if k != 10 and (
+            split.templates[k], split.rules[k].products
+        ) == (split.templates[10], split.rules[10].products)
     ]
     assert copied and all(split.origin(k) == split.origin(10) for k in copied)
     assert _develops_equal(freed, split)

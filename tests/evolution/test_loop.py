@@ -53,7 +53,9 @@ def test_short_run_per_encoding_with_elitism_never_loses_the_best(tmp_path: Path
 
 
 def test_table1_presets() -> None:
-    assert (resolve_rates(small("direct")).controller, resolve_rates(small("direct")).morphology) == (0.32, 0.16)
+    assert (
+        resolve_rates(small("direct")).controller, resolve_rates(small("direct")).morphology
+    ) == (0.32, 0.16)
     assert resolve_rates(small("ce", controller_rate=0.5)).controller == 0.5
 
 
@@ -110,12 +112,14 @@ def test_kill_9_mid_run_then_resume_equals_uninterrupted(tmp_path: Path) -> None
     assert outputs(run) == outputs(tmp_path / "full")
 
 
-def test_refuses_to_overwrite_and_bad_input_writes_nothing(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_refuses_to_overwrite_and_bad_input_writes_nothing(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     evolve(small(generations=1), tmp_path / "run")
     with pytest.raises(StoreError, match="not empty"):
         evolve(small(generations=1), tmp_path / "run")
-    assert main(["evolve", "--encoding", "direct", "--generations", "1", "--population", "4", "--backend", "serial",
-                 "--quiet", "-o", str(tmp_path / "run")]) == 2
+    assert main(["evolve", "--encoding", "direct", "--generations", "1", "--population", "4",
+                 "--backend", "serial", "--quiet", "-o", str(tmp_path / "run")]) == 2
     assert "resume" in capsys.readouterr().err
     bad = tmp_path / "bad.toml"
     bad.write_text('encoding = "direct"\n[ea]\npopulaton = 5\n')
@@ -133,7 +137,9 @@ def test_refuses_to_overwrite_and_bad_input_writes_nothing(tmp_path: Path, capsy
 def test_hybrid_run_switches_to_direct_and_resumes_identically(tmp_path: Path) -> None:
     cfg = small("lsystem", generations=6, switch_to_direct=3)
     evolve(cfg, tmp_path / "full")
-    encodings = [read_population(tmp_path / "full", g)[0]["encoding"] for g in saved_generations(tmp_path / "full")]
+    encodings = [
+        read_population(tmp_path / "full", g)[0]["encoding"] for g in saved_generations(tmp_path / "full")
+    ]
     assert encodings == ["lsystem"] * 3 + ["direct"] * 3
     # the switch keeps the creatures: generation 3's parents' blueprints are still reachable
     assert read_population(tmp_path / "full", 3)[0]["genome"]["encoding"] == "direct"

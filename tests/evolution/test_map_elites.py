@@ -1,4 +1,4 @@
-"""MAP-Elites: short runs per descriptor choice, the archive's rules and file, determinism, resume, bad input."""
+"""MAP-Elites: short runs per descriptor choice, the archive's rules and file, determinism, resume, errors."""
 
 from __future__ import annotations
 
@@ -148,7 +148,8 @@ def test_archive_keeps_the_strictly_fittest_and_lists_elites_in_cell_order() -> 
     big, mid, small_ = (sizes[k] for k in sorted(sizes, reverse=True))
     archive = Archive(descriptor_space(QDConfig(descriptors="size"), Limits()), seed=0)
     first, tie, fitter = _individual(big, 5.0), _individual(big, 5.0), _individual(big, 6.0)
-    assert archive.add([first, _individual(mid, 4.0, flags=("exploded",))], [0, 0]) == (1, 0)  # failures never enter
+    # failures never enter
+    assert archive.add([first, _individual(mid, 4.0, flags=("exploded",))], [0, 0]) == (1, 0)
     assert archive.add([tie, _individual(small_, 3.0)], [1, 1]) == (1, 0)  # a tie keeps the old elite
     assert [e.individual for e in archive.elites() if e.fitness == 5.0] == [first]
     assert archive.add([fitter, _individual(big, 6.0)], [2, 2]) == (0, 1)  # first of the fittest wins
@@ -195,13 +196,19 @@ def test_default_morphology_bounds_hold_every_tree_within_the_papers_limits() ->
 @pytest.mark.parametrize(
     ("text", "message"),
     [
-        ("[qd]\nalgorithm = 'map-elite'", r"\[qd\] algorithm: unknown algorithm 'map-elite'; did you mean 'map-elites'\?"),
+        (
+            "[qd]\nalgorithm = 'map-elite'",
+            r"\[qd\] algorithm: unknown algorithm 'map-elite'; did you mean 'map-elites'\?"
+        ),
         ("[qd]\ndescriptors = 'sizes'", "did you mean 'size'"),
         ("[qd]\ndescriptor = 'size'", r"\[qd\]: unknown key 'descriptor'; did you mean 'descriptors'\?"),
         ("[qd]\nresolution = [0, 5]", r"\[qd\] resolution\[0\]: expected an int >= 1, got 0"),
         ("[qd]\nresolution = 20", r"\[qd\] resolution: expected a list of 2 ints"),
         ("[qd]\nbounds = [[1, 0], [0, 1]]", r"\[qd\] bounds\[0\]: expected \[\[low, high\], \[low, high\]\]"),
-        ("[qd]\nalgorithm = 'map-elites'\n[ea]\nelitism = 2", r"\[ea\] elitism: not used by \[qd\] algorithm = 'map-elites'"),
+        (
+            "[qd]\nalgorithm = 'map-elites'\n[ea]\nelitism = 2",
+            r"\[ea\] elitism: not used by \[qd\] algorithm = 'map-elites'"
+        ),
     ],
 )
 def test_bad_qd_config_gives_one_line_errors(tmp_path: Path, text: str, message: str) -> None:
@@ -219,7 +226,9 @@ def test_qd_config_toml_round_trip(tmp_path: Path) -> None:
     assert config.qd.bounds == ((0.5, 20.5), (0.0, 16.0))
 
 
-def test_missing_pyribs_is_a_one_line_error_naming_the_extra(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_missing_pyribs_is_a_one_line_error_naming_the_extra(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     monkeypatch.setitem(sys.modules, "ribs", None)  # makes `import ribs` fail
     monkeypatch.setitem(sys.modules, "ribs.archives", None)
     with pytest.raises(ConfigError, match=r"pip install 'rem2d-mj\[qd\]'") as info:
@@ -232,8 +241,8 @@ def test_missing_pyribs_is_a_one_line_error_naming_the_extra(tmp_path: Path, mon
 def test_cli_flags_choose_map_elites(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     config = tmp_path / "short.toml"
     config.write_text(f"[simulation]\nmax_steps = {MAX_STEPS}\n")
-    args = ["evolve", "--config", str(config), "--encoding", "direct", "--population", "6", "--generations", "2",
-            "--backend", "serial", "--quiet"]
+    args = ["evolve", "--config", str(config), "--encoding", "direct", "--population", "6",
+            "--generations", "2", "--backend", "serial", "--quiet"]
     assert main([*args, "--descriptors", "size", "--resolution", "10", "-o", str(tmp_path / "run")]) == 0
     qd = json.loads((tmp_path / "run" / "run.json").read_text())["config"]["qd"]
     assert qd == {"algorithm": "map-elites", "descriptors": "size", "resolution": [10, 10]}

@@ -30,7 +30,9 @@ def test_a_log_gets_a_plain_line_every_few_generations() -> None:
         progress(row(g))
     progress.close()
     lines = log.getvalue().splitlines()
-    assert lines == [f"generation {k}/25: best 7.25, mean 5.50, evals_s 100" for k in (LINE_EVERY, 2 * LINE_EVERY, 25)]
+    assert lines == [
+        f"generation {k}/25: best 7.25, mean 5.50, evals_s 100" for k in (LINE_EVERY, 2 * LINE_EVERY, 25)
+    ]
     assert "\r" not in log.getvalue()
 
 
@@ -48,15 +50,22 @@ def test_input_errors_show_no_progress(tmp_path: Path, monkeypatch: pytest.Monke
     (tmp_path / "run" / "x").write_text("not a run")
     terminal = Terminal()
     monkeypatch.setattr("sys.stderr", terminal)
-    args = ["evolve", "--encoding", "direct", "--generations", "2", "--population", "4", "--backend", "serial"]
+    args = [
+        "evolve", "--encoding", "direct", "--generations", "2", "--population", "4", "--backend", "serial"
+    ]
     assert main([*args, "-o", str(tmp_path / "run")]) == 2
     assert terminal.getvalue().count("\n") == 1 and "not empty" in terminal.getvalue()
 
 
-def test_cli_run_logs_plain_lines_off_a_terminal_and_q_hides_them(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    args = ["evolve", "--encoding", "direct", "--generations", "3", "--population", "3", "--backend", "serial"]
+def test_cli_run_logs_plain_lines_off_a_terminal_and_q_hides_them(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    args = [
+        "evolve", "--encoding", "direct", "--generations", "3", "--population", "3", "--backend", "serial"
+    ]
     assert main([*args, "-o", str(tmp_path / "a")]) == 0
     err = capsys.readouterr().err
-    assert err.startswith("generation 3/3: best ") and err.count("\n") == 1 and "\r" not in err  # the last only
+    # the last only
+    assert err.startswith("generation 3/3: best ") and err.count("\n") == 1 and "\r" not in err
     assert main([*args, "-q", "-o", str(tmp_path / "b")]) == 0
     assert capsys.readouterr().err == ""
