@@ -234,7 +234,7 @@ def faithfulness(profile: dict[str, Any], original: dict[str, Any]) -> dict[str,
 PAPER = {
     "C1": "the morphological rate affects L-System fitness more than direct (Fig. 4a-b)",
     "C2": "controller rate changes only the CPPN's TED; morphological rate only direct, L-System, CE's "
-    "(Fig. 4c-d)",
+          "(Fig. 4c-d)",
     "C3": "direct vs L-System: no significant difference (p > 0.2)",
     "C4": "direct vs CPPN: p < 0.001",
     "C5": "direct vs CE: p < 0.001",
@@ -246,7 +246,7 @@ PAPER = {
     "C11": "population TED: L-System > CE > CPPN > direct",
     "C12": "elites change most over time in direct and L-System; the networks' converge sooner (Fig. 8)",
     "C13": "direct moves locally in the morphological map, L-System and the networks jump; the networks "
-    "find few unique morphologies (Fig. 9)",
+           "find few unique morphologies (Fig. 9)",
 }
 PAIRS = {"C3": ("direct", "lsystem", None), "C4": ("direct", "cppn", 0.001), "C5": ("direct", "ce", 0.001),
          "C6": ("lsystem", "cppn", 0.001), "C7": ("lsystem", "ce", 0.001), "C8": ("cppn", "ce", 0.002)}
