@@ -14,6 +14,10 @@ import os
 # machine) is the default here, before any submodule imports mujoco. Set MUJOCO_GL to override.
 os.environ.setdefault("MUJOCO_GL", "egl")
 
+# gymnasium.make("rem2d_mj:Rem2d-v0") imports this package: the ids are registered here, by
+# string entry points (rem2d_mj.env is imported only when an environment is made).
+from rem2d_mj._registration import register_envs  # noqa: E402
+from rem2d_mj._version import __version__  # noqa: E402
 from rem2d_mj.blueprint import (  # noqa: E402
     DEFAULT_LIMITS,
     Blueprint,
@@ -43,12 +47,6 @@ from rem2d_mj.morphology import Morphology, PlacedModule, place  # noqa: E402
 from rem2d_mj.servo import Servo  # noqa: E402
 from rem2d_mj.simulation import SimConfig, Trajectory, simulate  # noqa: E402
 from rem2d_mj.terrain import Terrain, TerrainConfig, generate_terrain  # noqa: E402
-
-__version__ = "0.1.0"
-
-# gymnasium.make("rem2d_mj:Rem2d-v0") imports this package: the ids are registered here, by
-# string entry points (rem2d_mj.env is imported only when an environment is made).
-from rem2d_mj._registration import register_envs  # noqa: E402
 
 register_envs()
 
