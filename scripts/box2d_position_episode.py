@@ -166,10 +166,13 @@ class Box2DPositionSolver:
         self.reference = [0.0] + [modules[k].angle - modules[self.parent[k]].angle for k in range(1, n)]
         self.hinge_qpos = Servo.of(model).hinge_qpos
         self.is_disc = [isinstance(pm.node.module, Disc) for pm in modules]
-        self.radius = [pm.node.module.radius if d else POLYGON_RADIUS for pm, d in zip(modules, self.is_disc)]
+        self.radius = [
+            pm.node.module.radius if d else POLYGON_RADIUS for pm,
+            d in zip(modules, self.is_disc, strict=False)
+        ]
         self.corners: list[list[tuple[float, float]]] = []  # a box's core corners, counter-clockwise
         self.bound = []  # bounding radius of the core shape
-        for pm, disc in zip(modules, self.is_disc):
+        for pm, disc in zip(modules, self.is_disc, strict=False):
             m = pm.node.module
             if disc:
                 self.corners.append([])
@@ -213,9 +216,9 @@ class Box2DPositionSolver:
         ab = b - a
         t = np.clip(((p - a) * ab).sum(-1) / (ab * ab).sum(-1), 0.0, 1.0)
         d = np.linalg.norm(p - (a + t[..., None] * ab), axis=-1)
-        reach = np.array([bd + rd + POLYGON_RADIUS for bd, rd in zip(self.bound, self.radius)])
+        reach = np.array([bd + rd + POLYGON_RADIUS for bd, rd in zip(self.bound, self.radius, strict=False)])
         ks, rs = np.nonzero(d <= reach[:, None])
-        return {(int(k), int(r)) for k, r in zip(ks, rs)}
+        return {(int(k), int(r)) for k, r in zip(ks, rs, strict=False)}
 
     def _manifold(self, k: int, run: int, cx: float, cz: float, angle: float) -> list[ContactPoint]:
         """Box2D's manifold of module ``k`` (pose ``cx, cz, angle``) against ground run ``run``."""
@@ -255,7 +258,8 @@ class Box2DPositionSolver:
         if poly_sep > total:
             return []
         points: list[ContactPoint] = []
-        if poly_sep > 0.98 * edge_sep + 0.001:  # the box's face is the reference: the run's ends are the points
+        # the box's face is the reference: the run's ends are the points
+        if poly_sep > 0.98 * edge_sep + 0.001:
             (ax, az), (bx, bz) = world[face], world[(face + 1) % 4]
             fl = math.hypot(bx - ax, bz - az)
             ftx, ftz = (bx - ax) / fl, (bz - az) / fl
@@ -278,7 +282,9 @@ class Box2DPositionSolver:
         for px, pz in _clip(p1, p2, (x1, z1), (tx, tz), length):
             if (px - x1) * enx + (pz - z1) * enz <= total:
                 dx, dz = px - cx, pz - cz
-                points.append(ContactPoint(k, FACE_A, (enx, enz), (x1, z1), (c * dx + s * dz, -s * dx + c * dz), total))
+                points.append(
+                    ContactPoint(k, FACE_A, (enx, enz), (x1, z1), (c * dx + s * dz, -s * dx + c * dz), total)
+                )
         return points
 
     # -- the step -----------------------------------------------------------------------------
@@ -326,8 +332,8 @@ class Box2DPositionSolver:
                 kx[k] = kx[a] + ca * ax - sa * az - (cb * bx - sb * bz)
                 kz[k] = kz[a] + sa * ax + ca * az - (sb * bx + cb * bz)
             mass = self.mass
-            rx += sum(m * (x - y) for m, x, y in zip(mass, cx, kx)) / self.total_mass
-            rz += sum(m * (x - y) for m, x, y in zip(mass, cz, kz)) / self.total_mass
+            rx += sum(m * (x - y) for m, x, y in zip(mass, cx, kx, strict=False)) / self.total_mass
+            rz += sum(m * (x - y) for m, x, y in zip(mass, cz, kz, strict=False)) / self.total_mass
         data.qpos[0], data.qpos[1], data.qpos[2] = rx - root.x, rz - root.z, an[0]
         for k in range(1, self.n):
             data.qpos[self.hinge_qpos[k - 1]] = an[k] - an[self.parent[k]] - self.reference[k]
@@ -344,7 +350,7 @@ class Box2DPositionSolver:
         """Box2D's NGS position iterations in place on the poses; the number of passes run."""
         inv_mass, inv_inertia, parent = self.inv_mass, self.inv_inertia, self.parent
         min_sep = 0.0
-        for iteration in range(1, POSITION_ITERATIONS + 1):
+        for iteration in range(1, POSITION_ITERATIONS + 1):  # noqa: B007 (returned after the loop)
             min_sep = 0.0
             for p in points:
                 k = p.body
@@ -532,7 +538,10 @@ def drop_test(pairs: str) -> int:
         Disc(r) for r in (0.25, 0.375, 0.5)]
     worst_x = worst_tilt = worst_fit = 0.0
     ok = True
-    print(f"{'module':>18}  {'x drift (m)':>12}  {'tilt (rad)':>11}  {'rest gap (m)':>12}  {'fitness':>18}  passes")
+    print(
+        f"{'module':>18}  {'x drift (m)':>12}  {'tilt (rad)':>11}  {'rest gap (m)':>12}  {'fitness':>18}  "
+        "passes"
+    )
     for shape in shapes:
         bp = Blueprint((Node(shape),))
         ep = run_episode(bp, True, pairs)  # the evaluation: the wall catches it after 125 steps
@@ -553,7 +562,10 @@ def drop_test(pairs: str) -> int:
         worst_x, worst_tilt = max(worst_x, abs(drift)), max(worst_tilt, abs(tilt))
         worst_fit = max(worst_fit, abs(fit - 5.0))
         ok &= abs(drift) < 1e-3 and abs(tilt) < 0.01 and abs(fit - 5.0) < 1e-3
-        name = (f"box {shape.width:g} x {shape.height:g}" if isinstance(shape, Rectangle) else f"disc r {shape.radius:g}")
+        name = (
+            f"box {shape.width:g} x {shape.height:g}" if isinstance(shape, Rectangle) else f"disc r "
+            f"{shape.radius:g}"
+        )
         print(f"{name:>18}  {drift:>12.2e}  {tilt:>11.2e}  {gap:>12.4f}  {fit:>18.15f}  "
               f"{solver.stats.passes / solver.stats.steps:.2f} (max {solver.stats.max_passes})")
     print(f"worst: x drift {worst_x:.2e} m, tilt {worst_tilt:.2e} rad, |fitness - 5| {worst_fit:.2e}: "
@@ -594,8 +606,9 @@ def transfer(args: argparse.Namespace) -> int:
             out = [_score(j) for j in jobs]
         wall = time.perf_counter() - started
         results[label] = out
-        creatures = [Creature(r["encoding"], r.get("seed"), r.get("generation"), {}, r["fitness"], o["fitness"],
-                              float(r.get("original_finer") or "nan")) for r, o in zip(rows, out)]
+        creatures = [Creature(r["encoding"], r.get("seed"), r.get("generation"), {}, r["fitness"],
+                              o["fitness"], float(r.get("original_finer") or "nan"))
+                     for r, o in zip(rows, out, strict=False)]
         text, _ = table(creatures, "original", label)
         steps = sum(o["steps"] for o in out)
         secs = sum(o["seconds"] for o in out)
@@ -611,7 +624,7 @@ def transfer(args: argparse.Namespace) -> int:
                   f"past x = 100: {sum(o['fitness'] > 100 for o in out)}, deepest penetration "
                   f"{max(o['max_penetration'] for o in out):.3f} m", flush=True)
         else:
-            same = sum(abs(o["fitness"] - r["rem2d_mj"]) < 1e-9 for r, o in zip(rows, out))
+            same = sum(abs(o["fitness"] - r["rem2d_mj"]) < 1e-9 for r, o in zip(rows, out, strict=False))
             print(f"without the emulation {same}/{len(rows)} equal rem2d-mj's recorded fitness", flush=True)
     if args.out:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
@@ -659,10 +672,13 @@ def trajectories(args: argparse.Namespace) -> int:
         jobs = [(rows[i]["blueprint"], emulate, args.pairs, parts, args.readback) for i in keep]
         with multiprocessing.Pool(args.jobs) as pool:
             poses = pool.map(_track, jobs, chunksize=1)
-        steps[label] = [diverged_at(p, original[i]) for p, i in zip(poses, keep)]
+        steps[label] = [diverged_at(p, original[i]) for p, i in zip(poses, keep, strict=False)]
     print(f"control steps until the root is {DIVERGED_M} m or {DIVERGED_RAD} rad from the original's "
           f"(median / mean; pairs {args.pairs}, projected: {', '.join(p for p in PARTS if p in parts)})")
-    print(f"{'encoding':9} {'n':>4}  " + "  ".join(f"{label:>24}" for label in steps) + "  emulation later / earlier")
+    print(
+        f"{'encoding':9} {'n':>4}  " + "  ".join(f"{label:>24}" for label in steps) + "  emulation later / "
+        "earlier"
+    )
     for name in [*args.encodings, "all"]:
         sel = [j for j, i in enumerate(keep) if name in ("all", rows[i]["encoding"])]
         if not sel:
@@ -673,11 +689,16 @@ def trajectories(args: argparse.Namespace) -> int:
             cells.append(f"{np.median(v):>14.0f} / {v.mean():>7.1f}")
         a = np.array([steps["rem2d-mj"][j] for j in sel])
         b = np.array([steps["+ Box2D position step"][j] for j in sel])
-        print(f"{name:9} {len(sel):>4}  " + "  ".join(cells) + f"  {int((b > a).sum()):>10} / {int((b < a).sum())}")
+        print(
+            f"{name:9} {len(sel):>4}  " + "  ".join(
+                cells
+            ) + f"  {int((b > a).sum()):>10} / {int((b < a).sum())}"
+        )
     if args.out:
         Path(args.out).write_text(json.dumps({"pairs": args.pairs, "parts": sorted(parts), "elites": [
-            {"encoding": rows[i]["encoding"], "seed": rows[i].get("seed"), "generation": rows[i].get("generation"),
-             **{label: steps[label][j] for label in steps}} for j, i in enumerate(keep)]}, indent=1))
+            {"encoding": rows[i]["encoding"], "seed": rows[i].get("seed"),
+             "generation": rows[i].get("generation"), **{label: steps[label][j] for label in steps}}
+            for j, i in enumerate(keep)]}, indent=1))
     return 0
 
 
@@ -692,14 +713,17 @@ def main(argv: list[str] | None = None) -> int:
     tr.add_argument("--every", type=int, default=1, help="take every K-th elite")
     tr.add_argument("--jobs", type=int, default=1)
     tr.add_argument("--pairs", choices=("mujoco", "skin"), default="mujoco")
-    tr.add_argument("--parts", nargs="+", choices=PARTS, default=list(PARTS), help="what the position solver projects")
+    tr.add_argument(
+        "--parts", nargs="+", choices=PARTS, default=list(PARTS), help="what the position solver projects"
+    )
     tr.add_argument("--readback", choices=("root", "com"), default="root")
     tr.add_argument("--no-baseline", action="store_true", help="skip the run without the emulation")
     tr.add_argument("--out")
     tj = sub.add_parser("trajectories", help="how long the root follows the original's, with and without")
     tj.add_argument("--elites", default="tests/data/original_elites.jsonl")
     tj.add_argument("--original-trajectories", required=True,
-                    help="original_driver.py evaluate --trajectory's output for the elites' blueprints, in order")
+                    help="original_driver.py evaluate --trajectory's output for the elites' blueprints, "
+                    "in order")
     tj.add_argument("--encodings", nargs="+", default=["direct", "lsystem", "cppn", "ce"])
     tj.add_argument("--every", type=int, default=1)
     tj.add_argument("--jobs", type=int, default=1)

@@ -89,7 +89,8 @@ class Box2DPositionStep:
         angle[0] = qpos_before[2]  # the root is built at angle 0
         for k in range(1, len(self.body)):
             a = self.parent[k]
-            angle[k] = angle[a] + self.build_angle[k] - self.build_angle[a] + qpos_before[self.hinge_qpos[k - 1]]
+            hinge = qpos_before[self.hinge_qpos[k - 1]]
+            angle[k] = angle[a] + self.build_angle[k] - self.build_angle[a] + hinge
         for k, b in enumerate(self.body):  # each body on its own chord
             mujoco.mj_objectVelocity(model, scratch, mujoco.mjtObj.mjOBJ_BODY, b, self.velocity, 0)
             centre[k] += h * self.velocity[[3, 5]]
