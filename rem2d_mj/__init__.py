@@ -90,11 +90,10 @@ _EXPORTS: dict[str, str] = {  # public name -> the module that defines it (impor
     "write_creature": "rem2d_mj.creature_file",
 }
 
-from rem2d_mj._version import __version__  # noqa: E402
-
 # gymnasium.make("rem2d_mj:Rem2d-v0") imports this package: the ids are registered here, by
 # string entry points (rem2d_mj.env is imported only when an environment is made).
 from rem2d_mj._registration import register_envs  # noqa: E402
+from rem2d_mj._version import __version__  # noqa: E402
 
 register_envs()
 

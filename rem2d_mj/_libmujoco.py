@@ -68,7 +68,9 @@ PRIVATE_MEMBERS = (
 )
 M_MMAP_THRESHOLD = -3  # glibc mallopt parameter
 MMAP_THRESHOLD = 128 * 1024  # bytes: glibc's initial threshold, kept fixed
-_CHECK_XML = '<mujoco><worldbody><body><joint/><geom size=".1 .2" type="capsule"/></body></worldbody></mujoco>'
+_CHECK_XML = (
+    '<mujoco><worldbody><body><joint/><geom size=".1 .2" type="capsule"/></body></worldbody></mujoco>'
+)
 
 log = logging.getLogger(__name__)
 
@@ -93,7 +95,11 @@ def _library_paths() -> list[str]:
 @lru_cache(maxsize=1)
 def _fast() -> _FastPaths | None:
     """The fast paths, loaded and checked at the first call; ``None`` where they cannot be used."""
-    missing = [f"mujoco.{owner}.{name}" for owner, name in PRIVATE_MEMBERS if not hasattr(getattr(mujoco, owner), name)]
+    missing = [
+        f"mujoco.{owner}.{name}"
+        for owner, name in PRIVATE_MEMBERS
+        if not hasattr(getattr(mujoco, owner), name)
+    ]
     if missing:
         log.debug("MuJoCo fast paths off: the bindings lack %s", ", ".join(missing))
         return None
@@ -143,7 +149,9 @@ def _self_check(fast: _FastPaths) -> bool:
         wrapped = mujoco.MjModel._from_model_ptr(lib.mj_copyModel(None, raw))
     finally:
         lib.mj_deleteModel(raw)
-    return isinstance(wrapped, mujoco.MjModel) and np.array_equal(np.asarray(wrapped._sizes, dtype=np.int64), expected)
+    return isinstance(wrapped, mujoco.MjModel) and np.array_equal(
+        np.asarray(wrapped._sizes, dtype=np.int64), expected
+    )
 
 
 def available() -> bool:
@@ -190,7 +198,9 @@ def raw_sizes(raw: int) -> bytes:
 def _checked() -> _FastPaths:
     fast = _fast()
     if fast is None:
-        raise RuntimeError("MuJoCo's C fast paths are not available; check rem2d_mj._libmujoco.available() first")
+        raise RuntimeError(
+            "MuJoCo's C fast paths are not available; check rem2d_mj._libmujoco.available() first"
+        )
     return fast
 
 
@@ -242,6 +252,7 @@ def compile_into(
         if key is None:
             return model
     else:
+        # raw came from the fast path
         try:
             key = _raw_sizes(raw, fast.n_sizes).tobytes()
             model = pool.get(key)

@@ -1,4 +1,4 @@
-"""The package's version, in a leaf module that every layer may import (the store writes it to ``run.json``)."""
+"""The package's version, in a leaf module that every layer may import (the store writes it to run.json)."""
 
 from __future__ import annotations
 

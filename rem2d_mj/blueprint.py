@@ -170,14 +170,16 @@ class Blueprint:
             used.add((node.parent, node.site))
             children[node.parent].append(i)
             depths.append(depths[node.parent] + 1)
-        at = ("blueprint", "nodes")
+        where_nodes = ("blueprint", "nodes")
         if len(nodes) > self.limits.max_modules:
-            raise BlueprintError(f"{len(nodes)} modules exceed the limit of {self.limits.max_modules}", at=at)
+            raise BlueprintError(
+                f"{len(nodes)} modules exceed the limit of {self.limits.max_modules}", at=where_nodes
+            )
         if max(depths) > self.limits.max_depth:
             problem = f"depth {max(depths)} exceeds the limit of {self.limits.max_depth} levels"
-            raise BlueprintError(problem, at=at)
+            raise BlueprintError(problem, at=where_nodes)
         if not _is_preorder(children):
-            raise BlueprintError("nodes must be listed in pre-order (depth first)", at=at)
+            raise BlueprintError("nodes must be listed in pre-order (depth first)", at=where_nodes)
         object.__setattr__(self, "_children", tuple(tuple(c) for c in children))
         object.__setattr__(self, "_depths", tuple(depths))
 

@@ -125,7 +125,9 @@ class Root:
         for name in ROOT_JOINTS:
             joint = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
             if joint < 0:
-                raise ValueError(f"model: no joint {name!r}; a creature's root has the joints {', '.join(ROOT_JOINTS)}")
+                raise ValueError(
+                    f"model: no joint {name!r}; a creature's root has the joints {', '.join(ROOT_JOINTS)}"
+                )
             ids.append(joint)
         self._data = data
         self.qpos: tuple[int, ...] = tuple(model.jnt_qposadr[ids].tolist())

@@ -47,7 +47,7 @@ class EvalConfig:
         return replace(self, simulation=replace(self.simulation, timestep=scene_timestep()))
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, kw_only=True)
 class EvaluationResult:
     """The outcome of one evaluation.
 

@@ -5,8 +5,9 @@ goes through :func:`read_text`. It refuses anything that is not a regular file (
 ``/dev/zero``, a FIFO) before reading a byte, reads at most ``limit`` bytes and refuses text that
 is not UTF-8 (UTF-16 included; a UTF-8 byte order mark is dropped). :func:`parse_json` turns every
 way JSON can fail (bad syntax, nesting too deep for the parser, an integer of thousands of digits)
-into one line (a document's head is then checked by :func:`rem2d_mj.errors.check_header`). Errors are the caller's
-:class:`~rem2d_mj.errors.Rem2dError` subclass, so each file format reports as its own kind.
+into one line (a document's head is then checked by :func:`rem2d_mj.errors.check_header`). Errors
+are the caller's :class:`~rem2d_mj.errors.Rem2dError` subclass, so each file format reports as its
+own kind.
 """
 
 from __future__ import annotations
@@ -50,7 +51,9 @@ def _kind(mode: int) -> str:
     return "not a regular file"
 
 
-def read_bytes(path: str | os.PathLike[str], *, error: type[Rem2dError], limit: int = MAX_INPUT_BYTES) -> bytes:
+def read_bytes(
+    path: str | os.PathLike[str], *, error: type[Rem2dError], limit: int = MAX_INPUT_BYTES
+) -> bytes:
     """The contents of the regular file ``path``, at most ``limit`` bytes.
 
     Raises:
@@ -104,7 +107,9 @@ class _LongInteger(ValueError):
 
 def _bounded_int(text: str) -> int:
     if len(text.lstrip("-")) > MAX_INT_DIGITS:
-        raise _LongInteger(f"an integer of {len(text.lstrip('-'))} digits; at most {MAX_INT_DIGITS} are allowed")
+        raise _LongInteger(
+            f"an integer of {len(text.lstrip('-'))} digits; at most {MAX_INT_DIGITS} are allowed"
+        )
     return int(text)
 
 

@@ -70,11 +70,15 @@ class SimConfig:
     def __post_init__(self) -> None:
         if self.timestep is not None:
             if not (isinstance(self.timestep, (int, float)) and 0 < self.timestep <= CONTROL_DT):
-                raise ConfigError(f"config [simulation] timestep: expected a number in (0, {CONTROL_DT}], got {self.timestep!r}")
+                raise ConfigError(
+                    f"config [simulation] timestep: expected a number in (0, {CONTROL_DT}], got "
+                    f"{self.timestep!r}"
+                )
             ratio = CONTROL_DT / self.timestep
             if abs(ratio - round(ratio)) > 1e-9:
                 raise ConfigError(
-                    f"config [simulation] timestep: {self.timestep!r} must divide the control step {CONTROL_DT} s"
+                    f"config [simulation] timestep: {self.timestep!r} must divide the control step "
+                    f"{CONTROL_DT} s"
                 )
         if isinstance(self.max_steps, bool) or not isinstance(self.max_steps, int) or self.max_steps < 1:
             raise ConfigError(f"config [simulation] max_steps: expected an int >= 1, got {self.max_steps!r}")
@@ -221,7 +225,7 @@ def _step_loop(
             chunk_start = step
             chunk = targets(step, min(TARGET_CHUNK, max_steps - step + 1))
             chunk_end = step + len(chunk) - 1
-        if feedback is not None:
+        if feedback is not None and drive is not None:  # drive is not None whenever feedback is not
             drive(feedback(chunk[step - chunk_start]))
         elif drive is not None:
             drive(chunk[step - chunk_start])

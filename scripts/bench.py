@@ -20,13 +20,15 @@ within a repetition):
 A whole evaluation is develop, place, build and compile (or re-parametrise), simulate and score.
 All paths must give identical results (checked). ``--pieces`` adds a per-piece timing table.
 
-With ``--original DIR --original-python PY`` (``shared/reference/running_the_original.md``) the
-original is timed on the same ``small`` blueprints in each repetition, through
-``scripts/original_driver.py`` (its matplotlib colormap cached), and the ratios are reported.
+With ``--original DIR --original-python PY`` (the original's checkout and its own interpreter, as
+``scripts/original_driver.py`` describes) the original is timed on the same ``small`` blueprints in
+each repetition, through that driver (its matplotlib colormap cached), and the ratios are reported.
+Its time comes only from running it side by side: without ``--original`` the figures say it was
+not timed.
 
 Blueprint sets (fixed seeds):
 * ``small``: 200 random creatures, 50 per encoding, each a random genome mutated 3 times at its
-  Table 1 rates (the set the original was timed on in measurements.md);
+  Table 1 rates (the set the original is timed on);
 * ``large``: 10 random 20-module creatures evaluated over the whole course: the wall of death is
   stopped (speed 0) and the evaluation runs 2,500 control steps, the time the wall needs to reach
   x = 100, i.e. what a creature that outruns the wall to the end costs.
@@ -184,11 +186,9 @@ def measure(
             "over_bare_without_develop": ratio_without_develop(path),
             "speedup_over_compile": ratio("compile", path),
         }
-        if original is not None:
-            out[path]["speedup_over_original"] = ratio("original", path)
+        out[path]["speedup_over_original"] = ratio("original", path) if original is not None else "not timed"
     out["bare_ms_per_evaluation"] = 1e3 * med["bare"] / n
-    if original is not None:
-        out["original_ms_per_evaluation"] = 1e3 * med["original"] / n
+    out["original_ms_per_evaluation"] = 1e3 * med["original"] / n if original is not None else "not timed"
     return out
 
 
@@ -251,12 +251,16 @@ def time_original(blueprints: list[Blueprint], folder: str, python: str) -> floa
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--quick", action="store_true", help="smaller sets, one repeat")
     parser.add_argument("--repeats", type=int, default=5, help="repetitions of every path (default 5)")
     parser.add_argument("--pieces", action="store_true", help="also time each piece of an evaluation")
     parser.add_argument("--json", help="also write the figures to this JSON file")
-    parser.add_argument("--original", help="the original's ModularER_2D folder: time it on the same blueprints")
+    parser.add_argument(
+        "--original", help="the original's ModularER_2D folder: time it on the same blueprints"
+    )
     parser.add_argument("--original-python", default=sys.executable, help="the original's interpreter")
     args = parser.parse_args(argv)
     repeats = 1 if args.quick else args.repeats
@@ -264,8 +268,8 @@ def main(argv: list[str] | None = None) -> int:
     large = large_set(3 if args.quick else 10)
     original = (args.original, args.original_python) if args.original else None
     if original is None:
-        print("bench: the original was not timed (give --original DIR --original-python PY to compare side by side)",
-              file=sys.stderr)
+        print("bench: the original was not timed (give --original DIR --original-python PY to compare "
+              "side by side)", file=sys.stderr)
     out: dict[str, Any] = {
         "mujoco": mujoco.__version__,
         "machine": f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}",

@@ -1,4 +1,4 @@
-"""Hypothesis strategies for modules, controllers and blueprints."""
+"""Hypothesis strategies for modules, controllers, blueprints, limits and mutation rates."""
 
 from __future__ import annotations
 
@@ -6,8 +6,9 @@ import math
 
 from hypothesis import strategies as st
 
-from rem2d_mj.blueprint import Blueprint, Limits, Node, preorder
+from rem2d_mj.blueprint import DEFAULT_LIMITS, Blueprint, Limits, Node, preorder
 from rem2d_mj.controller import AMPLITUDE_RANGE, FREQUENCY_RANGE, PHASE_RANGE, SineController
+from rem2d_mj.encodings.templates import MutationRates
 from rem2d_mj.modules import (
     DISC_ANGLE_RANGE,
     DISC_RADIUS_RANGE,
@@ -27,8 +28,15 @@ rectangles = st.builds(Rectangle, _in(RECT_SIZE_RANGE), _in(RECT_SIZE_RANGE), _i
 discs = st.builds(Disc, _in(DISC_RADIUS_RANGE), _in(DISC_ANGLE_RANGE))
 modules = st.one_of(rectangles, discs)
 controllers = st.builds(
-    SineController, _in(AMPLITUDE_RANGE), _in(PHASE_RANGE), _in(FREQUENCY_RANGE), _in((-math.pi / 2, math.pi / 2))
+    SineController, _in(AMPLITUDE_RANGE), _in(PHASE_RANGE), _in(FREQUENCY_RANGE),
+    _in((-math.pi / 2, math.pi / 2))
 )
+
+seeds = st.integers(0, 2**32 - 1)
+unit_floats = st.floats(0.0, 1.0)
+mutation_rates = st.builds(MutationRates, controller=unit_floats, morphology=unit_floats, sigma=unit_floats)
+# the default limits, small ones, a lone root and a wide tree
+limit_choices = st.sampled_from((DEFAULT_LIMITS, Limits(3, 5), Limits(1, 1), Limits(2, 3), Limits(8, 40)))
 
 
 @st.composite
@@ -60,7 +68,11 @@ def blueprints(draw: st.DrawFn, max_modules: int = 20, max_depth: int = 8) -> Bl
     for old in order:
         parent, site, node = tree[old]
         nodes.append(
-            Node(node.module, node.controller, None if parent is None else new_index[parent], site, node.template)  # type: ignore[arg-type]
+            # type: ignore[arg-type]
+            Node(
+                node.module, node.controller, None if parent is None else new_index[parent], site,
+                node.template
+            )
         )
     return Blueprint(tuple(nodes), Limits(max_depth, max_modules))
 
@@ -74,7 +86,9 @@ def random_blueprint(rng, max_modules: int = 20, max_depth: int = 8) -> Blueprin
 
     def module():
         if rng.random() < 0.5:
-            return Rectangle(*rng.uniform(RECT_SIZE_RANGE[0], RECT_SIZE_RANGE[1], 2), rng.uniform(*RECT_ANGLE_RANGE))
+            return Rectangle(
+                *rng.uniform(RECT_SIZE_RANGE[0], RECT_SIZE_RANGE[1], 2), rng.uniform(*RECT_ANGLE_RANGE)
+            )
         return Disc(rng.uniform(*DISC_RADIUS_RANGE), rng.uniform(*DISC_ANGLE_RANGE))
 
     def controller():

@@ -161,7 +161,9 @@ LAYERS: tuple[Layer, ...] = (
             "analysis",
             "analysis.cli",
         ),
-        uses=("core", "files", "blueprint", "genome", "body", "evaluation", "store", "presets", "configuration"),
+        uses=(
+            "core", "files", "blueprint", "genome", "body", "evaluation", "store", "presets", "configuration"
+        ),
         peers=True,
     ),
     # the public API re-exported at the top; no module of the package imports it but the command line
@@ -275,7 +277,9 @@ def test_layers_use_only_lower_layers() -> None:
     for rank, layer in enumerate(LAYERS):
         for used in layer.uses:
             assert used in RANK, f"layer {layer.name!r} uses {used!r}, which is no layer"
-            assert RANK[used] < rank, f"layer {layer.name!r} (rank {rank}) uses {used!r} (rank {RANK[used]}), not below it"
+            assert RANK[used] < rank, (
+                f"layer {layer.name!r} (rank {rank}) uses {used!r} (rank {RANK[used]}), not below it"
+            )
 
 
 @pytest.mark.parametrize("module", MODULES)
@@ -299,11 +303,16 @@ def test_imports_follow_the_layers(module: str) -> None:
 @pytest.mark.parametrize("module", MODULES)
 def test_only_mujoco_layers_import_mujoco(module: str) -> None:
     layer = _layer(module)
-    assert layer.mujoco or "mujoco" not in _imports(module)[1], f"{module} (layer {layer.name!r}) imports mujoco"
+    assert layer.mujoco or "mujoco" not in _imports(
+        module
+    )[1], f"{module} (layer {layer.name!r}) imports mujoco"
 
 
 def test_the_import_graph_has_no_cycle() -> None:
-    graph = {module: imports - {b for a, b in KNOWN_EXCEPTIONS if a == module} for module, imports in _graph().items()}
+    graph = {
+        module: imports - {b for a, b in KNOWN_EXCEPTIONS if a == module} for module,
+        imports in _graph().items()
+    }
     done: set[str] = set()
 
     def visit(module: str, path: list[str]) -> None:

@@ -35,7 +35,9 @@ def test_toml_of_strings_with_newlines_quotes_and_backslashes_reads_back(tmp_pat
 
 def test_defaults_are_the_papers() -> None:
     cfg = RunConfig()
-    assert (cfg.ea.population, cfg.ea.tournament_size, cfg.ea.sigma, cfg.ea.n_generations) == (100, 4, 0.2, 1000)
+    assert (
+        cfg.ea.population, cfg.ea.tournament_size, cfg.ea.sigma, cfg.ea.n_generations
+    ) == (100, 4, 0.2, 1000)
     assert (cfg.limits.max_depth, cfg.limits.max_modules) == (8, 20)
     assert (cfg.terrain.seed, cfg.terrain.mode) == (4, "legacy")
 

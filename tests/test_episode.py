@@ -40,8 +40,11 @@ PROVOCATIONS = {
 }
 
 
-def _env_episode(env: Rem2dEnv, targets: Callable[[int, int], np.ndarray]) -> tuple[list[str], int, list[float]]:
-    """Drive ``env`` with the blueprint's own targets: the final flags, the steps taken, the root's x per step."""
+def _env_episode(
+    env: Rem2dEnv, targets: Callable[[int, int], np.ndarray]
+) -> tuple[list[str], int, list[float]]:
+    """Drive ``env`` with the blueprint's own targets: the final flags, the steps taken, the root's x
+    per step."""
     env.reset()
     xs: list[float] = []
     for k in range(1, CONFIG.simulation.max_steps + 1):
@@ -52,7 +55,9 @@ def _env_episode(env: Rem2dEnv, targets: Callable[[int, int], np.ndarray]) -> tu
     raise AssertionError("the environment's episode did not end")
 
 
-def _both(provoke: Callable[[mujoco.MjModel], None]) -> tuple[tuple[str, ...], int, np.ndarray, list[str], int, list[float]]:
+def _both(
+    provoke: Callable[[mujoco.MjModel], None],
+) -> tuple[tuple[str, ...], int, np.ndarray, list[str], int, list[float]]:
     prepared = prepare(TOWER, CONFIG)
     provoke(prepared.model)
     trajectory = simulate(prepared.model, mujoco.MjData(prepared.model), prepared.targets, CONFIG.simulation)
@@ -72,7 +77,9 @@ def test_an_exploding_creature_gets_the_same_flags_from_the_env_and_simulate(nam
     assert xs[:steps] == root_x.tolist()  # the same states, bit for bit, up to the trouble
 
 
-def test_a_fatal_error_in_a_step_gets_the_same_flag_from_the_env_and_simulate(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_a_fatal_error_in_a_step_gets_the_same_flag_from_the_env_and_simulate(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
     real_step, calls = mujoco.mj_step, [0]
 
     def failing(*args: object, **kwargs: object) -> None:  # the 7th control step's physics fails
@@ -114,6 +121,8 @@ def test_the_root_is_read_by_its_joints_names_wherever_they_are() -> None:
 
 
 def test_a_model_without_the_root_joints_is_a_one_line_error() -> None:
-    model = mujoco.MjModel.from_xml_string("<mujoco><worldbody><body><joint/><geom size='.1'/></body></worldbody></mujoco>")
+    model = mujoco.MjModel.from_xml_string(
+        "<mujoco><worldbody><body><joint/><geom size='.1'/></body></worldbody></mujoco>"
+    )
     with pytest.raises(ValueError, match="no joint 'root_x'"):
         Root(model, mujoco.MjData(model))

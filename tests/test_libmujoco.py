@@ -63,7 +63,9 @@ def test_compile_into_adds_one_wrapper_per_size() -> None:
 
 
 def test_compile_errors_are_the_bindings_errors() -> None:
-    spec = mujoco.MjSpec.from_string("<mujoco><worldbody><body><joint/><geom size='.1'/></body></worldbody></mujoco>")
+    spec = mujoco.MjSpec.from_string(
+        "<mujoco><worldbody><body><joint/><geom size='.1'/></body></worldbody></mujoco>"
+    )
     actuator = spec.add_actuator()
     actuator.target, actuator.trntype = "no_such_joint", mujoco.mjtTrn.mjTRN_JOINT
     with pytest.raises(ValueError):
@@ -171,7 +173,8 @@ def test_import_survives_renamed_private_bindings() -> None:
         "print(available(), rem2d_mj.Evaluator()(random_blueprint(np.random.default_rng(5))).fitness.hex())\n"
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT)
-    assert done.stdout.split() == ["False", evaluate(random_blueprint(np.random.default_rng(5))).fitness.hex()]
+    expected = evaluate(random_blueprint(np.random.default_rng(5))).fitness.hex()
+    assert done.stdout.split() == ["False", expected]
 
 
 def test_importing_does_not_run_the_check() -> None:

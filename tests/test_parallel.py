@@ -240,7 +240,9 @@ def test_outcome_rejects_inconsistent_attempts() -> None:
         Outcome(value=None, error="x", attempts=2, retried=False)
 
 
-@pytest.mark.parametrize("n, workers, smallest", [(100, 2, 1), (100, 2, 8), (7, 4, 1), (1, 8, 1), (0, 2, 1), (250, 16, 3)])
+@pytest.mark.parametrize(
+    "n, workers, smallest", [(100, 2, 1), (100, 2, 8), (7, 4, 1), (1, 8, 1), (0, 2, 1), (250, 16, 3)]
+)
 def test_chunks_cover_the_items_in_order_and_shrink(n: int, workers: int, smallest: int) -> None:
     from rem2d_mj.parallel import _chunked
 
@@ -254,11 +256,13 @@ def test_chunks_cover_the_items_in_order_and_shrink(n: int, workers: int, smalle
 
 
 @pytest.mark.parametrize(
-    "name", ["_init_worker", "_run_chunk", "_run_chunk_on_dask_worker", "_end_worker_process", "_initializer_plugin"]
+    "name",
+    ["_init_worker", "_run_chunk", "_run_chunk_on_dask_worker", "_end_worker_process", "_initializer_plugin"]
 )
 def test_worker_side_functions_pickle_by_name_under_their_former_name_too(name: str) -> None:
     import rem2d_mj.parallel
 
     fn = getattr(rem2d_mj.parallel, name)
     assert pickle.loads(pickle.dumps(fn)) is fn  # by its module in the package
-    assert pickle.loads(f"crem2d_mj.parallel\n{name}\n.".encode()) is fn  # as pickled when parallel.py was one module
+    # as pickled when parallel.py was one module
+    assert pickle.loads(f"crem2d_mj.parallel\n{name}\n.".encode()) is fn

@@ -363,7 +363,10 @@ def _drop_duplicates(runs: Sequence[Run]) -> tuple[tuple[Run, ...], list[Skip]]:
             kept[run.fingerprint] = run
     chosen = set(map(id, kept.values()))
     skips = [
-        Skip(what=str(r.path), reason=f"same configuration and seed as {kept[r.fingerprint].path}; counted once")
+        Skip(
+            what=str(r.path),
+            reason=f"same configuration and seed as {kept[r.fingerprint].path}; counted once"
+        )
         for r in runs
         if id(r) not in chosen
     ]

@@ -86,7 +86,8 @@ __all__ = [
 
 N_INPUTS = 3  # depth, parent template, site sign
 N_OUTPUTS = 6  # express, template, amplitude, phase, frequency, offset
-N_ORIGINAL_OUTPUTS = 9  # compat network_outputs: express, template, 3 setMorph, amplitude, phase, offset, frequency
+# compat network_outputs: express, template, 3 setMorph, amplitude, phase, offset, frequency
+N_ORIGINAL_OUTPUTS = 9
 EXPRESS_THRESHOLD = 0.5  # o0 above this attaches a child (the original's value)
 FREQUENCY_SCALE = 5.0  # rad/s per unit output (the original's 0.1 rad per 0.02 s step)
 

@@ -47,7 +47,8 @@ Compatibility switches (:mod:`rem2d_mj.encodings.compat`):
   moves to it only every other outgoing link (the 1st, 3rd, ...: the original edited the list it
   iterated), leaving the targets' records of their inputs as they were; a parallel division
   appends a sibling at the same layer and gives every cell recorded as an input of the old one a
-  new link to it with the weight of that cell's *first* link. Query: activities 0; the input cell's ``k``-th link of ``n`` carries input
+  new link to it with the weight of that cell's *first* link. Query: activities 0; the input
+  cell's ``k``-th link of ``n`` carries input
   ``int(3 k / n)`` (depth, template, site), and the one scalar ``sum_k act_in(x_k)`` is added to
   every cell it links to, once; then full sweeps over the cells by layer (list order within a
   layer), each cell clamping its activity to ``[-1, 1]`` and sending ``sum_l act(a w_l)``, the same
@@ -94,8 +95,8 @@ from rem2d_mj.encodings._network import (
 from rem2d_mj.encodings.compat import Compat
 from rem2d_mj.encodings.templates import (
     MutationRates,
-    TemplateSource,
     Template,
+    TemplateSource,
     mutate_templates,
 )
 from rem2d_mj.errors import GenomeError
@@ -288,7 +289,7 @@ class _CellNetwork:
         shape = (self.n_passes, len(inputs))
         activity: list[NDArray[np.float64]] = []
         with np.errstate(all="ignore"):
-            for channels, links in zip(self.inputs, self.links):
+            for channels, links in zip(self.inputs, self.links, strict=True):
                 net = np.zeros(shape)
                 for ch in channels:
                     net = net + x[ch]
@@ -328,7 +329,12 @@ class _OCell:
     __slots__ = ("activation", "inputs", "layer", "links", "symbol")
 
     def __init__(
-        self, symbol: int, activation: str, layer: int, links: list[_OLink], inputs: list[_OCell] | None = None
+        self,
+        symbol: int,
+        activation: str,
+        layer: int,
+        links: list[_OLink],
+        inputs: list[_OCell] | None = None,
     ) -> None:
         self.symbol = symbol
         self.activation = activation
@@ -419,7 +425,8 @@ class _OriginalCellNetwork:
         with np.errstate(all="ignore"):
             # the input links' weights are the inputs, in contiguous blocks; one scalar for all
             scalar = sum(
-                activate(self.input_activation, inputs[:, int(k / n_links * N_INPUTS)]) for k in range(n_links)
+                activate(self.input_activation, inputs[:, int(k / n_links * N_INPUTS)])
+                for k in range(n_links)
             )
             for target in self.fed:
                 activity[target] = activity[target] + scalar

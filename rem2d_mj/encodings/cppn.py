@@ -79,8 +79,8 @@ from rem2d_mj.encodings._network import (
 from rem2d_mj.encodings.compat import Compat
 from rem2d_mj.encodings.templates import (
     MutationRates,
-    TemplateSource,
     Template,
+    TemplateSource,
     mutate_templates,
 )
 from rem2d_mj.errors import GenomeError
@@ -110,7 +110,7 @@ NODE_KEYS = frozenset({"key", "bias", "response", "activation", "aggregation"})
 CONNECTION_KEYS = frozenset({"key", "weight", "enabled", "innovation"})
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, kw_only=True)
 class CppnNode:
     """A neat node gene: output ``act(bias + response * sum(w x))``."""
 
@@ -255,7 +255,10 @@ def _to_neat(genome: CppnGenome) -> DefaultGenome:
 
 def _from_neat(neat_genome: DefaultGenome, templates: tuple[Template, ...]) -> CppnGenome:
     nodes = tuple(
-        CppnNode(g.key, float(g.bias), float(g.response), g.activation, g.aggregation)
+        CppnNode(
+            key=g.key, bias=float(g.bias), response=float(g.response), activation=g.activation,
+            aggregation=g.aggregation,
+        )
         for g in neat_genome.nodes.values()
     )
     connections = tuple(

@@ -33,18 +33,18 @@ import numpy as np
 
 from rem2d_mj.blueprint import DEFAULT_LIMITS, Blueprint, Limits, Node, nodes_from_json
 from rem2d_mj.controller import SineController
+from rem2d_mj.encodings._json import check_genome_head, templates_from_json
 from rem2d_mj.encodings.compat import Compat
 from rem2d_mj.encodings.templates import (
     N_TEMPLATES,
     MutationRates,
-    TemplateSource,
     Template,
+    TemplateSource,
+    check_offset,
     mutate_controller,
     mutate_module,
     random_controller,
-    check_offset,
 )
-from rem2d_mj.encodings._json import check_genome_head, templates_from_json
 from rem2d_mj.errors import BlueprintError, GenomeError
 from rem2d_mj.modules import SITES, Disc, Module, Site
 
@@ -81,7 +81,7 @@ class DirectGenome:
             )
 
 
-@dataclass(slots=True)
+@dataclass(slots=True, kw_only=True)
 class _Branch:
     """A mutable node with its children: the working form of the tree during one mutation."""
 
@@ -96,8 +96,11 @@ class _Branch:
 
 
 def _to_branches(nodes: tuple[Node, ...]) -> _Branch:
-    branches = [_Branch(n.module, n.controller, n.template, n.site, []) for n in nodes]
-    for node, branch in zip(nodes, branches):
+    branches = [
+        _Branch(module=n.module, controller=n.controller, template=n.template, site=n.site, children=[])
+        for n in nodes
+    ]
+    for node, branch in zip(nodes, branches, strict=True):
         if node.parent is not None:
             branches[node.parent].children.append(branch)
     return branches[0]
@@ -154,7 +157,9 @@ class _Mutation:
                 self.visit(child, depth + 1)
                 kept.append(child)
         branch.children = kept
-        if depth < self.limits.max_depth and not (self.compat.disc_leaves and isinstance(branch.module, Disc)):
+        if depth < self.limits.max_depth and not (
+            self.compat.disc_leaves and isinstance(branch.module, Disc)
+        ):
             taken = {child.site for child in kept}
             skip = False
             for site in SITES:
@@ -167,7 +172,10 @@ class _Mutation:
                     index = int(rng.integers(N_TEMPLATES))
                     module = self.templates[index].module
                     controller = random_controller(rng, module, feedback=self.feedback)
-                    branch.children.append(_Branch(module, controller, index, site, []))
+                    child = _Branch(
+                        module=module, controller=controller, template=index, site=site, children=[]
+                    )
+                    branch.children.append(child)
                     self.n += 1
                     skip = self.compat.direct_iteration
         branch.module = mutate_module(branch.module, rate, self.rates.sigma, rng)
@@ -233,7 +241,9 @@ class DirectEncoding:
             rng: the only source of randomness.
         """
         root = _to_branches(genome.nodes)
-        _Mutation(root, genome.templates, rates, self.limits, rng, self.closed_loop, self.compat).visit(root, 1)
+        _Mutation(
+            root, genome.templates, rates, self.limits, rng, self.closed_loop, self.compat
+        ).visit(root, 1)
         return DirectGenome(_to_nodes(root), genome.templates)
 
     def develop(self, genome: DirectGenome) -> Blueprint:

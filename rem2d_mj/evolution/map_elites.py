@@ -126,7 +126,10 @@ def descriptor_space(qd: QDConfig, limits: Limits) -> DescriptorSpace:
     """The grid of ``qd``: its resolution and bounds, or the descriptors' defaults (:meth:`QDConfig.grid`)."""
     resolution, bounds = qd.grid(limits)
     return DescriptorSpace(
-        descriptors=qd.descriptors, names=DESCRIPTOR_NAMES[qd.descriptors], resolution=resolution, bounds=bounds
+        descriptors=qd.descriptors,
+        names=DESCRIPTOR_NAMES[qd.descriptors],
+        resolution=resolution,
+        bounds=bounds,
     )
 
 

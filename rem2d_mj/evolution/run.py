@@ -71,7 +71,7 @@ class EvaluationError(RuntimeError):
     """
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, kw_only=True)
 class RunSummary:
     """What a finished (or stopped) run reached."""
 
@@ -370,5 +370,7 @@ class Run:
             row = self.commit(timing, time.perf_counter() - started)
             if self.progress is not None:
                 self.progress({**row, "total": total})
-        return RunSummary(self.store.path, self.generation + 1, self.evaluations, self.best_so_far,
-                          self.simulated, self.cache_hits)
+        return RunSummary(
+            run_dir=self.store.path, generations=self.generation + 1, evaluations=self.evaluations,
+            best_fitness=self.best_so_far, simulated=self.simulated, cache_hits=self.cache_hits,
+        )

@@ -25,7 +25,9 @@ from rem2d_mj.parallel import Backend
 __all__ = ["cell_dir", "run_sweep", "sweep_cells"]
 
 
-def cell_dir(sweep_dir: str | os.PathLike[str], controller: float, morphology: float, seed_index: int) -> Path:
+def cell_dir(
+    sweep_dir: str | os.PathLike[str], controller: float, morphology: float, seed_index: int
+) -> Path:
     """The run directory of one sweep cell and seed."""
     return Path(sweep_dir) / f"c{controller:g}_m{morphology:g}" / f"seed{seed_index}"
 
@@ -44,7 +46,12 @@ def sweep_cells(
     for c in rates:
         for m in rates:
             for k in range(seeds):
-                cells.append((c, m, k, config.replace(seed=config.seed + k, ea={"controller_rate": c, "morphology_rate": m})))
+                cells.append(
+                    (
+                        c, m, k,
+                        config.replace(seed=config.seed + k, ea={"controller_rate": c, "morphology_rate": m})
+                    )
+                )
     return cells
 
 
@@ -67,7 +74,7 @@ def run_sweep(
             started once for the whole sweep.
     """
     cells = sweep_cells(config, rates or SWEEP_RATES, seeds)
-    manifest = [
+    manifest: list[dict[str, Any]] = [
         {"controller_rate": c, "morphology_rate": m, "seed_index": k, "seed": cfg.seed,
          "run_dir": str(cell_dir(sweep_dir, c, m, k).relative_to(sweep_dir))}
         for c, m, k, cfg in cells

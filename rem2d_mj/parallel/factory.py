@@ -90,7 +90,8 @@ def capped_workers(kind: str, workers: int | None) -> int:
         return usable_cores()
     if workers > cap:
         logger.warning(
-            "%s backend: %d workers is far more than the %d usable cores; using %d", kind, workers, usable_cores(), cap
+            "%s backend: %d workers is far more than the %d usable cores; using %d", kind, workers,
+            usable_cores(), cap
         )
         return cap
     return workers

@@ -46,7 +46,9 @@ def _die_with_parent(parent_alive: Connection) -> None:
     if sys.platform.startswith("linux"):  # the forkserver is the parent: killing it ends its workers too
         with contextlib.suppress(OSError, AttributeError):
             ctypes.CDLL(None).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
-    threading.Thread(target=_exit_when_closed, args=(parent_alive,), name="rem2d-mj-parent-watch", daemon=True).start()
+    threading.Thread(
+        target=_exit_when_closed, args=(parent_alive,), name="rem2d-mj-parent-watch", daemon=True
+    ).start()
 
 
 def _init_worker(
@@ -137,7 +139,8 @@ class _WorkerPool:
         def expire() -> None:
             self.expired = True
             logger.warning(
-                "process backend: %s blocked for %g s; killing the pool and its forkserver and starting afresh",
+                "process backend: %s blocked for %g s; killing the pool and its forkserver and starting "
+                "afresh",
                 operation, self._wait_s,
             )
             _kill(list(self._pids))

@@ -214,7 +214,9 @@ class _ProcessMap(Generic[T, R]):
         return True
 
     def _submit(self, indices: list[int]) -> bool:
-        future = self._backend._get_pool().submit(self._fn, [(index, self._items[index]) for index in indices])
+        future = self._backend._get_pool().submit(
+            self._fn, [(index, self._items[index]) for index in indices]
+        )
         if future is None:
             return False
         self._chunks[future] = indices

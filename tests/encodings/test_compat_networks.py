@@ -188,7 +188,7 @@ def test_original_cppn_has_10_outputs_and_80_of_160_connections() -> None:
 
 
 def test_neat_092_leaves_nodes_without_a_full_input_path_at_zero() -> None:
-    nodes = tuple(CppnNode(k, 0.3, 1.0, "sin") for k in (*range(6), 6, 7))
+    nodes = tuple(CppnNode(key=k, bias=0.3, response=1.0, activation="sin") for k in (*range(6), 6, 7))
     connections = (
         CppnConnection((-1, 0), 0.5, True, 1),  # o0 <- input: computed in both
         CppnConnection((6, 1), 0.5, True, 2),  # o1 <- hidden 6, which has no inputs
@@ -316,7 +316,8 @@ def test_original_ce_collapses_the_inputs_into_one_number(schemes: list[Scheme])
         assert np.array_equal(out[:, :, 0], out[:, :, 2], equal_nan=True)
     if len(network.input_links) == 1:  # only the depth does
         assert np.array_equal(out[:, 0], out[:, 5], equal_nan=True)
-    assert np.array_equal(ce_outputs(genome, grid.reshape(-1, 3), compat=Compat(ce_network=True)).shape, (168, 6))
+    outputs = ce_outputs(genome, grid.reshape(-1, 3), compat=Compat(ce_network=True))
+    assert np.array_equal(outputs.shape, (168, 6))
 
 
 # --- ce_mutation (CE9, CE10, CE15) ---------------------------------------------------------------------
@@ -330,13 +331,14 @@ def test_original_ce_mutation_replaces_with_positive_weights_and_keeps_the_activ
     replaced = _mutate_scheme_original(scheme, MutationRates(0.0, 1.0, 0.2), np.random.default_rng(seed))
     assert replaced.division == scheme.division  # the division type never mutates
     assert all(0.0 <= p.weight <= 1.0 for p in replaced.products)  # U(0, 1), not U(-1, 1)
-    for old, new in zip(scheme.products, replaced.products):
+    for old, new in zip(scheme.products, replaced.products, strict=False):
         assert new.activation == old.activation  # the activations in use stay
     perturbed = _mutate_scheme_original(scheme, MutationRates(1.0, 0.0, 0.2), np.random.default_rng(seed))
     assert [(p.symbol, p.activation) for p in perturbed.products] == [
         (p.symbol, p.activation) for p in scheme.products
     ]  # the activation and symbol mutations had no effect
-    assert _mutate_scheme_original(scheme, MutationRates(0.0, 0.0, 0.2), np.random.default_rng(seed)) == scheme
+    unchanged = _mutate_scheme_original(scheme, MutationRates(0.0, 0.0, 0.2), np.random.default_rng(seed))
+    assert unchanged == scheme
 
 
 def test_the_fixed_ce_mutation_does_change_activations_and_divisions() -> None:
@@ -352,7 +354,9 @@ def test_original_ce_genomes_get_one_construction_mutation() -> None:
     def negative_share(compat: Compat) -> float:
         encoding = get_encoding("ce", compat=compat)
         rng = np.random.default_rng(3)
-        weights = [p.weight for _ in range(200) for s in encoding.random_genome(rng).schemes for p in s.products]
+        weights = [
+            p.weight for _ in range(200) for s in encoding.random_genome(rng).schemes for p in s.products
+        ]
         return float(np.mean(np.array(weights) < 0))
 
     # U(-1, 1) at first; the construction mutation replaces half the schemes with U(0, 1) weights

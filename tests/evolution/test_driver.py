@@ -15,7 +15,8 @@ from tests.evolution.test_loop import outputs
 
 def small() -> RunConfig:
     return RunConfig(encoding="lsystem", seed=5).replace(
-        ea={"population": 6, "generations": 4}, evaluation={"backend": "serial"}, simulation={"max_steps": 200}
+        ea={"population": 6, "generations": 4}, evaluation={"backend": "serial"},
+        simulation={"max_steps": 200}
     )
 
 

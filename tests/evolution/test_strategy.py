@@ -74,5 +74,7 @@ def test_a_checkpoint_resumes_only_with_its_own_algorithm(tmp_path: Path) -> Non
     config = _config("map-elites")
     with RunStore.open(tmp_path / "run") as store, make_backend("serial") as backend:
         run = Run(config, store, backend, make_strategy(config), None)
-        with pytest.raises(StoreError, match=r"a checkpoint of \[qd\] algorithm 'ea'; this run's is 'map-elites'"):
+        with pytest.raises(
+            StoreError, match=r"a checkpoint of \[qd\] algorithm 'ea'; this run's is 'map-elites'"
+        ):
             run.restore(state)

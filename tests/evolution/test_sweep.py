@@ -18,7 +18,8 @@ SEEDS = 2  # runs per cell: 8 runs in all
 
 def small() -> RunConfig:
     return RunConfig(encoding="direct", seed=3).replace(
-        ea={"population": 4, "generations": 2}, evaluation={"backend": "serial"}, simulation={"max_steps": 200}
+        ea={"population": 4, "generations": 2}, evaluation={"backend": "serial"},
+        simulation={"max_steps": 200}
     )
 
 
