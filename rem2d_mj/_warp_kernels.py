@@ -1,0 +1,95 @@
+"""The Warp kernels of :mod:`rem2d_mj.batched` (the episode rules of :mod:`rem2d_mj.simulation`, per world).
+
+Kept apart because Warp reads a kernel's argument annotations as types, which
+``from __future__ import annotations`` (used everywhere else) would turn into strings; this
+module imports without Warp, and :func:`make_kernels` imports it.
+"""
+
+from types import SimpleNamespace
+
+
+def make_kernels() -> SimpleNamespace:
+    """Compile-on-first-launch Warp kernels ``drive``, ``record`` and ``advance``."""
+    import warp as wp
+
+    @wp.kernel
+    def drive(
+        step: wp.array(dtype=int),
+        targets: wp.array3d(dtype=float),
+        hinge_qpos: wp.array(dtype=int),
+        clock_dof: wp.array(dtype=int),
+        gain: float,
+        qpos: wp.array2d(dtype=float),
+        qvel: wp.array2d(dtype=float),
+    ):
+        # the servo law of rem2d_mj.servo: each clock turns at gain * (target - hinge angle)
+        world, motor = wp.tid()
+        k = (step[0] - 1) % targets.shape[1]
+        qvel[world, clock_dof[motor]] = gain * (targets[world, k, motor] - qpos[world, hinge_qpos[motor]])
+
+    @wp.kernel
+    def record(
+        step: wp.array(dtype=int),
+        root_x0: wp.array(dtype=wp.float64),
+        qpos: wp.array2d(dtype=float),
+        qvel: wp.array2d(dtype=float),
+        overflow: wp.array(dtype=int),
+        bad_overflow: int,
+        wall_speed: wp.float64,
+        bonus_x: wp.float64,
+        max_jump: wp.float64,
+        max_speed: float,
+        max_value: float,
+        check_every: int,
+        done: wp.array(dtype=int),
+        steps: wp.array(dtype=int),
+        caught: wp.array(dtype=int),
+        flag: wp.array(dtype=int),
+        wall: wp.array(dtype=wp.float64),
+        previous: wp.array(dtype=wp.float64),
+        xs: wp.array2d(dtype=wp.float64),
+    ):
+        # the end of one control step of rem2d_mj.simulation._step_loop, for one world
+        world = wp.tid()
+        if done[world] != 0:
+            return
+        k = step[0]
+        x = root_x0[world] + wp.float64(qpos[world, 0])
+        code = 0
+        if (overflow[world] & bad_overflow) != 0:
+            code = 1
+        for i in range(qpos.shape[1]):
+            value = qpos[world, i]
+            if not wp.isfinite(value) or wp.abs(value) > max_value:
+                code = 1
+        fastest = 0.0
+        for i in range(qvel.shape[1]):
+            value = qvel[world, i]
+            if not wp.isfinite(value) or wp.abs(value) > max_value:
+                code = 1
+            fastest = wp.max(fastest, wp.abs(value))
+        if code == 0 and k % check_every == 0 and fastest > max_speed:
+            code = 2
+        if code == 0 and wp.abs(x - previous[world]) > max_jump:
+            code = 2
+        if code != 0:
+            flag[world] = code
+            steps[world] = k - 1
+            done[world] = 1
+            return
+        previous[world] = x
+        xs[world, k - 1] = x
+        wall[world] = wall[world] + wall_speed  # a running sum, as in the default path
+        if wall[world] > x or x < wp.float64(0.0):
+            caught[world] = 1
+            steps[world] = k
+            done[world] = 1
+        elif x > bonus_x or k >= xs.shape[1]:
+            steps[world] = k
+            done[world] = 1
+
+    @wp.kernel
+    def advance(step: wp.array(dtype=int)):
+        step[0] = step[0] + 1
+
+    return SimpleNamespace(drive=drive, record=record, advance=advance)

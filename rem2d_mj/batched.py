@@ -1,0 +1,392 @@
+"""A batched evaluator for accelerators: a population simulated on MuJoCo Warp, grouped by structure.
+
+Optional: it needs the ``warp`` extra (``pip install 'rem2d-mj[warp]'``, i.e. ``mujoco-warp``),
+which nothing else in rem2d-mj imports; this module itself imports without it and only
+:class:`BatchedEvaluator` asks for it.
+
+Batched MuJoCo (Warp, MJX) steps many *worlds* of one model in lockstep; the worlds may differ in
+the model's numeric fields that the engine lets vary per world, not in its structure. A
+population differs in morphology, so it is split by structure
+(:func:`rem2d_mj._model_cache.structure`: the expressed blueprint indices, parents and module
+shapes, culling included): creatures of one structure compile to models that differ only in
+numbers (body poses, masses, inertias, hinge anchors, geom sizes and what the compiler derives
+from them). Each group becomes one Warp model whose differing fields are batched, one world per
+creature; every field's values are taken from that creature's own compiled model (through the
+:class:`~rem2d_mj._model_cache.ModelCache`, which gives the model a fresh compile gives, byte for
+byte), so nothing about a creature is re-derived here. All groups advance together, one control
+step at a time, and a group is dropped once all its worlds are done.
+
+The episode is the default path's (:mod:`rem2d_mj.simulation`), run per world in Warp kernels:
+each control step the clocks' speeds are set by the servo law ``SERVO_GAIN * (target - angle)``
+from the open-loop sine targets, the model takes its substeps, then the root's x is recorded, the
+wall of death (a float64 running sum of ``wall_speed``) moves, and the world ends when the wall
+has passed the root (or the root is behind the start), past ``bonus_x``, or after ``max_steps``;
+fitness is :func:`rem2d_mj.fitness.fitness` of that trajectory. Numerical trouble, as far as it
+applies: ``exploded`` for a root jump above ``MAX_ROOT_JUMP`` (every step) or a speed above
+``MAX_SPEED`` (every ``CHECK_EVERY`` steps), as there; ``bad_state`` for a non-finite or huge
+(> 1e10, MuJoCo's ``mjMAXVAL``) position or speed or a Warp buffer overflow (its counterpart of
+MuJoCo's reset warnings, which Warp does not have), checked every step; MuJoCo's ``FatalError``
+has no counterpart. Closed-loop creatures (feedback gains) are not supported.
+
+The engine differs (Warp computes in float32 and solves its own way), so fitness agrees with the
+default path statistically, not bit for bit: ``docs/performance.md`` ("A batched path") gives the
+measured agreement and speed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from rem2d_mj._model_cache import Structure, structure
+from rem2d_mj.blueprint import Blueprint
+from rem2d_mj.evaluation import EvalConfig, EvaluationResult, Evaluator, Prepared
+from rem2d_mj.fitness import fitness
+from rem2d_mj.mjcf import build_model
+from rem2d_mj.morphology import Morphology, place
+from rem2d_mj.servo import SERVO_GAIN, Servo
+from rem2d_mj.simulation import (
+    CHECK_EVERY,
+    MAX_ROOT_JUMP,
+    MAX_SPEED,
+    TARGET_CHUNK,
+    Trajectory,
+    substeps_for,
+)
+
+__all__ = ["BatchTiming", "BatchedEvaluator", "group_by_structure", "is_available"]
+
+MAX_VALUE = 1e10  # MuJoCo's mjMAXVAL: a position or speed beyond it is a bad state
+_FLAG_NAMES = {1: "bad_state", 2: "exploded"}
+# Fields that differ between creatures of one structure and that Warp keeps one copy of: it reads
+# dof_length only to put bodies to sleep, which the scene leaves off (checked).
+_SHARED_UNUSED = frozenset({"dof_length"})
+# Warp's overflow bits that mean lost contacts or constraints or a bad number (its counterparts of
+# MuJoCo's reset warnings); its solver and line-search iteration limits are not trouble.
+_BAD_OVERFLOWS = ("NEFC", "NJMAX_NNZ", "BROADPHASE", "NARROWPHASE", "CCD", "HFIELD", "NVMAX", "EPA_HORIZON", "BADQACC")
+
+
+def is_available() -> bool:
+    """Whether ``mujoco_warp`` (the ``warp`` extra) can be imported."""
+    try:
+        import mujoco_warp  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def group_by_structure(morphologies: Sequence[Morphology]) -> dict[Structure, list[int]]:
+    """Indices of ``morphologies`` grouped by structure, in order of first appearance."""
+    groups: dict[Structure, list[int]] = {}
+    for i, morphology in enumerate(morphologies):
+        groups.setdefault(structure(morphology), []).append(i)
+    return groups
+
+
+@dataclass(frozen=True, slots=True)
+class BatchTiming:
+    """Where one :meth:`BatchedEvaluator.evaluate` call spent its time (s), and its shape.
+
+    Attributes:
+        prepare: placing, compiling (or re-parametrising) the creatures and moving the groups'
+            models and data to the device.
+        simulate: the control steps of all groups, until every world was done.
+        groups: number of structures in the population.
+        control_steps: control steps of the longest group (the ones launched).
+    """
+
+    prepare: float
+    simulate: float
+    groups: int
+    control_steps: int
+
+
+@lru_cache(maxsize=1)
+def _warp() -> tuple[Any, Any, Any]:
+    """``warp``, ``mujoco_warp`` and the episode kernels (made once, on first use)."""
+    try:
+        import mujoco_warp as mjw
+        import warp as wp
+    except ImportError as error:  # pragma: no cover - exercised only without the extra
+        raise ImportError("rem2d_mj.batched needs MuJoCo Warp: pip install 'rem2d-mj[warp]'") from error
+
+    from rem2d_mj._warp_kernels import make_kernels
+
+    return wp, mjw, make_kernels()
+
+
+def _array_fields(mjw: Any) -> dict[str, bool]:
+    """The Warp model's array fields, each with whether it may differ per world (leading ``*``)."""
+    out = {}
+    for f in dataclasses.fields(mjw.Model):
+        shape = getattr(f.type, "shape", None)
+        if shape:
+            out[f.name] = shape[0] == "*"
+    return out
+
+
+class _Group:
+    """The worlds of one structure on the device, and their episode state.
+
+    Args:
+        models: the creatures' compiled models (copies, kept), all of one structure.
+        morphologies: the creatures' placed modules, in the same order.
+        config: the evaluation settings.
+        device: Warp device name (``None``: Warp's default).
+        nconmax, njmax: Warp's contact and constraint capacities per world (``None``: its defaults).
+    """
+
+    def __init__(
+        self,
+        models: Sequence[mujoco.MjModel],
+        morphologies: Sequence[Morphology],
+        config: EvalConfig,
+        device: str | None,
+        nconmax: int | None,
+        njmax: int | None,
+    ) -> None:
+        wp, mjw, self._kernels = _warp()
+        self._wp, self._mjw = wp, mjw
+        base = models[0]
+        n = len(models)
+        self.n = n
+        self.prepared = [Prepared(m, None, model) for m, model in zip(morphologies, models)]
+        sim = config.simulation
+        self._config = sim
+        self.substeps = substeps_for(base)
+        servo = Servo.of(base)
+        self.nu = servo.n
+        batched = self._batched_values(models, mjw)
+        with wp.ScopedDevice(device):
+            self.model = mjw.put_model(base, batch_sizes={name: n for name in batched})
+            self.model.opt.warn_overflow = 0  # the overflows are read, per world, in record
+            for name, values in batched.items():
+                _assign(wp, getattr(self.model, name), values, name)
+            self.data = mjw.make_data(base, nworld=n, nconmax=nconmax, njmax=njmax)
+            self.step = wp.ones(1, dtype=int)
+            self.hinge_qpos = wp.array(servo.hinge_qpos.astype(np.int32), dtype=int)
+            self.clock_dof = wp.array(servo.clock_dof.astype(np.int32), dtype=int)
+            self.targets = wp.zeros((n, TARGET_CHUNK, max(self.nu, 1)), dtype=float)
+            root_x0 = np.array([m.modules[0].x for m in morphologies], dtype=np.float64)
+            self.root_x0 = wp.array(root_x0, dtype=wp.float64)
+            self.previous = wp.array(root_x0 + self.data.qpos.numpy()[:, 0], dtype=wp.float64)
+            self.done = wp.zeros(n, dtype=int)
+            self.steps = wp.zeros(n, dtype=int)
+            self.caught = wp.zeros(n, dtype=int)
+            self.flag = wp.zeros(n, dtype=int)
+            self.wall = wp.zeros(n, dtype=wp.float64)
+            self.xs = wp.zeros((n, sim.max_steps), dtype=wp.float64)
+        self.device = self.data.qpos.device
+        self._bad_overflow = _overflow_mask(mjw)
+        self._graph: Any = None
+
+    @staticmethod
+    def _batched_values(models: Sequence[mujoco.MjModel], mjw: Any) -> dict[str, np.ndarray]:
+        """Per-world values of every Warp model field in which the group's models differ.
+
+        Raises:
+            NotImplementedError: when they differ in a field Warp cannot batch and uses.
+        """
+        out: dict[str, np.ndarray] = {}
+        for name, batchable in _array_fields(mjw).items():
+            if not hasattr(models[0], name):
+                continue
+            values = [np.asarray(getattr(model, name)) for model in models]
+            if all(np.array_equal(values[0], v) for v in values[1:]):
+                continue
+            sleeping = bool(models[0].opt.enableflags & mujoco.mjtEnableBit.mjENBL_SLEEP)
+            if batchable:
+                out[name] = np.stack(values)
+            elif name not in _SHARED_UNUSED or sleeping:
+                raise NotImplementedError(f"creatures of one structure differ in {name}, which MuJoCo Warp does not batch")
+        return out
+
+    def load_targets(self, start: int) -> None:
+        """Put the targets of control steps ``start … start + TARGET_CHUNK - 1`` on the device."""
+        if not self.nu:
+            return
+        stop = self._config.max_steps - start + 1
+        chunk = np.zeros((self.n, TARGET_CHUNK, self.nu), dtype=np.float32)
+        for w, prepared in enumerate(self.prepared):
+            part = prepared.targets(start, min(TARGET_CHUNK, stop))
+            chunk[w, : len(part)] = part
+        self.targets.assign(chunk)
+
+    def _launch_step(self) -> None:
+        """One control step of every world: drive, substeps, record, advance the step counter."""
+        wp, mjw, kernels, sim = self._wp, self._mjw, self._kernels, self._config
+        d = self.data
+        if self.nu:
+            wp.launch(
+                kernels.drive, dim=(self.n, self.nu),
+                inputs=[self.step, self.targets, self.hinge_qpos, self.clock_dof, SERVO_GAIN, d.qpos, d.qvel],
+            )
+        for _ in range(self.substeps):
+            mjw.step(self.model, d)
+        wp.launch(
+            kernels.record, dim=self.n,
+            inputs=[
+                self.step, self.root_x0, d.qpos, d.qvel, d.overflow, self._bad_overflow, wp.float64(sim.wall_speed),
+                wp.float64(sim.bonus_x), wp.float64(MAX_ROOT_JUMP), MAX_SPEED, MAX_VALUE, CHECK_EVERY,
+                self.done, self.steps, self.caught, self.flag, self.wall, self.previous, self.xs,
+            ],
+        )
+        wp.launch(kernels.advance, dim=1, inputs=[self.step])
+
+    def control_step(self) -> None:
+        """Launch one control step (on a CUDA device, as a captured graph after the first)."""
+        wp = self._wp
+        with wp.ScopedDevice(self.device):
+            if not self.device.is_cuda:
+                self._launch_step()
+            elif self._graph is None:
+                self._launch_step()  # the first launch compiles; then capture
+                with wp.ScopedCapture() as capture:
+                    self._launch_step()
+                self._graph = capture.graph
+            else:
+                wp.capture_launch(self._graph)
+
+    def all_done(self) -> bool:
+        """Whether every world has ended (a device-to-host copy)."""
+        return bool(self.done.numpy().all())
+
+    def results(self) -> list[EvaluationResult]:
+        """The worlds' evaluation results, in the group's order."""
+        done, steps = self.done.numpy(), self.steps.numpy()
+        caught, flags, xs = self.caught.numpy(), self.flag.numpy(), self.xs.numpy()
+        out = []
+        for w, prepared in enumerate(self.prepared):
+            n = int(steps[w]) if done[w] else self._config.max_steps
+            flag = _FLAG_NAMES.get(int(flags[w]))
+            trajectory = Trajectory(xs[w, :n].copy(), n, bool(caught[w]), (flag,) if flag else ())
+            out.append(
+                EvaluationResult(
+                    fitness=fitness(trajectory, self._config),
+                    steps=n,
+                    final_x=float(trajectory.root_x[-1]) if n else float("nan"),
+                    caught=trajectory.caught,
+                    flags=trajectory.flags,
+                    expressed=prepared.morphology.expressed,
+                    culled=prepared.morphology.culled,
+                )
+            )
+        return out
+
+
+def _overflow_mask(mjw: Any) -> int:
+    """The bits of Warp's per-world ``overflow`` that flag a world ``bad_state``."""
+    kinds = mjw.OverflowType
+    mask = 0
+    for name in _BAD_OVERFLOWS:
+        mask |= int(getattr(kinds, name, 0))
+    return mask
+
+
+def _assign(wp: Any, array: Any, values: np.ndarray, name: str) -> None:
+    """Write per-world ``values`` (shape (nworld, …) as MuJoCo stores them) into a Warp model field."""
+    scalar = getattr(array.dtype, "_wp_scalar_type_", array.dtype)
+    shape = tuple(array.shape) + tuple(getattr(array.dtype, "_shape_", ()))
+    if values.size != int(np.prod(shape)):
+        raise NotImplementedError(f"batched field {name}: MuJoCo's shape {values.shape} does not map onto {shape}")
+    array.assign(values.reshape(shape).astype(wp.dtype_to_numpy(scalar)))
+
+
+class BatchedEvaluator:
+    """Evaluates a population at once on MuJoCo Warp, one world per creature, grouped by structure.
+
+    The results are :class:`~rem2d_mj.evaluation.EvaluationResult`\\ s with the default path's
+    meaning; their values come from another engine (see the module docstring).
+
+    Args:
+        config: terrain and simulation settings (as for :class:`~rem2d_mj.evaluation.Evaluator`;
+            ``None``: the defaults).
+        device: Warp device (``"cuda:0"``, ``"cpu"``; ``None``: Warp's default, a GPU when there is one).
+        nconmax, njmax: Warp's contact and constraint capacities per world; ``None`` keeps
+            MuJoCo Warp's defaults for the model. A world that overflows them is flagged
+            ``bad_state``.
+
+    Attributes:
+        last_timing: the :class:`BatchTiming` of the last :meth:`evaluate` call.
+
+    Raises:
+        ImportError: when ``mujoco_warp`` is not installed.
+    """
+
+    def __init__(
+        self,
+        config: EvalConfig | None = None,
+        *,
+        device: str | None = None,
+        nconmax: int | None = None,
+        njmax: int | None = None,
+    ) -> None:
+        _warp()
+        config = EvalConfig() if config is None else config
+        self.config = config
+        self.device = device
+        self.nconmax = nconmax
+        self.njmax = njmax
+        self._evaluator = Evaluator(config)  # its model cache and pool of MjData make the models
+        self.last_timing: BatchTiming | None = None
+
+    def _model(self, morphology: Morphology) -> mujoco.MjModel:
+        """The compiled model of ``morphology``, a copy to keep (the model cache's, or compiled)."""
+        cache = self._evaluator.model_cache
+        if cache is None:
+            return build_model(morphology, self.config.terrain, timestep=self.config.simulation.timestep)
+        model, _ = cache.model(morphology, self._evaluator.data_for)
+        return model.__copy__()  # the cache's model lives only until its next call
+
+    def evaluate(self, blueprints: Sequence[Blueprint]) -> list[EvaluationResult]:
+        """Simulate every blueprint on the course and score it; results in the input's order.
+
+        Raises:
+            ValueError: for a closed-loop creature (a controller with feedback gains).
+        """
+        wp = _warp()[0]
+        if not blueprints:
+            return []
+        started = time.perf_counter()
+        morphologies = [place(bp) for bp in blueprints]
+        for i, morphology in enumerate(morphologies):
+            if any(m.node.controller.has_feedback for m in morphology.modules[1:]):
+                raise ValueError(f"blueprint {i}: closed-loop controllers are not supported by the batched evaluator")
+        groups = []
+        members = list(group_by_structure(morphologies).values())
+        for indices in members:
+            models = [self._model(morphologies[i]) for i in indices]
+            group = _Group(
+                models, [morphologies[i] for i in indices], self.config, self.device, self.nconmax, self.njmax
+            )
+            groups.append(group)
+        wp.synchronize()
+        prepared = time.perf_counter()
+        running = list(groups)
+        step = 0
+        for step in range(1, self.config.simulation.max_steps + 1):
+            if (step - 1) % TARGET_CHUNK == 0:
+                for group in running:
+                    group.load_targets(step)
+            for group in running:
+                group.control_step()
+            if step % CHECK_EVERY == 0:
+                running = [group for group in running if not group.all_done()]
+                if not running:
+                    break
+        wp.synchronize()
+        self.last_timing = BatchTiming(prepared - started, time.perf_counter() - prepared, len(groups), step)
+        results: list[EvaluationResult | None] = [None] * len(blueprints)
+        for indices, group in zip(members, groups):
+            for i, result in zip(indices, group.results()):
+                results[i] = result
+        return [r for r in results if r is not None]
+
+    __call__ = evaluate

@@ -1,0 +1,95 @@
+"""The batched evaluator (MuJoCo Warp, the optional ``warp`` extra) against the default path.
+
+Skipped where ``mujoco_warp`` is not installed (CI does not install it). Warp runs on its CPU
+device here, which is slow (about 20-50 ms a control step for a group of worlds, and a few minutes
+to compile its kernels the first time on a machine), so the population is small: creatures of all
+four encodings, each with a sibling of its structure, i.e. several creatures per structure.
+
+The engines differ (Warp is float32 and solves its own way), so the fitness is compared within a
+tolerance: ``docs/performance.md`` ("A batched path") gives what was measured.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from rem2d_mj import Evaluator, SineController
+from rem2d_mj.batched import group_by_structure, is_available
+from rem2d_mj.morphology import place
+from tests._scripts import load_script
+
+MEAN_ABS_TOLERANCE = 0.05  # m: mean |batched - default| fitness over the population
+MAX_ABS_TOLERANCE = 0.5  # m: any one creature's (a chaotic gait may part further; none did here)
+
+bench = load_script("bench_batched")
+
+
+def _population() -> list:
+    return bench.population(8, siblings=2, seed=3)
+
+
+def test_grouping_puts_siblings_together() -> None:
+    blueprints = _population()
+    groups = group_by_structure([place(bp) for bp in blueprints])
+    assert sorted(i for members in groups.values() for i in members) == list(range(len(blueprints)))
+    assert len(groups) < len(blueprints)  # siblings share their founder's structure
+
+
+needs_warp = pytest.mark.skipif(not is_available(), reason="mujoco_warp (the 'warp' extra) is not installed")
+
+
+@pytest.fixture(scope="module")
+def batched_evaluator():
+    from rem2d_mj.batched import BatchedEvaluator
+
+    return BatchedEvaluator(device="cpu")
+
+
+@needs_warp
+def test_fitness_agrees_with_the_default_path(batched_evaluator) -> None:
+    blueprints = _population()
+    reference = [Evaluator()(bp) for bp in blueprints]
+    results = batched_evaluator(blueprints)
+    assert batched_evaluator.last_timing.groups < len(blueprints)
+    stats = bench.agreement(reference, results)
+    assert stats["mean_abs_diff"] <= MEAN_ABS_TOLERANCE, stats
+    assert stats["max_abs_diff"] <= MAX_ABS_TOLERANCE, stats
+    for r, b in zip(reference, results):
+        assert (b.expressed, b.culled) == (r.expressed, r.culled)
+        assert b.flags == () and math.isfinite(b.fitness)
+    again = batched_evaluator(blueprints)
+    assert [r.fitness for r in again] == [r.fitness for r in results]  # deterministic
+
+
+@needs_warp
+def test_closed_loop_creatures_are_refused(batched_evaluator) -> None:
+    blueprint = _population()[0]
+    if len(blueprint) < 2:
+        pytest.skip("the founder has no joint")
+    node = blueprint.nodes[1]
+    gains = SineController(node.controller.amplitude, angle_gain=0.5)
+    nodes = list(blueprint.nodes)
+    nodes[1] = type(node)(node.module, gains, node.parent, node.site, node.template)
+    with pytest.raises(ValueError, match="closed-loop"):
+        batched_evaluator([type(blueprint)(tuple(nodes), blueprint.limits)])
+
+
+def test_rem2d_mj_does_not_import_warp() -> None:
+    import subprocess
+    import sys
+
+    code = "import sys, rem2d_mj, rem2d_mj.batched; print('warp' in sys.modules or 'mujoco_warp' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+
+
+def test_sibling_keeps_the_tree() -> None:
+    rng = np.random.default_rng(0)
+    founder = _population()[0]
+    child = bench.sibling(founder, rng)
+    assert [(n.parent, n.site, n.module.type) for n in child.nodes] == [
+        (n.parent, n.site, n.module.type) for n in founder.nodes
+    ]
