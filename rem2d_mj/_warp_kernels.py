@@ -55,14 +55,14 @@ def make_kernels() -> SimpleNamespace:
             return
         k = step[0]
         x = root_x0[world] + wp.float64(qpos[world, 0])
-        code = 0
+        code = wp.int32(0)  # a dynamic variable (a literal would be a constant to Warp)
         if (overflow[world] & bad_overflow) != 0:
             code = 1
         for i in range(qpos.shape[1]):
             value = qpos[world, i]
             if not wp.isfinite(value) or wp.abs(value) > max_value:
                 code = 1
-        fastest = 0.0
+        fastest = wp.float32(0.0)
         for i in range(qvel.shape[1]):
             value = qvel[world, i]
             if not wp.isfinite(value) or wp.abs(value) > max_value:
