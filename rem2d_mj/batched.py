@@ -11,9 +11,10 @@ population differs in morphology, so it is split by structure
 shapes, culling included): creatures of one structure compile to models that differ only in
 numbers (body poses, masses, inertias, hinge anchors, geom sizes and what the compiler derives
 from them). Each group becomes one Warp model whose differing fields are batched, one world per
-creature; every field's values are taken from that creature's own compiled model (through the
-:class:`~rem2d_mj._model_cache.ModelCache`, which gives the model a fresh compile gives, byte for
-byte), so nothing about a creature is re-derived here. All groups advance together, one control
+creature; every field's values are taken from that creature's own compiled model (from an
+:class:`~rem2d_mj.evaluation.Evaluator`'s model cache, which gives the model a fresh compile
+gives, byte for byte, or compiled where the cache is unavailable), so nothing about a creature
+is re-derived here; a difference in a field Warp cannot batch (and uses) is refused. All groups advance together, one control
 step at a time, and a group is dropped once all its worlds are done.
 
 The episode is the default path's (:mod:`rem2d_mj.simulation`), run per world in Warp kernels:
@@ -24,8 +25,8 @@ has passed the root (or the root is behind the start), past ``bonus_x``, or afte
 fitness is :func:`rem2d_mj.fitness.fitness` of that trajectory. Numerical trouble, as far as it
 applies: ``exploded`` for a root jump above ``MAX_ROOT_JUMP`` (every step) or a speed above
 ``MAX_SPEED`` (every ``CHECK_EVERY`` steps), as there; ``bad_state`` for a non-finite or huge
-(> 1e10, MuJoCo's ``mjMAXVAL``) position or speed or a Warp buffer overflow (its counterpart of
-MuJoCo's reset warnings, which Warp does not have), checked every step; MuJoCo's ``FatalError``
+(> 1e10, MuJoCo's ``mjMAXVAL``) position or speed, a Warp buffer overflow or a bad acceleration
+(Warp's counterparts of MuJoCo's reset warnings, which it does not have), checked every step; MuJoCo's ``FatalError``
 has no counterpart. Closed-loop creatures (feedback gains) are not supported.
 
 The engine differs (Warp computes in float32 and solves its own way), so fitness agrees with the
@@ -36,6 +37,7 @@ measured agreement and speed.
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -74,12 +76,8 @@ _BAD_OVERFLOWS = ("NEFC", "NJMAX_NNZ", "BROADPHASE", "NARROWPHASE", "CCD", "HFIE
 
 
 def is_available() -> bool:
-    """Whether ``mujoco_warp`` (the ``warp`` extra) can be imported."""
-    try:
-        import mujoco_warp  # noqa: F401
-    except ImportError:
-        return False
-    return True
+    """Whether ``mujoco_warp`` (the ``warp`` extra) is installed (found without importing it)."""
+    return importlib.util.find_spec("mujoco_warp") is not None
 
 
 def group_by_structure(morphologies: Sequence[Morphology]) -> dict[Structure, list[int]]:
