@@ -88,6 +88,14 @@ LAYERS: tuple[Layer, ...] = (
         peers=True,
         mujoco=True,
     ),
+    # optional: a population on MuJoCo Warp (the warp extra), grouped by structure; nothing imports it
+    Layer(
+        "batched",
+        ("_warp_kernels", "batched"),
+        uses=("core", "bindings", "blueprint", "body", "model", "simulation", "fitness", "evaluation"),
+        peers=True,
+        mujoco=True,
+    ),
     Layer(
         "environment",
         ("env",),
