@@ -1,4 +1,4 @@
-"""The Warp kernels of :mod:`rem2d_mj.batched` (the episode rules of :mod:`rem2d_mj.simulation`, per world).
+"""The Warp kernels of :mod:`rem2d_mj.batched`: the servo law and the episode rules, per world.
 
 Kept apart because Warp reads a kernel's argument annotations as types, which
 ``from __future__ import annotations`` (used everywhere else) would turn into strings; this
@@ -49,7 +49,7 @@ def make_kernels() -> SimpleNamespace:
         previous: wp.array(dtype=wp.float64),
         xs: wp.array2d(dtype=wp.float64),
     ):
-        # the end of one control step of rem2d_mj.simulation._step_loop, for one world
+        # the end of one control step, as rem2d_mj.episode.Episode.end_step has it, for one world
         world = wp.tid()
         if done[world] != 0:
             return

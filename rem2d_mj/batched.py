@@ -14,10 +14,12 @@ from them). Each group becomes one Warp model whose differing fields are batched
 creature; every field's values are taken from that creature's own compiled model (from an
 :class:`~rem2d_mj.evaluation.Evaluator`'s model cache, which gives the model a fresh compile
 gives, byte for byte, or compiled where the cache is unavailable), so nothing about a creature
-is re-derived here; a difference in a field Warp cannot batch (and uses) is refused. All groups advance together, one control
-step at a time, and a group is dropped once all its worlds are done.
+is re-derived here; a difference in a field Warp cannot batch (and uses) is refused. All groups
+advance together, one control step at a time, and a group is dropped once all its worlds are
+done.
 
-The episode is the default path's (:mod:`rem2d_mj.simulation`), run per world in Warp kernels:
+The episode is the default path's (:mod:`rem2d_mj.episode`, :mod:`rem2d_mj.simulation`), run per
+world in Warp kernels:
 each control step the clocks' speeds are set by the servo law ``SERVO_GAIN * (target - angle)``
 from the open-loop sine targets, the model takes its substeps, then the root's x is recorded, the
 wall of death (a float64 running sum of ``wall_speed``) moves, and the world ends when the wall
@@ -26,8 +28,8 @@ fitness is :func:`rem2d_mj.fitness.fitness` of that trajectory. Numerical troubl
 applies: ``exploded`` for a root jump above ``MAX_ROOT_JUMP`` (every step) or a speed above
 ``MAX_SPEED`` (every ``CHECK_EVERY`` steps), as there; ``bad_state`` for a non-finite or huge
 (> 1e10, MuJoCo's ``mjMAXVAL``) position or speed, a Warp buffer overflow or a bad acceleration
-(Warp's counterparts of MuJoCo's reset warnings, which it does not have), checked every step; MuJoCo's ``FatalError``
-has no counterpart. Closed-loop creatures (feedback gains) are not supported.
+(Warp's counterparts of MuJoCo's reset warnings, which it does not have), checked every step;
+MuJoCo's ``FatalError`` has no counterpart. Closed-loop creatures (feedback gains) are not supported.
 
 The engine differs (Warp computes in float32 and solves its own way), so fitness agrees with the
 default path statistically, not bit for bit: ``docs/performance.md`` ("A batched path") gives the
@@ -49,19 +51,13 @@ import numpy as np
 
 from rem2d_mj._model_cache import Structure, structure
 from rem2d_mj.blueprint import Blueprint
+from rem2d_mj.episode import CHECK_EVERY, MAX_ROOT_JUMP, MAX_SPEED
 from rem2d_mj.evaluation import EvalConfig, EvaluationResult, Evaluator, Prepared
 from rem2d_mj.fitness import fitness
 from rem2d_mj.mjcf import build_model
 from rem2d_mj.morphology import Morphology, place
 from rem2d_mj.servo import SERVO_GAIN, Servo
-from rem2d_mj.simulation import (
-    CHECK_EVERY,
-    MAX_ROOT_JUMP,
-    MAX_SPEED,
-    TARGET_CHUNK,
-    Trajectory,
-    substeps_for,
-)
+from rem2d_mj.simulation import TARGET_CHUNK, Trajectory, substeps_for
 
 __all__ = ["BatchTiming", "BatchedEvaluator", "group_by_structure", "is_available"]
 
@@ -72,7 +68,17 @@ _FLAG_NAMES = {1: "bad_state", 2: "exploded"}
 _SHARED_UNUSED = frozenset({"dof_length"})
 # Warp's overflow bits that mean lost contacts or constraints or a bad number (its counterparts of
 # MuJoCo's reset warnings); its solver and line-search iteration limits are not trouble.
-_BAD_OVERFLOWS = ("NEFC", "NJMAX_NNZ", "BROADPHASE", "NARROWPHASE", "CCD", "HFIELD", "NVMAX", "EPA_HORIZON", "BADQACC")
+_BAD_OVERFLOWS = (
+    "NEFC",
+    "NJMAX_NNZ",
+    "BROADPHASE",
+    "NARROWPHASE",
+    "CCD",
+    "HFIELD",
+    "NVMAX",
+    "EPA_HORIZON",
+    "BADQACC",
+)
 
 
 def is_available() -> bool:
@@ -203,7 +209,9 @@ class _Group:
             if batchable:
                 out[name] = np.stack(values)
             elif name not in _SHARED_UNUSED or sleeping:
-                raise NotImplementedError(f"creatures of one structure differ in {name}, which MuJoCo Warp does not batch")
+                raise NotImplementedError(
+                    f"creatures of one structure differ in {name}, which MuJoCo Warp does not batch"
+                )
         return out
 
     def load_targets(self, start: int) -> None:
@@ -223,17 +231,35 @@ class _Group:
         d = self.data
         if self.nu:
             wp.launch(
-                kernels.drive, dim=(self.n, self.nu),
+                kernels.drive,
+                dim=(self.n, self.nu),
                 inputs=[self.step, self.targets, self.hinge_qpos, self.clock_dof, SERVO_GAIN, d.qpos, d.qvel],
             )
         for _ in range(self.substeps):
             mjw.step(self.model, d)
         wp.launch(
-            kernels.record, dim=self.n,
+            kernels.record,
+            dim=self.n,
             inputs=[
-                self.step, self.root_x0, d.qpos, d.qvel, d.overflow, self._bad_overflow, wp.float64(sim.wall_speed),
-                wp.float64(sim.bonus_x), wp.float64(MAX_ROOT_JUMP), MAX_SPEED, MAX_VALUE, CHECK_EVERY,
-                self.done, self.steps, self.caught, self.flag, self.wall, self.previous, self.xs,
+                self.step,
+                self.root_x0,
+                d.qpos,
+                d.qvel,
+                d.overflow,
+                self._bad_overflow,
+                wp.float64(sim.wall_speed),
+                wp.float64(sim.bonus_x),
+                wp.float64(MAX_ROOT_JUMP),
+                MAX_SPEED,
+                MAX_VALUE,
+                CHECK_EVERY,
+                self.done,
+                self.steps,
+                self.caught,
+                self.flag,
+                self.wall,
+                self.previous,
+                self.xs,
             ],
         )
         wp.launch(kernels.advance, dim=1, inputs=[self.step])
@@ -293,7 +319,9 @@ def _assign(wp: Any, array: Any, values: np.ndarray, name: str) -> None:
     scalar = getattr(array.dtype, "_wp_scalar_type_", array.dtype)
     shape = tuple(array.shape) + tuple(getattr(array.dtype, "_shape_", ()))
     if values.size != int(np.prod(shape)):
-        raise NotImplementedError(f"batched field {name}: MuJoCo's shape {values.shape} does not map onto {shape}")
+        raise NotImplementedError(
+            f"batched field {name}: MuJoCo's shape {values.shape} does not map onto {shape}"
+        )
     array.assign(values.reshape(shape).astype(wp.dtype_to_numpy(scalar)))
 
 
@@ -356,7 +384,9 @@ class BatchedEvaluator:
         morphologies = [place(bp) for bp in blueprints]
         for i, morphology in enumerate(morphologies):
             if any(m.node.controller.has_feedback for m in morphology.modules[1:]):
-                raise ValueError(f"blueprint {i}: closed-loop controllers are not supported by the batched evaluator")
+                raise ValueError(
+                    f"blueprint {i}: closed-loop controllers are not supported by the batched evaluator"
+                )
         groups = []
         members = list(group_by_structure(morphologies).values())
         for indices in members:

@@ -64,13 +64,18 @@ def sibling(blueprint: Blueprint, rng: np.random.Generator) -> Blueprint:
     for node in blueprint.nodes:
         module = node.module
         if isinstance(module, Rectangle):
-            module = dataclasses.replace(module, width=scaled(module.width), height=scaled(module.height)).clipped()
+            module = dataclasses.replace(
+                module, width=scaled(module.width), height=scaled(module.height)
+            ).clipped()
         elif isinstance(module, Disc):
             module = dataclasses.replace(module, radius=scaled(module.radius)).clipped()
         c = node.controller
         controller = dataclasses.replace(
-            c, amplitude=scaled(c.amplitude, AMPLITUDE_RANGE), phase=scaled(c.phase, PHASE_RANGE),
-            frequency=scaled(c.frequency, FREQUENCY_RANGE), offset=scaled(c.offset, OFFSET_RANGE),
+            c,
+            amplitude=scaled(c.amplitude, AMPLITUDE_RANGE),
+            phase=scaled(c.phase, PHASE_RANGE),
+            frequency=scaled(c.frequency, FREQUENCY_RANGE),
+            offset=scaled(c.offset, OFFSET_RANGE),
         )
         nodes.append(Node(module, controller, node.parent, node.site, node.template))
     return Blueprint(tuple(nodes), blueprint.limits)
@@ -112,13 +117,21 @@ def _outcome(result: EvaluationResult) -> dict[str, object]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--population", type=int, default=100)
     parser.add_argument("--siblings", type=int, default=1, help="creatures per structure (1: all random)")
-    parser.add_argument("--device", default=None, help="Warp device (default: Warp's, a GPU when there is one)")
+    parser.add_argument(
+        "--device", default=None, help="Warp device (default: Warp's, a GPU when there is one)"
+    )
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--calls", type=int, default=2, help="batched calls; the last is timed (the first compiles)")
-    parser.add_argument("--json", default=None, help="also write the figures, and each creature's results, to this file")
+    parser.add_argument(
+        "--calls", type=int, default=2, help="batched calls; the last is timed (the first compiles)"
+    )
+    parser.add_argument(
+        "--json", default=None, help="also write the figures, and each creature's results, to this file"
+    )
     args = parser.parse_args(argv)
 
     import warp
@@ -162,7 +175,9 @@ def main(argv: list[str] | None = None) -> int:
     for key, value in report.items():
         print(f"{key}: {value:.4g}" if isinstance(value, float) else f"{key}: {value}")
     if args.json:
-        report["creatures"] = [{"default": _outcome(r), "batched": _outcome(b)} for r, b in zip(reference, results)]
+        report["creatures"] = [
+            {"default": _outcome(r), "batched": _outcome(b)} for r, b in zip(reference, results)
+        ]
         with open(args.json, "w", encoding="utf-8") as f:
             json.dump(report, f, indent=2)
     return 0

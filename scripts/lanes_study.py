@@ -38,7 +38,7 @@ from rem2d_mj.evaluation import Prepared, prepare
 from rem2d_mj.fitness import fitness
 from rem2d_mj.mjcf import to_xml
 from rem2d_mj.servo import Servo
-from rem2d_mj.simulation import SimConfig, Trajectory, is_caught, substeps_for
+from rem2d_mj.simulation import SimConfig, Trajectory, substeps_for
 
 LANE_MEMORY = "16M"  # the arena of the lane world (one creature's scene uses 512K)
 
@@ -49,7 +49,9 @@ def lane_xml(prepared: list[Prepared]) -> str:
     for j, p in enumerate(prepared):
         assert p.spec is not None
         tree = ElementTree.fromstring(to_xml(p.spec))
-        creature = [b for b in tree.find("worldbody") if b.tag == "body" and b.get("name", "").startswith("m")]
+        creature = [
+            b for b in tree.find("worldbody") if b.tag == "body" and b.get("name", "").startswith("m")
+        ]
         tendons = list(tree.find("tendon")) if tree.find("tendon") is not None else []
         for element in [e for top in creature + tendons for e in top.iter()]:
             for attr in ("name", "joint"):  # the elements' names and the tendons' joints
@@ -79,8 +81,10 @@ def run_lanes(blueprints: list[Blueprint], config: EvalConfig) -> tuple[list[Eva
     data = mujoco.MjData(model)
     sim = config.simulation
     servo, substeps = Servo.of(model), substeps_for(model)
-    root_x = [model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, f"l{j}_root_x")]
-              for j in range(len(prepared))]
+    root_x = [
+        model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, f"l{j}_root_x")]
+        for j in range(len(prepared))
+    ]
     x0 = np.array([p.morphology.modules[0].x for p in prepared])
     targets = [p.targets(1, sim.max_steps) for p in prepared]
     n = len(prepared)
@@ -98,15 +102,33 @@ def run_lanes(blueprints: list[Blueprint], config: EvalConfig) -> tuple[list[Eva
     results = []
     for j, p in enumerate(prepared):
         trajectory = Trajectory(xs[j, : steps[j]].copy(), int(steps[j]), bool(caught[j]))
-        results.append(EvaluationResult(fitness(trajectory, sim), int(steps[j]), float(xs[j, steps[j] - 1]),
-                                        bool(caught[j]), (), p.morphology.expressed, p.morphology.culled))
+        results.append(
+            EvaluationResult(
+                fitness(trajectory, sim),
+                int(steps[j]),
+                float(xs[j, steps[j] - 1]),
+                bool(caught[j]),
+                (),
+                p.morphology.expressed,
+                p.morphology.culled,
+            )
+        )
     return results, seconds, step
 
 
 def _lane_loop(
-    model: mujoco.MjModel, data: mujoco.MjData, drive: Callable[[np.ndarray], None], substeps: int,
-    targets: list[np.ndarray], root_x: list[int], x0: np.ndarray, xs: np.ndarray, steps: np.ndarray,
-    caught: np.ndarray, done: np.ndarray, sim: SimConfig,
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    drive: Callable[[np.ndarray], None],
+    substeps: int,
+    targets: list[np.ndarray],
+    root_x: list[int],
+    x0: np.ndarray,
+    xs: np.ndarray,
+    steps: np.ndarray,
+    caught: np.ndarray,
+    done: np.ndarray,
+    sim: SimConfig,
 ) -> int:
     """Step the lane world until every lane has ended; the last control step."""
     wall = 0.0
@@ -118,7 +140,7 @@ def _lane_loop(
         for j in np.flatnonzero(~done):
             x = x0[j] + data.qpos[root_x[j]]
             xs[j, step - 1] = x
-            if is_caught(x, wall):
+            if wall > x or x < 0.0:  # caught, as in rem2d_mj.episode
                 caught[j], steps[j], done[j] = True, step, True
             elif x > sim.bonus_x:
                 steps[j], done[j] = step, True
@@ -128,7 +150,9 @@ def _lane_loop(
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--population", type=int, default=40)
     parser.add_argument("--lanes", type=int, nargs="+", default=[1, 5, 20], help="creatures per lane world")
     parser.add_argument("--repeats", type=int, default=3, help="alternated repetitions (medians reported)")
@@ -156,7 +180,9 @@ def main(argv: list[str] | None = None) -> int:
                 world_steps += steps * len(part)
             lanes[k].append(seconds / world_steps)
             lane_results[k] = results
-    print(f"population {len(blueprints)} ({creature_steps} creature-control-steps), medians of {args.repeats}")
+    print(
+        f"population {len(blueprints)} ({creature_steps} creature-control-steps), medians of {args.repeats}"
+    )
     print(f"one by one, bare stepping: {1e6 * statistics.median(bare):.1f} us per creature-control-step")
     for k in args.lanes:
         stats = agreement(reference, lane_results[k])

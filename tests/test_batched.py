@@ -81,7 +81,9 @@ def test_rem2d_mj_does_not_import_warp() -> None:
     import subprocess
     import sys
 
-    code = "import sys, rem2d_mj, rem2d_mj.batched; print('warp' in sys.modules or 'mujoco_warp' in sys.modules)"
+    code = (
+        "import sys, rem2d_mj, rem2d_mj.batched; print('warp' in sys.modules or 'mujoco_warp' in sys.modules)"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
 
