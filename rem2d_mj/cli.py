@@ -22,6 +22,7 @@ import threading
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from types import FrameType
+from typing import Any
 
 import numpy as np
 
@@ -100,9 +101,22 @@ def _cmd_random(args: argparse.Namespace) -> int:
     return 0
 
 
-def _parser() -> argparse.ArgumentParser:
+LIGHT_COMMANDS = ("report",)  # commands whose parser alone is built when named: no physics imported
+
+
+def _command(argv: Sequence[str]) -> str | None:
+    """The subcommand ``argv`` names (its first word), or ``None`` (``--help``, ``--version``, nothing)."""
+    return argv[0] if argv and not argv[0].startswith("-") else None
+
+
+def _parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The parser of every subcommand; of ``command``'s alone if it is one of :data:`LIGHT_COMMANDS`.
+
+    ``report`` reads stored runs only, so it is parsed without building the other commands'
+    parsers, which import the configuration and with it MuJoCo: the figures of finished runs need
+    neither MuJoCo nor DEAP.
+    """
     from rem2d_mj._version import __version__
-    from rem2d_mj.encodings import ENCODING_NAMES
 
     parser = argparse.ArgumentParser(
         prog="rem2d-mj",
@@ -110,6 +124,14 @@ def _parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"rem2d-mj {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    if command in LIGHT_COMMANDS:
+        from rem2d_mj.analysis.cli import add_report_command
+
+        add_report_command(sub)
+        _add_log_options(sub)
+        return parser
+
+    from rem2d_mj.encodings import ENCODING_NAMES
 
     ev = sub.add_parser("evaluate", help="simulate a blueprint or genome file and print its fitness as JSON")
     ev.add_argument(
@@ -146,12 +168,17 @@ def _parser() -> argparse.ArgumentParser:
 
     add_evolution_commands(sub)
     add_report_command(sub)
+    _add_log_options(sub)
+    return parser
+
+
+def _add_log_options(sub: Any) -> None:
+    """``-v`` and ``-q`` on every subcommand."""
     for command in sub.choices.values():
         command.add_argument(
             "-v", "--verbose", action="count", default=0, help="more log: -v information, -vv debugging"
         )
         command.add_argument("-q", "--quiet", action="count", default=0, help="errors only, no progress")
-    return parser
 
 
 def _log_handler(args: argparse.Namespace) -> logging.Handler:
@@ -188,7 +215,8 @@ def _sigterm_interrupts() -> Iterator[None]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status."""
-    args = _parser().parse_args(argv)
+    words = sys.argv[1:] if argv is None else list(argv)
+    args = _parser(_command(words)).parse_args(words)
     handler = _log_handler(args)
     try:
         with _sigterm_interrupts():

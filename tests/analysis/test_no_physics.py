@@ -24,6 +24,16 @@ report = make_report(sys.argv[1:-1], sys.argv[-1], videos=False)
 assert sys.modules["mujoco"] is None and sys.modules["deap"] is None
 print(json.dumps(report.to_dict()))
 """
+# The same through the command line, as a user runs it
+REPORT_COMMAND_WITHOUT_PHYSICS = """
+import sys
+for name in ("mujoco", "deap"):
+    sys.modules[name] = None
+from rem2d_mj.cli import main
+status = main(["report", *sys.argv[1:-1], "--output", sys.argv[-1], "--no-video"])
+assert sys.modules["mujoco"] is None and sys.modules["deap"] is None
+sys.exit(status)
+"""
 
 
 def test_the_report_of_finished_runs_needs_neither_mujoco_nor_deap(tmp_path: Path) -> None:
@@ -47,3 +57,16 @@ def test_the_report_of_finished_runs_needs_neither_mujoco_nor_deap(tmp_path: Pat
     assert figures and all(p.is_file() and p.stat().st_size > 0 for p in figures)
     assert {"fig5_fitness", "fig7_ted"} <= {p.stem for p in figures}
     assert (out / "index.html").is_file()
+
+
+def test_the_report_command_needs_neither_mujoco_nor_deap(tmp_path: Path) -> None:
+    shutil.copytree(V1_RUN, tmp_path / "runs" / "old")
+    out = tmp_path / "report"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")])}
+    done = subprocess.run(
+        [sys.executable, "-c", REPORT_COMMAND_WITHOUT_PHYSICS, str(tmp_path / "runs"), str(out)],
+        capture_output=True, text=True, env=env, cwd=tmp_path, timeout=600, check=False,
+    )
+    assert done.returncode == 0, done.stderr
+    assert (out / "index.html").is_file()
+    assert any(p.suffix == ".png" for p in out.rglob("*"))
