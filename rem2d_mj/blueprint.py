@@ -30,7 +30,7 @@ import json
 import math
 import os
 from collections.abc import Collection, Iterator, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import KW_ONLY, dataclass, field
 from typing import Any
 
 from rem2d_mj.atomic import write_json_atomic
@@ -101,6 +101,7 @@ class Node:
 
     module: Module
     controller: SineController = field(default_factory=SineController)
+    _: KW_ONLY  # where it hangs, by name: Node(module, controller, parent=0, site=Site.TOP)
     parent: int | None = None
     site: Site | None = None
     template: int | None = None

@@ -77,7 +77,7 @@ def sibling(blueprint: Blueprint, rng: np.random.Generator) -> Blueprint:
             frequency=scaled(c.frequency, FREQUENCY_RANGE),
             offset=scaled(c.offset, OFFSET_RANGE),
         )
-        nodes.append(Node(module, controller, node.parent, node.site, node.template))
+        nodes.append(Node(module, controller, parent=node.parent, site=node.site, template=node.template))
     return Blueprint(tuple(nodes), blueprint.limits)
 
 

@@ -70,8 +70,11 @@ def blueprints(draw: st.DrawFn, max_modules: int = 20, max_depth: int = 8) -> Bl
         nodes.append(
             # type: ignore[arg-type]
             Node(
-                node.module, node.controller, None if parent is None else new_index[parent], site,
-                node.template
+                node.module,
+                node.controller,
+                parent=None if parent is None else new_index[parent],
+                site=site,
+                template=node.template,
             )
         )
     return Blueprint(tuple(nodes), Limits(max_depth, max_modules))
@@ -114,8 +117,13 @@ def random_blueprint(rng, max_modules: int = 20, max_depth: int = 8) -> Blueprin
     order = preorder([children[i] for i in range(len(parents))])
     new = {old: k for k, old in enumerate(order)}
     nodes = [
-        Node(module(), controller(), None if parents[o] is None else new[parents[o]], sites[o],  # type: ignore[arg-type]
-             int(rng.integers(8)))
+        Node(
+            module(),
+            controller(),
+            parent=None if parents[o] is None else new[parents[o]],
+            site=sites[o],  # type: ignore[arg-type]
+            template=int(rng.integers(8)),
+        )
         for o in order
     ]
     return Blueprint(tuple(nodes), Limits(max_depth, max_modules))

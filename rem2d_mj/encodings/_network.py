@@ -291,7 +291,7 @@ def _preorder(grown: list[_Grown], children: list[list[int]], limits: Limits) ->
     for old in order:
         g = grown[old]
         parent = None if g.parent is None else new_index[g.parent]
-        nodes.append(Node(g.module, g.controller, parent, g.site, g.template))
+        nodes.append(Node(g.module, g.controller, parent=parent, site=g.site, template=g.template))
     return Blueprint(tuple(nodes), limits)
 
 

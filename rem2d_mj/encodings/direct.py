@@ -112,7 +112,9 @@ def _to_nodes(root: _Branch) -> tuple[Node, ...]:
     while stack:
         branch, parent = stack.pop()
         index = len(nodes)
-        nodes.append(Node(branch.module, branch.controller, parent, branch.site, branch.template))
+        nodes.append(Node(
+            branch.module, branch.controller, parent=parent, site=branch.site, template=branch.template
+        ))
         stack.extend((child, index) for child in reversed(branch.children))
     return tuple(nodes)
 

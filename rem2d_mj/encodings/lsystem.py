@@ -377,9 +377,9 @@ class LSystemEncoding:
                 Node(
                     template.module,
                     template.controller,
-                    None if parent is None else position[parent],
-                    sites[i],
-                    genome.origin(symbols[i]),
+                    parent=None if parent is None else position[parent],
+                    site=sites[i],
+                    template=genome.origin(symbols[i]),
                 )
             )
         return Blueprint(tuple(nodes), self.limits)

@@ -34,7 +34,8 @@ def _tagged_genome(seed: int = 0) -> DirectGenome:
     """The TREE genome; node ``i`` is a rectangle of width 0.6 + 0.01 i, so it can be told apart."""
     nodes = [Node(Rectangle(0.6, 0.6, 1.0), SineController(), template=0)]
     for i, (parent, site) in enumerate(TREE, start=1):
-        nodes.append(Node(Rectangle(0.6 + 0.01 * i, 0.6, 1.0), SineController(), parent, site, 0))
+        module = Rectangle(0.6 + 0.01 * i, 0.6, 1.0)
+        nodes.append(Node(module, SineController(), parent=parent, site=site, template=0))
     return DirectGenome(tuple(nodes), random_templates(np.random.default_rng(seed)))
 
 
