@@ -430,9 +430,8 @@ def plot(columns: list[Column], out: Path) -> list[str]:
     import matplotlib.pyplot as plt
 
     colours = {ENGINE: "black", "rem2d-mj": "tab:blue"}
-    extra = itertools.cycle(
-        ["tab:red", "tab:orange", "tab:green", "tab:purple", "tab:brown", "tab:pink", "tab:olive"]
-    )
+    # tab20 without its two blues (rem2d-mj's): 18 distinct colours for further columns
+    extra = itertools.cycle(matplotlib.colormaps["tab20"].colors[2:])
     for c in columns:
         colours.setdefault(c.name, next(extra))
     written = []
@@ -447,7 +446,8 @@ def plot(columns: list[Column], out: Path) -> list[str]:
         ax.set_title(LABELS[encoding])
         ax.set_xlabel("generation")
     axes[0].set_ylabel("best so far (m), median and IQR")
-    axes[0].legend(fontsize=7)
+    for ax in axes:  # each panel names its own columns (ablations run on some encodings only)
+        ax.legend(fontsize=6)
     written.append(_save(fig, out, "fitness.png"))
 
     fig, axes = plt.subplots(1, 4, figsize=(13, 3.2))
@@ -471,7 +471,8 @@ def plot(columns: list[Column], out: Path) -> list[str]:
         ax.set_title(LABELS[encoding])
         ax.set_xlabel("generation")
     axes[0].set_ylabel("mean population TED")
-    axes[0].legend(fontsize=7)
+    for ax in axes:
+        ax.legend(fontsize=6)
     written.append(_save(fig, out, "ted.png"))
     return written
 
