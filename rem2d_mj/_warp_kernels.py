@@ -31,6 +31,7 @@ def make_kernels() -> SimpleNamespace:
     def record(
         step: wp.array(dtype=int),
         root_x0: wp.array(dtype=wp.float64),
+        x_adr: int,
         qpos: wp.array2d(dtype=float),
         qvel: wp.array2d(dtype=float),
         overflow: wp.array(dtype=int),
@@ -54,7 +55,7 @@ def make_kernels() -> SimpleNamespace:
         if done[world] != 0:
             return
         k = step[0]
-        x = root_x0[world] + wp.float64(qpos[world, 0])
+        x = root_x0[world] + wp.float64(qpos[world, x_adr])
         code = wp.int32(0)  # a dynamic variable (a literal would be a constant to Warp)
         if (overflow[world] & bad_overflow) != 0:
             code = 1

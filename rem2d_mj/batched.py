@@ -51,7 +51,7 @@ import numpy as np
 
 from rem2d_mj._model_cache import Structure, structure
 from rem2d_mj.blueprint import Blueprint
-from rem2d_mj.episode import CHECK_EVERY, MAX_ROOT_JUMP, MAX_SPEED
+from rem2d_mj.episode import CHECK_EVERY, MAX_ROOT_JUMP, MAX_SPEED, root_joints
 from rem2d_mj.evaluation import EvalConfig, EvaluationResult, Evaluator, Prepared
 from rem2d_mj.fitness import fitness
 from rem2d_mj.mjcf import build_model
@@ -178,9 +178,11 @@ class _Group:
             self.hinge_qpos = wp.array(servo.hinge_qpos.astype(np.int32), dtype=int)
             self.clock_dof = wp.array(servo.clock_dof.astype(np.int32), dtype=int)
             self.targets = wp.zeros((n, TARGET_CHUNK, max(self.nu, 1)), dtype=float)
-            root_x0 = np.array([m.modules[0].x for m in morphologies], dtype=np.float64)
+            roots = [root_joints(model) for model in models]  # the same addresses in every world
+            self.x_adr = roots[0][0][0]
+            root_x0 = np.array([root[3] for root in roots], dtype=np.float64)
             self.root_x0 = wp.array(root_x0, dtype=wp.float64)
-            self.previous = wp.array(root_x0 + self.data.qpos.numpy()[:, 0], dtype=wp.float64)
+            self.previous = wp.array(root_x0 + self.data.qpos.numpy()[:, self.x_adr], dtype=wp.float64)
             self.done = wp.zeros(n, dtype=int)
             self.steps = wp.zeros(n, dtype=int)
             self.caught = wp.zeros(n, dtype=int)
@@ -243,6 +245,7 @@ class _Group:
             inputs=[
                 self.step,
                 self.root_x0,
+                self.x_adr,
                 d.qpos,
                 d.qvel,
                 d.overflow,

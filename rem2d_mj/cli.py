@@ -101,36 +101,8 @@ def _cmd_random(args: argparse.Namespace) -> int:
     return 0
 
 
-LIGHT_COMMANDS = ("report",)  # commands whose parser alone is built when named: no physics imported
-
-
-def _command(argv: Sequence[str]) -> str | None:
-    """The subcommand ``argv`` names (its first word), or ``None`` (``--help``, ``--version``, nothing)."""
-    return argv[0] if argv and not argv[0].startswith("-") else None
-
-
-def _parser(command: str | None = None) -> argparse.ArgumentParser:
-    """The parser of every subcommand; of ``command``'s alone if it is one of :data:`LIGHT_COMMANDS`.
-
-    ``report`` reads stored runs only, so it is parsed without building the other commands'
-    parsers, which import the configuration and with it MuJoCo: the figures of finished runs need
-    neither MuJoCo nor DEAP.
-    """
-    from rem2d_mj._version import __version__
-
-    parser = argparse.ArgumentParser(
-        prog="rem2d-mj",
-        description="Evolve the body and controller of 2D modular creatures in MuJoCo.",
-    )
-    parser.add_argument("--version", action="version", version=f"rem2d-mj {__version__}")
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    if command in LIGHT_COMMANDS:
-        from rem2d_mj.analysis.cli import add_report_command
-
-        add_report_command(sub)
-        _add_log_options(sub)
-        return parser
-
+def _add_creature_commands(sub: Any) -> None:
+    """``evaluate`` and ``random``."""
     from rem2d_mj.encodings import ENCODING_NAMES
 
     ev = sub.add_parser("evaluate", help="simulate a blueprint or genome file and print its fitness as JSON")
@@ -163,13 +135,54 @@ def _parser(command: str | None = None) -> argparse.ArgumentParser:
     rnd.add_argument("-o", "--output", type=Path, required=True, help="genome JSON file to write")
     rnd.set_defaults(func=_cmd_random)
 
-    from rem2d_mj.analysis.cli import add_report_command
+
+def _add_evolution_commands(sub: Any) -> None:
     from rem2d_mj.evolution.cli import add_evolution_commands
 
     add_evolution_commands(sub)
+
+
+def _add_report_command(sub: Any) -> None:
+    from rem2d_mj.analysis.cli import add_report_command
+
     add_report_command(sub)
+
+
+# command -> what adds its parser (with its siblings), in the order of --help; each imports only
+# what its own commands need, so `report` (stored runs only) imports neither MuJoCo nor DEAP
+COMMAND_GROUPS: dict[str, Callable[[Any], None]] = {
+    "evaluate": _add_creature_commands,
+    "random": _add_creature_commands,
+    "evolve": _add_evolution_commands,
+    "resume": _add_evolution_commands,
+    "sweep": _add_evolution_commands,
+    "report": _add_report_command,
+}
+
+
+def _parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The command line's parser: with the subcommand ``command``'s group alone when it is one
+    (a command's parser imports its modules), every subcommand otherwise (``--help``, a typo)."""
+    from rem2d_mj._version import __version__
+
+    parser = argparse.ArgumentParser(
+        prog="rem2d-mj",
+        description="Evolve the body and controller of 2D modular creatures in MuJoCo.",
+    )
+    parser.add_argument("--version", action="version", version=f"rem2d-mj {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    if command in COMMAND_GROUPS:
+        COMMAND_GROUPS[command](sub)
+    else:
+        for add in dict.fromkeys(COMMAND_GROUPS.values()):  # each group once, in order
+            add(sub)
     _add_log_options(sub)
     return parser
+
+
+def _command(argv: Sequence[str]) -> str | None:
+    """The subcommand ``argv`` names (its first word), or ``None`` (``--help``, ``--version``, nothing)."""
+    return argv[0] if argv and not argv[0].startswith("-") else None
 
 
 def _add_log_options(sub: Any) -> None:

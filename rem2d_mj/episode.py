@@ -47,6 +47,7 @@ __all__ = [
     "Wall",
     "has_reset_warning",
     "reset_warnings",
+    "root_joints",
 ]
 
 WALL_SPEED = 0.04  # m per control step (2 m/s), the original's wall of death
@@ -95,6 +96,30 @@ def has_reset_warning(warnings: Sequence[mujoco.MjWarningStat]) -> bool:
     return any(w.number for w in warnings)
 
 
+def root_joints(
+    model: mujoco.MjModel,
+) -> tuple[tuple[int, ...], tuple[int, ...], int, float, float]:
+    """Where a model keeps its root's state: the ``qpos`` and ``qvel`` addresses of the joints
+    :data:`ROOT_JOINTS`, the root's body id and its build x and z (its body's position in the
+    model, where the slides are 0). Every reader of the root (:class:`Root`, the batched path)
+    resolves it here.
+
+    Raises:
+        ValueError: the model lacks one of the root joints.
+    """
+    ids = []
+    for name in ROOT_JOINTS:
+        joint = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
+        if joint < 0:
+            raise ValueError(
+                f"model: no joint {name!r}; a creature's root has the joints {', '.join(ROOT_JOINTS)}"
+            )
+        ids.append(joint)
+    body = int(model.jnt_bodyid[ids[0]])
+    x0, _, z0 = model.body_pos[body].tolist()
+    return tuple(model.jnt_qposadr[ids].tolist()), tuple(model.jnt_dofadr[ids].tolist()), body, x0, z0
+
+
 class Root:
     """The root module's pose and velocity in one ``MjData``, read through its joints' names.
 
@@ -121,19 +146,8 @@ class Root:
     __slots__ = ("_data", "body", "dof", "qpos", "x0", "z0")
 
     def __init__(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
-        ids = []
-        for name in ROOT_JOINTS:
-            joint = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
-            if joint < 0:
-                raise ValueError(
-                    f"model: no joint {name!r}; a creature's root has the joints {', '.join(ROOT_JOINTS)}"
-                )
-            ids.append(joint)
         self._data = data
-        self.qpos: tuple[int, ...] = tuple(model.jnt_qposadr[ids].tolist())
-        self.dof: tuple[int, ...] = tuple(model.jnt_dofadr[ids].tolist())
-        self.body = int(model.jnt_bodyid[ids[0]])
-        self.x0, _, self.z0 = model.body_pos[self.body].tolist()
+        self.qpos, self.dof, self.body, self.x0, self.z0 = root_joints(model)
 
     def x(self) -> float:
         """The root's x (m)."""

@@ -11,6 +11,7 @@ tolerance: ``docs/performance.md`` ("A batched path") gives what was measured.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -72,7 +73,7 @@ def test_closed_loop_creatures_are_refused(batched_evaluator) -> None:
     node = blueprint.nodes[1]
     gains = SineController(node.controller.amplitude, angle_gain=0.5)
     nodes = list(blueprint.nodes)
-    nodes[1] = type(node)(node.module, gains, node.parent, node.site, node.template)
+    nodes[1] = dataclasses.replace(node, controller=gains)
     with pytest.raises(ValueError, match="closed-loop"):
         batched_evaluator([type(blueprint)(tuple(nodes), blueprint.limits)])
 

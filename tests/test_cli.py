@@ -33,3 +33,13 @@ def test_verbosity_flags_set_the_log_level(
     assert [line.split(" ")[3] for line in lines] == shown
     assert all(line.startswith("rem2d-mj: ") for line in lines)
     assert logging.getLogger("rem2d_mj").handlers == []  # removed after the command
+
+
+def test_every_command_is_built_by_its_group_alone() -> None:
+    def commands(parser: argparse.ArgumentParser) -> set[str]:
+        sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+        return set(sub.choices)
+
+    assert commands(cli._parser()) == set(cli.COMMAND_GROUPS)  # the table names every command
+    for command in cli.COMMAND_GROUPS:
+        assert command in commands(cli._parser(command))

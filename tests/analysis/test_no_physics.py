@@ -14,26 +14,35 @@ from rem2d_mj.evolution import evolve
 
 REPO = Path(__file__).resolve().parents[2]
 V1_RUN = REPO / "tests" / "data" / "run_v1"  # written by the version 1 store (tests/test_store.py)
-# Run in a fresh interpreter where importing mujoco or deap (or anything that needs them) fails
-REPORT_WITHOUT_PHYSICS = """
+# Each script runs in a fresh interpreter where importing mujoco or deap (or anything that needs
+# them) fails
+BLOCK_PHYSICS = """
 import json, sys
 for name in ("mujoco", "deap"):
     sys.modules[name] = None  # `import mujoco` raises ImportError from here on
+"""
+REPORT_WITHOUT_PHYSICS = BLOCK_PHYSICS + """
 from rem2d_mj.analysis import make_report
 report = make_report(sys.argv[1:-1], sys.argv[-1], videos=False)
 assert sys.modules["mujoco"] is None and sys.modules["deap"] is None
 print(json.dumps(report.to_dict()))
 """
 # The same through the command line, as a user runs it
-REPORT_COMMAND_WITHOUT_PHYSICS = """
-import sys
-for name in ("mujoco", "deap"):
-    sys.modules[name] = None
+REPORT_COMMAND_WITHOUT_PHYSICS = BLOCK_PHYSICS + """
 from rem2d_mj.cli import main
 status = main(["report", *sys.argv[1:-1], "--output", sys.argv[-1], "--no-video"])
 assert sys.modules["mujoco"] is None and sys.modules["deap"] is None
 sys.exit(status)
 """
+
+
+def _run_blocked(script: str, runs: Path, out: Path) -> subprocess.CompletedProcess[str]:
+    """Run ``script`` on ``runs`` and ``out`` in a fresh interpreter, in ``runs``' parent folder."""
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")])}
+    return subprocess.run(
+        [sys.executable, "-c", script, str(runs), str(out)],
+        capture_output=True, text=True, env=env, cwd=runs.parent, timeout=600, check=False,
+    )
 
 
 def test_the_report_of_finished_runs_needs_neither_mujoco_nor_deap(tmp_path: Path) -> None:
@@ -43,11 +52,7 @@ def test_the_report_of_finished_runs_needs_neither_mujoco_nor_deap(tmp_path: Pat
     )
     evolve(config, tmp_path / "runs" / "new")
     out = tmp_path / "report"
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")])}
-    done = subprocess.run(
-        [sys.executable, "-c", REPORT_WITHOUT_PHYSICS, str(tmp_path / "runs"), str(out)],
-        capture_output=True, text=True, env=env, cwd=tmp_path, timeout=600, check=False,
-    )
+    done = _run_blocked(REPORT_WITHOUT_PHYSICS, tmp_path / "runs", out)
     assert done.returncode == 0, done.stderr
     report = json.loads(done.stdout.splitlines()[-1])
     assert report["runs"] == 2
@@ -62,11 +67,7 @@ def test_the_report_of_finished_runs_needs_neither_mujoco_nor_deap(tmp_path: Pat
 def test_the_report_command_needs_neither_mujoco_nor_deap(tmp_path: Path) -> None:
     shutil.copytree(V1_RUN, tmp_path / "runs" / "old")
     out = tmp_path / "report"
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")])}
-    done = subprocess.run(
-        [sys.executable, "-c", REPORT_COMMAND_WITHOUT_PHYSICS, str(tmp_path / "runs"), str(out)],
-        capture_output=True, text=True, env=env, cwd=tmp_path, timeout=600, check=False,
-    )
+    done = _run_blocked(REPORT_COMMAND_WITHOUT_PHYSICS, tmp_path / "runs", out)
     assert done.returncode == 0, done.stderr
     assert (out / "index.html").is_file()
     assert any(p.suffix == ".png" for p in out.rglob("*"))
