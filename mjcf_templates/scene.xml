@@ -20,6 +20,12 @@
        limits and contacts below act as hard constraints. -->
   <option timestep="0.02" integrator="implicitfast" gravity="0 0 -10" iterations="50"
           ls_iterations="20" tolerance="1e-10"/>
+  <!-- Impacts as Box2D resolves them (rem2d_mj/impacts.py): a physics step after which a module is
+       more than 0.01 m below its resting distance from the ground (Box2D's time-of-impact trigger)
+       is taken again as 4 sub-steps. [substeps, depth (m)]; substeps 1 switches it off. -->
+  <custom>
+    <numeric name="rem2d_impacts" data="4 0.01"/>
+  </custom>
   <visual>
     <global offwidth="1280" offheight="720" azimuth="90" elevation="0"/>
     <quality shadowsize="0"/>

@@ -8,6 +8,8 @@ a plain MuJoCo program needs to replay the evaluation, as ``<custom>`` numeric d
 * ``rem2d_episode``: ``[control_dt, servo_gain, wall_speed, max_steps, bonus_x, root_x0]``: the
   control step (s), the motors' gain (1/s), the wall of death's speed (m per control step), the
   step cap, the x past which a run ends with a time bonus, and the root's x in the build pose;
+* ``rem2d_impacts`` (from the scene template): ``[substeps, depth]``, the impact rule of
+  :mod:`rem2d_mj.impacts`;
 * ``m{i}_controller`` for each motor (the tendon ``m{i}_servo``): ``[amplitude, phase,
   frequency, offset]`` of its sine (rad, rad, rad/s, rad), and ``m{i}_feedback``
   ``[k_angle, k_contact, k_orientation]`` for a closed-loop joint.

@@ -82,6 +82,7 @@ from rem2d_mj.controller import JOINT_LIMIT, MAX_TARGET, SineController
 from rem2d_mj.episode import Episode, Wall
 from rem2d_mj.errors import Rem2dError
 from rem2d_mj.evaluation import EvalConfig, prepare
+from rem2d_mj.impacts import Stepper
 from rem2d_mj.mjcf import names
 from rem2d_mj.modules import Disc, Rectangle, Site
 from rem2d_mj.servo import Servo
@@ -209,7 +210,7 @@ class Rem2dEnv(gym.Env[np.ndarray, np.ndarray]):
         self._prepared = prepare(self.blueprint, config)
         self.model = self._prepared.model
         self.data = mujoco.MjData(self.model)
-        self._substeps = substeps_for(self.model)
+        self._stepper = Stepper(self.model, self.data, substeps_for(self.model))
         self._episode = Episode(self.model, self.data, config.simulation)
         self._wall = Wall(self.model)
         self._servo = Servo.of(self.model)
@@ -307,7 +308,7 @@ class Rem2dEnv(gym.Env[np.ndarray, np.ndarray]):
         if self._servo.n:
             self._servo.drive(self.data, np.asarray(targets, dtype=np.float64))
         try:
-            mujoco.mj_step(self.model, self.data, nstep=self._substeps)
+            self._stepper()
         except mujoco.FatalError:
             episode.fail()
         else:

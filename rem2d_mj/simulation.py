@@ -33,6 +33,7 @@ from rem2d_mj._libmujoco import timers_off
 from rem2d_mj.controller import CONTROL_DT, feedback_targets
 from rem2d_mj.episode import BONUS_X, MAX_SPEED, MAX_STEPS, WALL_SPEED, Episode
 from rem2d_mj.errors import ConfigError
+from rem2d_mj.impacts import Stepper
 from rem2d_mj.servo import Servo
 
 __all__ = [
@@ -219,7 +220,7 @@ def _step_loop(
     chunk_end = 0  # last control step of the current chunk of targets
     feedback = None if gains is None or not nu else _Feedback(model, data, servo, episode.root.qpos[2], gains)
     drive = servo.driver(data) if nu else None
-    step_fn, end_step = mujoco.mj_step, episode.end_step
+    step_fn, end_step = Stepper(model, data, substeps), episode.end_step
     for step in range(1, max_steps + 1):
         if step > chunk_end:
             chunk_start = step
@@ -230,7 +231,7 @@ def _step_loop(
         elif drive is not None:
             drive(chunk[step - chunk_start])
         try:
-            step_fn(model, data, substeps)
+            step_fn()
         except mujoco.FatalError:
             episode.fail()
             break

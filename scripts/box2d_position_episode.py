@@ -72,6 +72,7 @@ from rem2d_mj import Blueprint, Disc, Node, Rectangle
 from rem2d_mj import episode as rules
 from rem2d_mj.evaluation import EvalConfig, Prepared, prepare
 from rem2d_mj.fitness import fitness
+from rem2d_mj.impacts import Stepper
 from rem2d_mj.mjcf import names
 from rem2d_mj.servo import Servo
 from rem2d_mj.simulation import SimConfig, StepHook, Trajectory
@@ -482,6 +483,9 @@ def run_episode(blueprint: Blueprint, emulate: bool, pairs: str = "mujoco", max_
     data = mujoco.MjData(model)
     servo = Servo.of(model)
     solver = Box2DPositionSolver(prepared, pairs, parts, readback) if emulate else None
+    # without the emulation: rem2d-mj's own physics step (its impact rule included); with it, plain
+    # MuJoCo steps, the world the emulation was studied on (docs/fidelity.md)
+    stepper = Stepper(model, data) if solver is None else None
     episode = rules.Episode(model, data, SimConfig(max_steps=max_steps))
     xs: list[float] = []
     targets = prepared.targets(1, 128)
@@ -494,7 +498,10 @@ def run_episode(blueprint: Blueprint, emulate: bool, pairs: str = "mujoco", max_
             servo.drive(data, targets[step - chunk_start])
         before = data.qpos.copy()
         try:
-            mujoco.mj_step(model, data)
+            if stepper is not None:
+                stepper()
+            else:
+                mujoco.mj_step(model, data)
         except mujoco.FatalError:
             episode.fail()
             break

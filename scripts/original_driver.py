@@ -10,7 +10,8 @@ Usage (from anywhere)::
     ORIG=path/to/gym_rem2D/ModularER_2D      # the original checkout (running_the_original.md)
     path/to/its/venv/bin/python scripts/original_driver.py --original-dir $ORIG \
         evaluate --in blueprints.jsonl --out results.jsonl [--trajectory] [--workers N] \
-                 [--substeps K] [--velocity-iterations N]
+                 [--substeps K] [--velocity-iterations N] [--position-iterations N]
+                 [--no-continuous] [--no-warm-starting]
     path/to/its/venv/bin/python scripts/original_driver.py --original-dir $ORIG \
         evolve --encoding direct --generations 20 --population 100 --seed 1 --workers 1 --out DIR
 
@@ -118,13 +119,22 @@ def setup_original(original_dir: str):
     return R
 
 
-def patch_box2d_step(substeps: int = 1, velocity_iterations: int | None = None) -> None:
+def patch_box2d_step(
+    substeps: int = 1,
+    velocity_iterations: int | None = None,
+    position_iterations: int | None = None,
+    continuous: bool = True,
+    warm_starting: bool = True,
+) -> None:
     """Numerical studies of the original itself: split every Box2D world step in ``substeps``
-    equal parts (the motor speeds are set once per control step, as always) and/or run its
-    velocity solver for ``velocity_iterations`` instead of the original's 180. The defaults leave
+    equal parts (the motor speeds are set once per control step, as always), run its velocity
+    solver for ``velocity_iterations`` instead of the original's 180 or its position solver for at
+    most ``position_iterations`` instead of 60, and/or switch off Box2D's continuous collision
+    (``continuous=False``: no time-of-impact sub-steps) or its warm starting. The defaults leave
     Box2D as it is.
     """
-    if substeps <= 1 and velocity_iterations is None:
+    if (substeps <= 1 and velocity_iterations is None and position_iterations is None
+            and continuous and warm_starting):
         return
     import Box2D
 
@@ -132,9 +142,12 @@ def patch_box2d_step(substeps: int = 1, velocity_iterations: int | None = None) 
     step = getattr(world, "_rem2d_plain_step", world.Step)
 
     def patched(self, dt, vel_iterations, pos_iterations):
-        iterations = velocity_iterations if velocity_iterations is not None else vel_iterations
+        self.continuousPhysics = continuous
+        self.warmStarting = warm_starting
+        v_it = velocity_iterations if velocity_iterations is not None else vel_iterations
+        p_it = position_iterations if position_iterations is not None else pos_iterations
         for _ in range(max(1, substeps)):
-            step(self, dt / max(1, substeps), iterations, pos_iterations)
+            step(self, dt / max(1, substeps), v_it, p_it)
 
     world._rem2d_plain_step = step
     world.Step = patched
@@ -395,7 +408,8 @@ def cmd_evaluate(args):
     with open(args.input) as fh:
         lines = [ln for ln in fh if ln.strip()]
     setup_original(args.original_dir)
-    patch_box2d_step(args.substeps, args.velocity_iterations)
+    patch_box2d_step(args.substeps, args.velocity_iterations, args.position_iterations,
+                     not args.no_continuous, not args.no_warm_starting)
     jobs = [(ln, args.trajectory) for ln in lines]
     t0 = time.perf_counter()
     if args.workers > 1:
@@ -572,6 +586,13 @@ def main(argv=None):
         "--velocity-iterations", type=int, default=None,
         help="Box2D velocity iterations instead of the original's 180"
     )
+    ev.add_argument(
+        "--position-iterations", type=int, default=None,
+        help="at most this many Box2D position iterations instead of the original's 60"
+    )
+    ev.add_argument("--no-continuous", action="store_true",
+                    help="switch off Box2D's continuous collision (its time-of-impact sub-steps)")
+    ev.add_argument("--no-warm-starting", action="store_true", help="switch off Box2D's warm starting")
     eo = sub.add_parser("evolve", help="run the original's EA with Table 1 settings")
     eo.add_argument("--encoding", choices=sorted(TABLE1_RATES), required=True)
     eo.add_argument("--generations", type=int, required=True)

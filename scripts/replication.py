@@ -2,7 +2,7 @@
 
 The method and the results: docs/replication.md.
 
-Two subcommands:
+Three subcommands:
 
 ``original`` runs the protocol's main experiment in the original gym_rem2D (through
 ``scripts/original_driver.py``, under the original's own Python; see
@@ -10,6 +10,12 @@ shared/reference/running_the_original.md): every encoding x ``--seeds`` seeds, p
 Table 1 rates, ``--generations`` generations after the initial one, each population of every tenth
 generation written as blueprints. One run directory per encoding and seed, ``done`` when finished,
 so the command can be stopped and started again; finished runs are skipped.
+
+``original-sweep`` runs the reduced rate sweep of C1 and C2 in the original, the same cells as
+``reproduce_paper.py --scale replication`` (per encoding the 4 x 4 rates 0.02, 0.08, 0.32, 1.0,
+population 50, generations 0-19, one seed): ``sweeps/<encoding>/c<ctrl>_m<morph>`` under
+``--out``, ``done`` when finished. ``--worker K/N`` runs every N-th cell starting at the K-th, so
+N processes share the sweep.
 
 ``summarize`` reads the original's runs and one or more rem2d-mj protocol folders (made by
 ``scripts/reproduce_paper.py --scale replication``; the first is rem2d-mj's default, any further
@@ -22,6 +28,8 @@ Usage::
 
     python scripts/replication.py original --original-dir ORIG --original-python ORIG_VENV/bin/python \
         --out results/original --seeds 10 --generations 20
+    python scripts/replication.py original-sweep --original-dir ORIG --original-python ORIG_VENV/bin/python \
+        --out results/original --worker 1/2    # and --worker 2/2 in a second process
     python scripts/replication.py summarize --original results/original \
         --rem2d rem2d-mj=results/default --rem2d compat-original=results/original-profile \
         --out docs/replication
@@ -54,6 +62,10 @@ TED_EVERY = 10  # generations between stored populations (the original's dumps)
 TED_TOLERANCE = 0.20  # a faithful profile's population TED is within 20 % of the original's
 ALPHA = 0.05
 ENGINE = "gym_rem2D"  # the column of the original code's runs
+SWEEP_RATES = (0.02, 0.08, 0.32, 1.0)  # reproduce_paper.py --scale replication's sweep
+SWEEP_POPULATION = 50
+SWEEP_GENERATIONS = 19  # after the initial one: 20 generations, 1,000 evaluations
+SWEEP_SEED = 1
 LABELS = {"direct": "Direct", "lsystem": "L-System", "cppn": "CPPN", "ce": "CE"}
 
 
@@ -345,6 +357,21 @@ def read_sweep(root: Path) -> dict[str, Any]:
     return out
 
 
+def read_original_sweep(root: Path) -> dict[str, Any]:
+    """``read_sweep`` for the cells of ``replication.py original-sweep`` under ``root/sweeps``."""
+    out: dict[str, Any] = {}
+    for encoding in ENCODING_NAMES:
+        cells: dict[str, list[tuple[float, float]]] = {}
+        for done in sorted((root / "sweeps" / encoding).glob("c*_m*/done")):
+            run = read_original_run(done.parent)
+            controller, morphology = (float(x[1:]) for x in done.parent.name.split("_"))
+            key = f"{controller:g},{morphology:g}"
+            cells.setdefault(key, []).append((run.accumulated_best, run.ted[max(run.ted)]))
+        if cells:
+            out[encoding] = cells
+    return out
+
+
 def _by_rate(cells: dict[str, list[tuple[float, float]]], axis: int, what: int) -> list[list[float]]:
     groups: dict[str, list[float]] = {}
     for key, values in cells.items():
@@ -536,6 +563,46 @@ def cmd_original(args: argparse.Namespace) -> int:
     return 0
 
 
+def _parse_worker(text: str) -> tuple[int, int]:
+    k, _, n = text.partition("/")
+    if not (k.isdigit() and n.isdigit() and 1 <= int(k) <= int(n)):
+        raise argparse.ArgumentTypeError(f"expected K/N with 1 <= K <= N, got {text!r}")
+    return int(k), int(n)
+
+
+def sweep_cells() -> list[tuple[str, float, float]]:
+    """Every (encoding, controller rate, morphological rate) of the sweep, in the order they are run."""
+    return [(e, c, m) for e in ENCODING_NAMES for c in SWEEP_RATES for m in SWEEP_RATES]
+
+
+def cmd_original_sweep(args: argparse.Namespace) -> int:
+    driver = HERE / "original_driver.py"
+    k, n = args.worker
+    for index, (encoding, controller, morphology) in enumerate(sweep_cells()):
+        if index % n != k - 1:
+            continue
+        run = args.out / "sweeps" / encoding / f"c{controller:g}_m{morphology:g}"
+        if (run / "done").exists():
+            continue
+        run.parent.mkdir(parents=True, exist_ok=True)
+        command = [
+            str(args.original_python), "-W", "ignore", str(driver), "--original-dir", str(args.original_dir),
+            "evolve", "--encoding", encoding, "--generations", str(SWEEP_GENERATIONS),
+            "--population", str(SWEEP_POPULATION), "--seed", str(SWEEP_SEED),
+            "--rates", f"{controller:g},{morphology:g}",
+            "--population-every", str(SWEEP_GENERATIONS), "--out", str(run),
+        ]
+        with open(run.parent / f"{run.name}.log", "w") as log:
+            status = subprocess.run(command, stdout=log, stderr=subprocess.STDOUT, check=False).returncode
+        if status != 0:
+            print(f"replication: the original's sweep cell {encoding}/{run.name} failed (exit {status}); "
+                  "see its .log", file=sys.stderr)
+            return 1
+        (run / "done").touch()
+        print(f"{encoding}/{run.name}: done", flush=True)
+    return 0
+
+
 def cmd_summarize(args: argparse.Namespace) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     original = read_original(args.original)
@@ -551,6 +618,9 @@ def cmd_summarize(args: argparse.Namespace) -> int:
             return 2
         columns.append(read_rem2d(name, Path(folder)))
         sweeps[name] = read_sweep(Path(folder))
+    original_sweep = read_original_sweep(args.original)
+    if original_sweep:
+        sweeps[ENGINE] = original_sweep
     summaries = {c.name: column_summary(c) for c in columns}
     claims = {c.name: claims_for(summaries[c.name], sweeps.get(c.name)) for c in columns}
     result = {
@@ -648,13 +718,20 @@ def main(argv: list[str] | None = None) -> int:
     o.add_argument(
         "--generations", type=int, default=20, help="generations after the initial one (default 20)"
     )
+    w = sub.add_parser("original-sweep", help="run the reduced rate sweep (C1, C2) in the original")
+    w.add_argument("--original-dir", type=Path, required=True, help="the original's ModularER_2D folder")
+    w.add_argument("--original-python", type=Path, required=True, help="the Python of the original's venv")
+    w.add_argument("--out", type=Path, required=True)
+    w.add_argument("--worker", type=_parse_worker, default=(1, 1), metavar="K/N",
+                   help="run every N-th cell from the K-th (default 1/1: all)")
     s = sub.add_parser("summarize", help="three columns per claim, figures, claims.csv")
     s.add_argument("--original", type=Path, required=True, help="the folder of `replication.py original`")
     s.add_argument("--rem2d", action="append", default=[], metavar="NAME=DIR",
                    help="a reproduce_paper.py --scale replication folder (first: the default profile)")
     s.add_argument("--out", type=Path, required=True)
     args = parser.parse_args(argv)
-    return cmd_original(args) if args.command == "original" else cmd_summarize(args)
+    commands = {"original": cmd_original, "original-sweep": cmd_original_sweep, "summarize": cmd_summarize}
+    return commands[args.command](args)
 
 
 if __name__ == "__main__":

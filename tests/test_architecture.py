@@ -48,8 +48,9 @@ class Layer:
 
 LAYERS: tuple[Layer, ...] = (
     Layer("core", ("errors", "_version", "_registration", "controller", "modules")),
-    # what reads MuJoCo's compiled models and nothing of ours: the C fast paths, the motors, the episode
-    Layer("bindings", ("_libmujoco", "servo", "episode"), mujoco=True),
+    # what reads MuJoCo's compiled models and nothing of ours: the C fast paths, the motors, the episode,
+    # the impact rule's physics step
+    Layer("bindings", ("_libmujoco", "servo", "episode", "impacts"), mujoco=True),
     Layer("files", ("atomic", "inputs", "lock"), uses=("core",), peers=True),
     Layer("course", ("terrain",), uses=("core",)),
     Layer("blueprint", ("blueprint",), uses=("core", "files")),

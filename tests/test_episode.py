@@ -13,6 +13,7 @@ from rem2d_mj.controller import SineController
 from rem2d_mj.env import Rem2dEnv
 from rem2d_mj.episode import ROOT_JOINTS, Episode, Root
 from rem2d_mj.evaluation import EvalConfig, prepare
+from rem2d_mj.impacts import Stepper
 from rem2d_mj.modules import Disc, Rectangle, Site
 from rem2d_mj.simulation import SimConfig, simulate
 
@@ -80,15 +81,15 @@ def test_an_exploding_creature_gets_the_same_flags_from_the_env_and_simulate(nam
 def test_a_fatal_error_in_a_step_gets_the_same_flag_from_the_env_and_simulate(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    real_step, calls = mujoco.mj_step, [0]
+    real_step, calls = Stepper.__call__, [0]
 
-    def failing(*args: object, **kwargs: object) -> None:  # the 7th control step's physics fails
+    def failing(self: Stepper) -> None:  # the 7th control step's physics fails
         calls[0] += 1
         if calls[0] == 7:
             raise mujoco.FatalError("mj_step: a fatal error")
-        real_step(*args, **kwargs)
+        real_step(self)
 
-    monkeypatch.setattr(mujoco, "mj_step", failing)
+    monkeypatch.setattr(Stepper, "__call__", failing)
     sim_flags, steps, root_x, env_flags, taken, xs = _both(lambda model: calls.__setitem__(0, 0))
     assert sim_flags == ("fatal_error",) and steps == 6
     assert tuple(env_flags) == sim_flags and taken == 7

@@ -29,9 +29,11 @@ WALKER = Blueprint(
 def test_motionless_root_scores_its_start_x() -> None:
     result = evaluate(Blueprint((Node(Rectangle(0.6, 1.0)),)))
     assert result.caught and not result.flags
-    assert result.fitness == pytest.approx(5.0, abs=0.01)
-    # the wall (0.04 m per step from 0) passes x = 5 after 125 steps
-    assert result.steps == 125
+    assert result.fitness == pytest.approx(5.0, abs=1e-9)
+    # the wall (0.04 m per step from 0, a running sum: 5.0000000000000036 after 125 steps) passes
+    # x = 5 after 125 steps; the landing leaves the root within 1e-11 m of 5, and that decides
+    # whether the wall passes it at step 125 or 126
+    assert result.steps in (125, 126)
 
 
 def test_same_blueprint_same_fitness_bit_for_bit() -> None:

@@ -1,0 +1,132 @@
+"""Impacts as Box2D resolves them: a step that drives a module deep into the ground is taken again.
+
+Box2D (the original's engine) solves contacts that exist at a step's start, like MuJoCo; a module
+that would sink deep into the ground *within* a step is then handled by its continuous collision:
+the body is moved back to its time of impact (where the shapes' cores are ``max(linear slop,
+skins - 3 linear slops)`` = 0.005 m apart, 1 cm below where a resting module sits, for boxes and
+discs alike) and the impact is solved there, inside the step. MuJoCo has no time of impact, so a
+fast module lands a whole step late, up to a step's travel deep, and is pushed out over the next
+steps. Here the step is taken again: :class:`Stepper` takes each physics step as ``mj_step``
+does, and when after it a module-ground contact is more than ``depth`` below its resting distance
+(the contact's margin), it restores the step's start and takes the step as ``substeps`` equal
+sub-steps, which catch the impact within a fraction of the step. The original's own creatures
+lean on Box2D's version of this: switched off in the original, its L-System elites lose a
+quarter of their fitness (``docs/fidelity.md``).
+
+The rule is part of the world, so the model carries it: the scene template's ``<custom>``
+numeric ``rem2d_impacts`` is ``[substeps, depth]`` (4, 0.01 m); a model without it (or with
+``substeps`` 1) steps exactly as ``mj_step``. A creature file therefore replays with its rule
+(``docs/examples/replay_mjcf.py`` implements it with plain MuJoCo).
+
+The check costs no extra collision detection: after a step the :class:`Stepper` computes the
+position stage at the new state (collisions and constraint rows, which it reads), and the next
+step reuses it (``mj_forwardSkip`` past the position stage), which gives the same numbers as
+``mj_step`` bit for bit.
+"""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+
+__all__ = ["IMPACTS_NUMERIC", "Stepper", "impact_rule"]
+
+IMPACTS_NUMERIC = "rem2d_impacts"
+
+_STATE = mujoco.mjtState.mjSTATE_INTEGRATION
+_POSITION_STAGE = int(mujoco.mjtStage.mjSTAGE_POS)
+_SKIPPABLE = {int(mujoco.mjtIntegrator.mjINT_EULER), int(mujoco.mjtIntegrator.mjINT_IMPLICIT),
+              int(mujoco.mjtIntegrator.mjINT_IMPLICITFAST)}
+
+
+def impact_rule(model: mujoco.MjModel) -> tuple[int, float]:
+    """The model's impact rule ``(substeps, depth)``: ``(1, inf)`` (none) without ``rem2d_impacts``.
+
+    Raises:
+        ValueError: the numeric is not ``[substeps >= 1 (an integer), depth >= 0 (m)]``.
+    """
+    index = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, IMPACTS_NUMERIC)
+    if index < 0:
+        return 1, math.inf
+    adr, size = int(model.numeric_adr[index]), int(model.numeric_size[index])
+    values = model.numeric_data[adr : adr + size]
+    if size != 2 or not (values[0] >= 1 and float(values[0]).is_integer()) or not (
+        math.isfinite(values[1]) and values[1] >= 0
+    ):
+        raise ValueError(
+            f"model numeric {IMPACTS_NUMERIC}: expected [substeps >= 1, depth >= 0], got {values.tolist()}"
+        )
+    return int(values[0]), float(values[1])
+
+
+class Stepper:
+    """``mj_step(model, data, nstep)`` with the model's impact rule, as a callable.
+
+    Args:
+        model: a compiled creature (its rule: :func:`impact_rule`).
+        data: its data; the stepper may be made at any state. The position stage it computed
+            after a step is reused by the next one while ``data.time`` is where it left it;
+            code that writes ``qpos`` between calls without stepping must also change the time
+            (``mj_resetData`` does) or call ``mj_forward`` (which recomputes the stage).
+        nstep: physics steps per call (the control step's substeps); the rule applies to each.
+
+    Attributes:
+        impacts: how many physics steps were taken again in sub-steps so far.
+    """
+
+    __slots__ = ("_data", "_depth", "_integrate", "_model", "_nstep", "_skip", "_state", "_substeps",
+                 "_time", "impacts")
+
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, nstep: int = 1) -> None:
+        self._model, self._data, self._nstep = model, data, nstep
+        self._substeps, self._depth = impact_rule(model)
+        self._state = np.empty(mujoco.mj_stateSize(model, _STATE))
+        self._time = math.nan  # data.time where this stepper last computed the position stage
+        integrator = int(model.opt.integrator)
+        self._skip = integrator in _SKIPPABLE and not model.nsensor
+        euler = integrator == int(mujoco.mjtIntegrator.mjINT_EULER)
+        self._integrate = mujoco.mj_Euler if euler else mujoco.mj_implicit
+        self.impacts = 0
+
+    @property
+    def active(self) -> bool:
+        """Whether the model has an impact rule (``substeps`` above 1)."""
+        return self._substeps > 1
+
+    def __call__(self) -> None:
+        """Take the physics steps of one call; raises ``mujoco.FatalError`` as ``mj_step`` does."""
+        m, d = self._model, self._data
+        if self._substeps <= 1:
+            mujoco.mj_step(m, d, self._nstep)
+            return
+        state, depth = self._state, self._depth
+        for _ in range(self._nstep):
+            mujoco.mj_getState(m, d, state, _STATE)
+            if self._skip and d.time == self._time:
+                # mj_step with the position stage this stepper computed at this state
+                mujoco.mj_checkPos(m, d)
+                mujoco.mj_checkVel(m, d)
+                if d.time == self._time:  # not reset by the checks: the stage still holds
+                    mujoco.mj_forwardSkip(m, d, _POSITION_STAGE, 0)
+                else:
+                    mujoco.mj_forward(m, d)
+                mujoco.mj_checkAcc(m, d)
+                self._integrate(m, d)
+            else:
+                mujoco.mj_step(m, d)
+            mujoco.mj_fwdPosition(m, d)
+            if d.ncon:
+                contact = d.contact
+                if (contact.dist < contact.includemargin - depth).any():  # too deep: again, in sub-steps
+                    self.impacts += 1
+                    mujoco.mj_setState(m, d, state, _STATE)
+                    h = m.opt.timestep
+                    m.opt.timestep = h / self._substeps
+                    try:
+                        mujoco.mj_step(m, d, self._substeps)
+                    finally:
+                        m.opt.timestep = h
+                    mujoco.mj_fwdPosition(m, d)
+            self._time = d.time

@@ -1,0 +1,124 @@
+"""The impact rule: a physics step that drives a module deep into the ground is taken again in sub-steps."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+from hypothesis import given, settings
+
+from rem2d_mj.blueprint import Blueprint, Node
+from rem2d_mj.evaluation import prepare
+from rem2d_mj.impacts import IMPACTS_NUMERIC, Stepper, impact_rule
+from rem2d_mj.modules import Disc, Rectangle
+from tests.strategies import blueprints
+
+ELITES = Path(__file__).with_name("data") / "original_elites.jsonl"
+STATE = mujoco.mjtState.mjSTATE_INTEGRATION
+
+
+def reference_step(model: mujoco.MjModel, data: mujoco.MjData, state: np.ndarray) -> bool:
+    """The rule as plainly as it can be written (as ``docs/examples/replay_mjcf.py`` has it)."""
+    substeps, depth = impact_rule(model)
+    mujoco.mj_getState(model, data, state, STATE)
+    mujoco.mj_step(model, data)
+    mujoco.mj_kinematics(model, data)
+    mujoco.mj_collision(model, data)
+    if data.ncon and np.any(data.contact.dist < data.contact.includemargin - depth):
+        mujoco.mj_setState(model, data, state, STATE)
+        h = model.opt.timestep
+        model.opt.timestep = h / substeps
+        mujoco.mj_step(model, data, substeps)
+        model.opt.timestep = h
+        return True
+    return False
+
+
+def _drive(model: mujoco.MjModel, data: mujoco.MjData, k: int) -> None:
+    """Some motor commands that make creatures move (the clocks' speeds)."""
+    clocks = model.jnt_dofadr[model.wrap_objid[model.tendon_adr + 1]]
+    data.qvel[clocks] = 5.0 * np.sin(0.2 * k + np.arange(len(clocks)))
+
+
+def _elite(index: int) -> Blueprint:
+    return Blueprint.from_dict(json.loads(ELITES.read_text().splitlines()[index])["blueprint"])
+
+
+def test_the_scene_carries_the_rule() -> None:
+    model = prepare(Blueprint((Node(Rectangle(1.0, 0.8)),))).model
+    assert impact_rule(model) == (4, 0.01)
+
+
+@settings(max_examples=15, deadline=None)
+@given(blueprints(max_modules=10))
+def test_the_stepper_is_the_plain_rule_bit_for_bit(bp: Blueprint) -> None:
+    # the stepper reuses the position stage it computed after a step; that must change nothing
+    model = prepare(bp).model
+    a, b = mujoco.MjData(model), mujoco.MjData(model)
+    stepper, state = Stepper(model, a), np.empty(mujoco.mj_stateSize(model, STATE))
+    redone = 0
+    for k in range(150):
+        _drive(model, a, k)
+        _drive(model, b, k)
+        stepper()
+        redone += reference_step(model, b, state)
+        assert np.array_equal(a.qpos, b.qpos) and np.array_equal(a.qvel, b.qvel), k
+    assert stepper.impacts == redone
+
+
+def test_a_landing_is_taken_in_sub_steps_and_changes_the_trajectory() -> None:
+    # a creature dropped from the start height lands deep within one 0.02 s step
+    model = prepare(_elite(40)).model
+    a, b = mujoco.MjData(model), mujoco.MjData(model)
+    stepper = Stepper(model, a)
+    for k in range(100):
+        _drive(model, a, k)
+        _drive(model, b, k)
+        stepper()
+        mujoco.mj_step(model, b)
+    assert stepper.impacts >= 1
+    assert not np.array_equal(a.qpos, b.qpos)
+
+
+def test_without_the_rule_the_stepper_is_mj_step() -> None:
+    model = prepare(_elite(3)).model
+    adr = model.numeric_adr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, IMPACTS_NUMERIC)]
+    model.numeric_data[adr] = 1.0  # substeps 1: off
+    a, b = mujoco.MjData(model), mujoco.MjData(model)
+    stepper = Stepper(model, a, nstep=2)
+    assert not stepper.active
+    for k in range(60):
+        _drive(model, a, k)
+        _drive(model, b, k)
+        stepper()
+        mujoco.mj_step(model, b, 2)
+    assert np.array_equal(a.qpos, b.qpos) and stepper.impacts == 0
+
+
+def test_state_written_between_calls_is_stepped_from() -> None:
+    # a reset (new time) makes the stepper recompute the position stage instead of reusing it
+    model = prepare(_elite(7)).model
+    a, b = mujoco.MjData(model), mujoco.MjData(model)
+    stepper, state = Stepper(model, a), np.empty(mujoco.mj_stateSize(model, STATE))
+    for k in range(30):
+        _drive(model, a, k)
+        stepper()
+    mujoco.mj_resetData(model, a)
+    for k in range(40):
+        _drive(model, a, k)
+        _drive(model, b, k)
+        stepper()
+        reference_step(model, b, state)
+    assert np.array_equal(a.qpos, b.qpos)
+
+
+@pytest.mark.parametrize("values", [[0.0, 0.01], [2.5, 0.01], [4.0, -0.1], [4.0, float("nan")]])
+def test_a_malformed_rule_is_refused(values: list[float]) -> None:
+    spec = prepare(Blueprint((Node(Disc(0.3)),))).spec
+    assert spec is not None
+    spec.numeric(IMPACTS_NUMERIC).data = values
+    with pytest.raises(ValueError, match=IMPACTS_NUMERIC):
+        impact_rule(spec.compile())
