@@ -37,6 +37,7 @@ IMPACTS_NUMERIC = "rem2d_impacts"
 
 _STATE = mujoco.mjtState.mjSTATE_INTEGRATION
 _POSITION_STAGE = int(mujoco.mjtStage.mjSTAGE_POS)
+_CONTACT_ROW = int(mujoco.mjtConstraint.mjCNSTR_CONTACT_FRICTIONLESS)  # and above: contact rows
 _SKIPPABLE = {int(mujoco.mjtIntegrator.mjINT_EULER), int(mujoco.mjtIntegrator.mjINT_IMPLICIT),
               int(mujoco.mjtIntegrator.mjINT_IMPLICITFAST)}
 
@@ -117,16 +118,15 @@ class Stepper:
             else:
                 mujoco.mj_step(m, d)
             mujoco.mj_fwdPosition(m, d)
-            if d.ncon:
-                contact = d.contact
-                if (contact.dist < contact.includemargin - depth).any():  # too deep: again, in sub-steps
-                    self.impacts += 1
-                    mujoco.mj_setState(m, d, state, _STATE)
-                    h = m.opt.timestep
-                    m.opt.timestep = h / self._substeps
-                    try:
-                        mujoco.mj_step(m, d, self._substeps)
-                    finally:
-                        m.opt.timestep = h
-                    mujoco.mj_fwdPosition(m, d)
+            # a contact row (its distance, less the contact's margin) too deep: again, in sub-steps
+            if d.ncon and ((d.efc_pos < d.efc_margin - depth) & (d.efc_type >= _CONTACT_ROW)).any():
+                self.impacts += 1
+                mujoco.mj_setState(m, d, state, _STATE)
+                h = m.opt.timestep
+                m.opt.timestep = h / self._substeps
+                try:
+                    mujoco.mj_step(m, d, self._substeps)
+                finally:
+                    m.opt.timestep = h
+                mujoco.mj_fwdPosition(m, d)
             self._time = d.time

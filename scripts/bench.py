@@ -13,9 +13,12 @@ within a repetition):
 * ``reuse, seen``: the same creatures again: every structure was compiled before, so each model is
   a copy with the creature's values written in (``rem2d_mj._model_cache``; the work is the same
   whether the values differ or not, and ``tests/test_model_cache.py`` checks both);
-* ``bare``: a loop of ``mj_step`` over the same compiled models for the same control steps with
-  the motors driven as in an evaluation (``Servo.driver``), profiling timers off: the least any
-  evaluation of this world does.
+* ``bare``: a loop of the world's physics step (``rem2d_mj.impacts.Stepper``: ``mj_step`` with
+  the impact rule) over the same compiled models for the same control steps with the motors
+  driven as in an evaluation (``Servo.driver``), profiling timers off: the least any evaluation of
+  this world does;
+* ``bare mj_step``: the same loop with plain ``mj_step`` (no impact rule; not this world, so not
+  the same results): what the impact rule costs.
 
 A whole evaluation is develop, place, build and compile (or re-parametrise), simulate and score.
 All paths must give identical results (checked). ``--pieces`` adds a per-piece timing table.
@@ -47,6 +50,7 @@ import statistics
 import sys
 import time
 from collections.abc import Callable
+from functools import partial
 from typing import Any
 
 import mujoco
@@ -58,6 +62,7 @@ from rem2d_mj._model_cache import ModelCache
 from rem2d_mj.encodings import ENCODING_NAMES, Encoding, MutationRates
 from rem2d_mj.evaluation import DATA_POOL_SIZE, Evaluator, Prepared, prepare, run
 from rem2d_mj.evolution.presets import TABLE1
+from rem2d_mj.impacts import Stepper
 from rem2d_mj.mjcf import build_spec
 from rem2d_mj.morphology import place
 from rem2d_mj.servo import Servo
@@ -104,19 +109,23 @@ def _timed(fn: Callable[[], Any]) -> tuple[float, Any]:
     return time.perf_counter() - started, out
 
 
-def _bare_seconds(models: list[mujoco.MjModel], targets: list[np.ndarray], steps: list[int]) -> float:
-    """Bare MuJoCo: the motors driven and ``mj_step`` called, nothing else (no checks, no wall)."""
+def _bare_seconds(
+    models: list[mujoco.MjModel], targets: list[np.ndarray], steps: list[int], impacts: bool = True
+) -> float:
+    """Bare MuJoCo: the motors driven and the physics stepped (with the impact rule unless
+    ``impacts`` is false: plain ``mj_step``), nothing else (no checks, no wall)."""
     total = 0.0
     for model, target, n in zip(models, targets, steps, strict=True):
         data = mujoco.MjData(model)
         servo, substeps = Servo.of(model), substeps_for(model)
         drive = servo.driver(data) if servo.n else None
+        step = Stepper(model, data, substeps) if impacts else partial(mujoco.mj_step, model, data, substeps)
         with timers_off():
             started = time.perf_counter()
             for k in range(n):
                 if drive is not None:
                     drive(target[k])
-                mujoco.mj_step(model, data, substeps)
+                step()
             total += time.perf_counter() - started
     return total
 
@@ -138,7 +147,7 @@ def measure(
     assert whole(reusing) == results
     steps = [r.steps for r in results]
     targets = [prepare(bp, config).targets(1, n) for bp, n in zip(blueprints, steps, strict=True)]
-    paths = ("compile", "first", "seen", "bare", "develop", "original")
+    paths = ("compile", "first", "seen", "bare", "bare_mj_step", "develop", "original")
     times: dict[str, list[float]] = {k: [] for k in paths}
     for _ in range(repeats):
         t, out = _timed(lambda: whole(compiling))
@@ -154,6 +163,7 @@ def measure(
         times["seen"].append(t)
         assert out == results and cache.hits == hits + first_hits + len(creatures)
         times["bare"].append(_bare_seconds(models, targets, steps))
+        times["bare_mj_step"].append(_bare_seconds(models, targets, steps, impacts=False))
         times["develop"].append(_timed(lambda: [enc.develop(g) for enc, g in creatures])[0])
         if original is not None:
             times["original"].append(time_original(blueprints, *original) * len(creatures) / 1e3)
@@ -188,6 +198,8 @@ def measure(
         }
         out[path]["speedup_over_original"] = ratio("original", path) if original is not None else "not timed"
     out["bare_ms_per_evaluation"] = 1e3 * med["bare"] / n
+    out["bare_mj_step_ms_per_evaluation"] = 1e3 * med["bare_mj_step"] / n
+    out["impact_rule_cost"] = ratio("bare", "bare_mj_step")  # the world's step over plain mj_step
     out["original_ms_per_evaluation"] = 1e3 * med["original"] / n if original is not None else "not timed"
     return out
 
