@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import argparse
 import csv
 import gzip
 import json
+import shutil
 from pathlib import Path
 
 import pytest
@@ -92,3 +94,28 @@ def test_verdicts() -> None:
     assert verdict(0.5) == "partly"
     assert verdict(0.0) == "not reproduced"
     assert verdict(None) == "not testable"
+
+
+def test_the_original_sweep_is_read_like_rem2d_mjs(protocol: Path, tmp_path: Path) -> None:
+    # one original-sweep cell per encoding, made from the same runs, reads back to the same numbers
+    script = _script()
+    for encoding in ENCODING_NAMES:
+        cell = tmp_path / "sweeps" / encoding / "c0.02_m1"
+        shutil.copytree(protocol / "original" / f"{encoding}_s1", cell)
+    (tmp_path / "sweeps" / "direct" / "c0.08_m0.32").mkdir()  # unfinished (no ``done``): not read
+    sweep = script.read_original_sweep(tmp_path)
+    assert sorted(sweep) == sorted(ENCODING_NAMES)
+    for encoding in ENCODING_NAMES:
+        run = script.read_original_run(protocol / "original" / f"{encoding}_s1")
+        assert sweep[encoding] == {"0.02,1": [(run.accumulated_best, run.ted[max(run.ted)])]}
+
+
+def test_sweep_workers_share_every_cell_once() -> None:
+    script = _script()
+    cells = script.sweep_cells()
+    assert len(cells) == len(ENCODING_NAMES) * 16 and len(set(cells)) == len(cells)
+    k_of_n = [script._parse_worker(f"{k}/3") for k in (1, 2, 3)]
+    shares = [[c for i, c in enumerate(cells) if i % n == k - 1] for k, n in k_of_n]
+    assert sorted(c for share in shares for c in share) == sorted(cells)
+    with pytest.raises(argparse.ArgumentTypeError):
+        script._parse_worker("3/2")
