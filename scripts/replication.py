@@ -201,6 +201,7 @@ def column_summary(column: Column) -> dict[str, Any]:
             "best_iqr": float(np.subtract(*np.percentile(best, [75, 25]))),
             "best_outliers": _outliers(best),
             "ted": {g: float(np.mean([r.ted[g] for r in runs])) for g in generations},
+            "ted_runs": {g: [r.ted[g] for r in runs] for g in generations},
             "elite_turnover": float(np.mean([elite_turnover(r) for r in runs])),
             "map_jump": float(np.mean([map_jump(r) for r in runs])),
             "unique_shapes": float(np.mean([r.unique_population for r in runs])),
@@ -218,25 +219,45 @@ def pairwise(summary: dict[str, Any]) -> dict[str, float]:
     }
 
 
+def band_noise(values: list[float]) -> float:
+    """The share of the splits of one column's runs into two halves whose mean TEDs differ by more
+    than ``TED_TOLERANCE``: how often the 20 % band fails between two samples of the same engine."""
+    n = len(values)
+    if n < 4:
+        return math.nan
+    splits = list(itertools.combinations(range(n), n // 2))
+    misses = 0
+    for half in splits:
+        a = np.mean([values[i] for i in half])
+        b = np.mean([values[i] for i in range(n) if i not in half])
+        misses += abs(a / b - 1.0) > TED_TOLERANCE
+    return misses / len(splits)
+
+
 def faithfulness(profile: dict[str, Any], original: dict[str, Any]) -> dict[str, Any]:
     """Per encoding: is the profile indistinguishable from the original?
 
-    Indistinguishable: the best's Mann-Whitney p > 0.05 and every TED within 20 %.
+    Indistinguishable (the issue's criterion): the best's Mann-Whitney p > 0.05 and every stored
+    generation's mean population TED within 20 %. Beside it, the same question asked by tests over
+    the runs (the best's and every stored generation's TED Mann-Whitney p > 0.05), and how often
+    the 20 % band fails between two halves of the original's own runs (``ted_band_noise``).
     """
     out = {}
     for encoding in ENCODING_NAMES:
         if encoding not in profile or encoding not in original:
             continue
-        p = _mwu(profile[encoding]["best"], original[encoding]["best"])
-        ted = {
-            g: profile[encoding]["ted"][g] / original[encoding]["ted"][g] - 1.0
-            for g in original[encoding]["ted"]
-            if g in profile[encoding]["ted"]
-        }
+        mine, theirs = profile[encoding], original[encoding]
+        p = _mwu(mine["best"], theirs["best"])
+        generations = [g for g in theirs["ted"] if g in mine["ted"]]
+        ted = {g: mine["ted"][g] / theirs["ted"][g] - 1.0 for g in generations}
+        ted_p = {g: _mwu(mine["ted_runs"][g], theirs["ted_runs"][g]) for g in generations}
         out[encoding] = {
             "best_p": p,
             "ted_relative_difference": ted,
+            "ted_p": ted_p,
+            "ted_band_noise": {g: band_noise(theirs["ted_runs"][g]) for g in generations},
             "indistinguishable": bool(p > ALPHA and all(abs(d) <= TED_TOLERANCE for d in ted.values())),
+            "indistinguishable_by_test": bool(p > ALPHA and all(q > ALPHA for q in ted_p.values())),
         }
     return out
 
@@ -677,16 +698,19 @@ def tables_markdown(result: dict[str, Any]) -> str:
               "mean population TED at generations 0 / 10 / 20; indistinguishable: p > 0.05 and every TED "
               "within 20 %):",
               "",
-              "| profile | encoding | p | TED difference | indistinguishable |", "|---|---|---|---|---|"]
+              "| profile | encoding | p | TED difference | indistinguishable | TED p (Mann-Whitney over "
+              "the runs) | the original's own halves outside 20 % | indistinguishable by the tests |",
+              "|---|---|---|---|---|---|---|---|"]
     for name, per_encoding in result["faithfulness"].items():
         for encoding, f in per_encoding.items():
-            ted = " / ".join(
-                f"{f['ted_relative_difference'][g]:+.0%}" for g in sorted(
-                    f["ted_relative_difference"], key=int
-                )
-            )
+            order = sorted(f["ted_relative_difference"], key=int)
+            ted = " / ".join(f"{f['ted_relative_difference'][g]:+.0%}" for g in order)
+            ted_p = " / ".join(_fmt(f["ted_p"][g]) for g in order)
+            noise = " / ".join(f"{f['ted_band_noise'][g]:.0%}" for g in order)
             same = "yes" if f["indistinguishable"] else "no"
-            lines.append(f"| {name} | {LABELS[encoding]} | {_fmt(f['best_p'])} | {ted} | {same} |")
+            by_test = "yes" if f["indistinguishable_by_test"] else "no"
+            lines.append(f"| {name} | {LABELS[encoding]} | {_fmt(f['best_p'])} | {ted} | {same} | {ted_p} "
+                         f"| {noise} | {by_test} |")
     return "\n".join(lines) + "\n"
 
 
