@@ -34,6 +34,7 @@ if TYPE_CHECKING:  # the names, for type checkers and editors (the same as _EXPO
     )
     from rem2d_mj.evaluation import EvalConfig, EvaluationResult, Evaluator, evaluate, prepare
     from rem2d_mj.fitness import FAILURE_FITNESS, fitness
+    from rem2d_mj.impacts import Stepper, impact_rule
     from rem2d_mj.mjcf import build_model, build_spec
     from rem2d_mj.modules import Disc, ModuleType, Rectangle, Site
     from rem2d_mj.morphology import Morphology, PlacedModule, place
@@ -78,6 +79,8 @@ _EXPORTS: dict[str, str] = {  # public name -> the module that defines it (impor
     "RunConfig": "rem2d_mj.config",
     "save_blueprint": "rem2d_mj.blueprint",
     "Servo": "rem2d_mj.servo",
+    "Stepper": "rem2d_mj.impacts",
+    "impact_rule": "rem2d_mj.impacts",
     "SimConfig": "rem2d_mj.simulation",
     "simulate": "rem2d_mj.simulation",
     "sine_targets": "rem2d_mj.controller",
@@ -125,6 +128,7 @@ __all__ = [
     "SimConfig",
     "SineController",
     "Site",
+    "Stepper",
     "StoreError",
     "Terrain",
     "TerrainConfig",
@@ -137,6 +141,7 @@ __all__ = [
     "fitness",
     "generate_terrain",
     "get_encoding",
+    "impact_rule",
     "load_blueprint",
     "load_config",
     "place",
