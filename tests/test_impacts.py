@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import importlib.util
 import json
+from functools import cache
 from pathlib import Path
+from types import ModuleType
 
 import mujoco
 import numpy as np
@@ -17,24 +20,24 @@ from rem2d_mj.modules import Disc, Rectangle
 from tests.strategies import blueprints
 
 ELITES = Path(__file__).with_name("data") / "original_elites.jsonl"
+REPLAY = Path(__file__).resolve().parent.parent / "docs" / "examples" / "replay_mjcf.py"
 STATE = mujoco.mjtState.mjSTATE_INTEGRATION
 
 
+@cache
+def _replay_example() -> ModuleType:
+    """``docs/examples/replay_mjcf.py``: the rule as plainly as it can be written, with plain MuJoCo."""
+    spec = importlib.util.spec_from_file_location("replay_mjcf", REPLAY)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 def reference_step(model: mujoco.MjModel, data: mujoco.MjData, state: np.ndarray) -> bool:
-    """The rule as plainly as it can be written (as ``docs/examples/replay_mjcf.py`` has it)."""
+    """One physics step of the model's rule as the replay example takes it; whether it was redone."""
     substeps, depth = impact_rule(model)
-    mujoco.mj_getState(model, data, state, STATE)
-    mujoco.mj_step(model, data)
-    mujoco.mj_kinematics(model, data)
-    mujoco.mj_collision(model, data)
-    if data.ncon and np.any(data.contact.dist < data.contact.includemargin - depth):
-        mujoco.mj_setState(model, data, state, STATE)
-        h = model.opt.timestep
-        model.opt.timestep = h / substeps
-        mujoco.mj_step(model, data, substeps)
-        model.opt.timestep = h
-        return True
-    return False
+    return bool(_replay_example().physics_step(model, data, substeps, depth, state))
 
 
 def _drive(model: mujoco.MjModel, data: mujoco.MjData, k: int) -> None:

@@ -17,11 +17,12 @@ STATE = mujoco.mjtState.mjSTATE_INTEGRATION
 
 def physics_step(model, data, substeps, depth, state):
     """One physics step with the impact rule (rem2d_mj/impacts.py): a step after which a contact is
-    more than ``depth`` below its margin is taken again from its start as ``substeps`` sub-steps."""
+    more than ``depth`` below its margin is taken again from its start as ``substeps`` sub-steps.
+    Returns whether it was."""
     mujoco.mj_getState(model, data, state, STATE)
     mujoco.mj_step(model, data)
     if substeps <= 1:
-        return
+        return False
     mujoco.mj_kinematics(model, data)
     mujoco.mj_collision(model, data)  # the contacts at the new positions
     n = data.ncon
@@ -31,6 +32,8 @@ def physics_step(model, data, substeps, depth, state):
         model.opt.timestep = h / substeps
         mujoco.mj_step(model, data, substeps)
         model.opt.timestep = h
+        return True
+    return False
 
 
 def replay(path: str) -> float:
