@@ -3,9 +3,14 @@
 Evolves creatures in one engine (or loads them), scores the same blueprints in the other, and
 prints, per encoding: the number of creatures, the mean and median fitness in each engine, the
 rank (Spearman) correlation between the two, and the share of creatures that keep at least 80 %
-of their fitness. With ``--finer K`` it also scores the creatures in the original with each Box2D
-step split into K: the original's own agreement with itself at a finer step, the yardstick for
-how much a chaotic gait's fitness may change between two faithful simulations.
+of their fitness. With ``--finer K`` it also scores the creatures at 1/K of the step in both
+engines (the original with each Box2D step split into K, rem2d-mj at a 0.02/K s physics step):
+each engine's agreement with itself, the yardstick for how much a chaotic gait's fitness may
+change between two faithful simulations. Creatures whose fitness survives the finer step of the
+engine they were evolved in (within 0.8-1.25x) are *step-robust*: their gait is a property of the
+physics rather than of that engine's 0.02 s discretisation. Those that survive it in both engines
+are *robust in both*: on them the two engines are compared on gaits each computes robustly, so
+what differs there is the world, not a discretisation's luck.
 
 Directions:
 
@@ -19,7 +24,11 @@ Directions:
   named by ``--from``) and ``blueprint`` (an ``elites.jsonl`` of either engine's runs is such a
   file). With the original installed, ``--from original`` re-scores them in it first.
   ``tests/data/original_elites.jsonl`` is such a file; it needs no original installed, since its
-  original fitness (and, as ``original_finer``, its fitness at a 4x finer Box2D step) is stored.
+  original fitness (and, as ``original_finer``, its fitness at a 4x finer Box2D step) is stored,
+  as is rem2d-mj's at a 4x finer step (``rem2d_mj_finer``).
+  ``tests/data/rem2d_elites.jsonl`` is its reverse (``--from rem2d``): rem2d-mj's elites with
+  their fitness in the original (``original``) and both engines' at a 4x finer step stored, so
+  it needs no original either.
 
 ``--save-elites FILE`` writes the creatures with every fitness found, in the ``--elites`` format.
 
@@ -50,8 +59,11 @@ import numpy as np
 from scipy.stats import spearmanr
 
 from rem2d_mj import Blueprint
+from rem2d_mj.atomic import write_text_atomic
+from rem2d_mj.controller import CONTROL_DT
 from rem2d_mj.encodings import ENCODING_NAMES
-from rem2d_mj.evaluation import Evaluator
+from rem2d_mj.evaluation import EvalConfig, Evaluator
+from rem2d_mj.simulation import SimConfig
 from rem2d_mj.store import read_jsonl
 
 DRIVER = Path(__file__).with_name("original_driver.py")
@@ -68,7 +80,8 @@ class Creature:
     blueprint: dict
     source: float
     target: float = float("nan")
-    finer: float = float("nan")  # the original at a finer step (``--finer``)
+    finer: float = float("nan")  # the source engine at a finer step (``--finer``)
+    target_finer: float = float("nan")  # the other engine at a finer step
 
 
 class Original:
@@ -108,8 +121,12 @@ class Original:
         return [r["fitness"] for r in self.evaluate(blueprints, "--substeps", str(substeps))[0]]
 
 
-def score_in_rem2d(blueprints: list[dict]) -> list[float]:
-    evaluator = Evaluator()
+def score_in_rem2d(blueprints: list[dict], substeps: int = 1) -> list[float]:
+    """rem2d-mj's fitness of each blueprint, at a ``CONTROL_DT / substeps`` physics step."""
+    config = EvalConfig()
+    if substeps > 1:
+        config = EvalConfig(simulation=SimConfig(timestep=CONTROL_DT / substeps))
+    evaluator = Evaluator(config)
     return [evaluator(Blueprint.from_dict(b)).fitness for b in blueprints]
 
 
@@ -125,6 +142,11 @@ def evolve_in_rem2d(encoding: str, seed: int, generations: int, population: int,
     return read_jsonl(out / "elites.jsonl")  # a torn last line (a killed run) is skipped
 
 
+def _robust(fitness: np.ndarray, finer: np.ndarray) -> np.ndarray:
+    """Whether each fitness survives its engine's finer step (within 0.8-1.25x; unknown: no)."""
+    return (finer >= KEEP * fitness) & (finer <= fitness / KEEP)
+
+
 def table(creatures: list[Creature], source: str, target: str) -> tuple[str, dict]:
     """The per-encoding table and its numbers."""
     rows, summary = [], {}
@@ -133,8 +155,11 @@ def table(creatures: list[Creature], source: str, target: str) -> tuple[str, dic
         f"{'rank corr':>9}  {'keep >= 80 %':>12}"
     )
     finer = not all(np.isnan(c.finer) for c in creatures)
+    both = finer and not all(np.isnan(c.target_finer) for c in creatures)
     if finer:
-        head += f"  {'original at 1/K step: corr, keep':>33}  {'step-robust: n, keep':>20}"
+        head += f"  {source + ' at 1/K step: corr, keep':>33}  {'step-robust: n, keep':>20}"
+    if both:
+        head += f"  {'robust in both: n, corr, keep':>29}"
     for name in [*ENCODING_NAMES, "all"]:
         group = [c for c in creatures if name in ("all", c.encoding)]
         if not group:
@@ -150,16 +175,28 @@ def table(creatures: list[Creature], source: str, target: str) -> tuple[str, dic
                 f"{np.median(b):<8.2f}  {rho:>9.2f}  {keep:>11.0%}")
         if finer:
             f = np.array([c.finer for c in group])
-            orig = a if source == "original" else b
-            frho = float(spearmanr(orig, f).statistic) if len(group) > 2 else float("nan")
-            fkeep = float(np.mean(f >= KEEP * orig))
-            # creatures whose fitness in the original survives its own finer step (within 0.8-1.25x)
-            robust = (f >= KEEP * orig) & (f <= orig / KEEP)
+            frho = float(spearmanr(a, f).statistic) if len(group) > 2 else float("nan")
+            fkeep = float(np.mean(f >= KEEP * a))
+            # creatures whose fitness survives their own engine's finer step
+            robust = _robust(a, f)
             rkeep = float(np.mean(b[robust] >= KEEP * a[robust])) if robust.any() else float("nan")
             entry.update(
                 finer_rank_correlation=frho, finer_keep=fkeep, robust_n=int(robust.sum()), robust_keep=rkeep
             )
             line += f"  {frho:>23.2f}, {fkeep:>6.0%}  {int(robust.sum()):>13}, {rkeep:>4.0%}"
+            if both:
+                # ... and in the other engine too: gaits both engines compute robustly
+                tf = np.array([c.target_finer for c in group])
+                sure = robust & _robust(b, tf)
+                n = int(sure.sum())
+                brho = float(spearmanr(a[sure], b[sure]).statistic) if n > 2 else float("nan")
+                bkeep = float(np.mean(b[sure] >= KEEP * a[sure])) if n else float("nan")
+                entry.update(
+                    target_finer_rank_correlation=float(spearmanr(b, tf).statistic) if len(group) > 2
+                    else float("nan"),
+                    both_robust_n=n, both_robust_rank_correlation=brho, both_robust_keep=bkeep,
+                )
+                line += f"  {n:>16}, {brho:>5.2f}, {bkeep:>4.0%}"
         summary[name] = entry
         rows.append(line)
     return "\n".join([head, *rows]), summary
@@ -173,23 +210,37 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", nargs="+", type=int, default=[1])
     ap.add_argument("--generations", type=int, default=20, help="generations after the initial one")
     ap.add_argument("--population", type=int, default=100)
-    ap.add_argument("--finer", type=int, default=0, help="also score in the original with K Box2D substeps")
+    ap.add_argument("--finer", type=int, default=0,
+                    help="also score at 1/K step in both engines (each one's agreement with itself)")
     ap.add_argument("--original", default=os.environ.get("REM2D_ORIGINAL"))
     ap.add_argument("--original-python", default=os.environ.get("REM2D_ORIGINAL_PYTHON"))
     ap.add_argument("--out", default="runs/transfer", help="run directories and summary.json go here")
     ap.add_argument("--save-elites", help="write the creatures and their fitness here (JSON Lines)")
     args = ap.parse_args(argv)
 
-    needs_original = args.source == "rem2d" or not args.elites or args.finer
+    target = "rem2d-mj" if args.source == "original" else "original"
+    keys = ("original", "rem2d_mj")
+    source_key, target_key = keys if args.source == "original" else keys[::-1]
+    stored = [read_jsonl(path) for path in args.elites or []]
+
+    def all_stored(key: str) -> bool:
+        return bool(stored) and all(key in r for rows in stored for r in rows)
+
+    # what the original must compute: its fitness and (with --finer) its finer-step fitness, where
+    # the files do not hold them
+    needs_original = (
+        not args.elites
+        or (args.source == "rem2d" and not all_stored("original"))
+        or (args.finer > 0 and not all_stored("original_finer"))
+    )
     has_original = bool(args.original and args.original_python)
     original = None
-    if needs_original:
-        if not has_original:
-            print("transfer_check: the original is not installed here (give --original and --original-python,"
-                  " see shared/reference/running_the_original.md); only --elites FILE --from original runs "
-                  "without it",
-                  file=sys.stderr)
-            return 2
+    if needs_original and not has_original:
+        print("transfer_check: the original is not installed here (give --original and --original-python,"
+              " see shared/reference/running_the_original.md); only --elites files with the original's"
+              " fitness stored run without it",
+              file=sys.stderr)
+        return 2
     if has_original:
         original = Original(args.original, args.original_python)
     out = Path(args.out)
@@ -197,14 +248,18 @@ def main(argv: list[str] | None = None) -> int:
 
     # 1. the creatures, with their fitness in the source engine
     creatures: list[Creature] = []
+    stored_other: list[float] = []
     stored_finer: list[float] = []
+    stored_target_finer: list[float] = []
     if args.elites:
-        for path in args.elites:
-            for r in read_jsonl(path):
+        for rows in stored:
+            for r in rows:
                 creatures.append(
                     Creature(r["encoding"], r.get("seed"), r.get("generation"), r["blueprint"], r["fitness"])
                 )
-                stored_finer.append(float(r.get("original_finer") or "nan"))
+                stored_other.append(float(r.get(target_key, "nan")))
+                stored_finer.append(float(r.get(f"{source_key}_finer") or "nan"))
+                stored_target_finer.append(float(r.get(f"{target_key}_finer") or "nan"))
     else:
         for encoding in args.encodings:
             for seed in args.seeds:
@@ -223,33 +278,51 @@ def main(argv: list[str] | None = None) -> int:
             f in zip(creatures, rescored, strict=False)
         ]
 
-    # 2. the same blueprints in the other engine
+    # 2. the same blueprints in the other engine (the original's fitness as stored, without it)
     blueprints = [c.blueprint for c in creatures]
-    other = score_in_rem2d(blueprints) if args.source == "original" else original.score(blueprints)  # type: ignore[union-attr]
-    if args.finer:
-        finer = original.score(blueprints, args.finer)  # type: ignore[union-attr]
-    elif stored_finer and args.source == "original":
-        finer = stored_finer
+    if args.source == "original":
+        other = score_in_rem2d(blueprints)
+    elif original is not None:
+        other = original.score(blueprints)
     else:
-        finer = [float("nan")] * len(creatures)
-    creatures = [Creature(c.encoding, c.seed, c.generation, c.blueprint, c.source, t, f)
-                 for c, t, f in zip(creatures, other, finer, strict=False)]
+        other = stored_other
+    # 3. optionally, both engines at a finer step (each one's agreement with itself): rem2d-mj
+    # computes its own; the original's is computed where it is installed, else taken as stored
+    nan = [float("nan")] * len(creatures)
+    rem2d_finer: list[float] = nan
+    original_finer = stored_finer if args.source == "original" else stored_target_finer
+    if args.finer:
+        rem2d_finer = score_in_rem2d(blueprints, args.finer)
+        if original is not None:
+            original_finer = original.score(blueprints, args.finer)
+    elif args.source == "rem2d":
+        rem2d_finer = stored_finer
+    else:
+        rem2d_finer = stored_target_finer
+    finer, target_finer = (
+        (original_finer, rem2d_finer) if args.source == "original" else (rem2d_finer, original_finer)
+    )
+    creatures = [Creature(c.encoding, c.seed, c.generation, c.blueprint, c.source, t, f, tf)
+                 for c, t, f, tf in zip(creatures, other, finer or nan, target_finer or nan, strict=False)]
 
-    target = "rem2d-mj" if args.source == "original" else "original"
     text, summary = table(creatures, "original" if args.source == "original" else "rem2d-mj", target)
     print(text)
     record = {"from": args.source, "summary": summary, "creatures": [
         {"encoding": c.encoding, "seed": c.seed, "generation": c.generation, "source": c.source,
-         "target": c.target, "finer": None if np.isnan(c.finer) else c.finer} for c in creatures]}
-    (out / f"summary_from_{args.source}.json").write_text(json.dumps(record, indent=1))
+         "target": c.target, "finer": None if np.isnan(c.finer) else c.finer,
+         "target_finer": None if np.isnan(c.target_finer) else c.target_finer} for c in creatures]}
+    write_text_atomic(out / f"summary_from_{args.source}.json", json.dumps(record, indent=1))
     if args.save_elites:
-        with open(args.save_elites, "w") as fh:
-            for c in creatures:
-                row = {"encoding": c.encoding, "seed": c.seed, "generation": c.generation,
-                       "fitness": c.source, target.replace("-", "_"): c.target, "blueprint": c.blueprint}
-                if not np.isnan(c.finer):
-                    row["original_finer"] = c.finer
-                fh.write(json.dumps(row) + "\n")
+        lines = []
+        for c in creatures:
+            row = {"encoding": c.encoding, "seed": c.seed, "generation": c.generation,
+                   "fitness": c.source, target_key: c.target, "blueprint": c.blueprint}
+            if not np.isnan(c.finer):
+                row[f"{source_key}_finer"] = c.finer
+            if not np.isnan(c.target_finer):
+                row[f"{target_key}_finer"] = c.target_finer
+            lines.append(json.dumps(row) + "\n")
+        write_text_atomic(args.save_elites, "".join(lines))
     return 0
 
 

@@ -1,10 +1,17 @@
-"""Creatures evolved in the original keep their gaits in rem2d-mj (the shipped elites).
+"""Creatures keep their gaits when moved between the original and rem2d-mj (the shipped elites).
 
 ``tests/data/original_elites.jsonl`` holds every generation's best of the original's own EA
 (Table 1 settings, population 100, several seeds per encoding), converted to blueprints by
 ``scripts/original_driver.py``, each with its fitness in the original (``fitness``), in the
-original with every Box2D step split in four (``original_finer``) and in rem2d-mj when the file
-was made (``rem2d_mj``). ``scripts/transfer_check.py`` made it; ``docs/fidelity.md`` explains it.
+original with every Box2D step split in four (``original_finer``), and in rem2d-mj when the file
+was made (``rem2d_mj``) and at a 4x finer physics step (``rem2d_mj_finer``).
+
+``tests/data/rem2d_elites.jsonl`` is the reverse: rem2d-mj's elites (generations 0, 5, 10, 15
+and 20 of the replication's ten default runs per encoding) with their fitness here
+(``fitness``), here at a 4x finer physics step (``rem2d_mj_finer``), in the original
+(``original``) and in the original at a 4x finer step (``original_finer``).
+
+``scripts/transfer_check.py`` made both; ``docs/fidelity.md`` explains them.
 """
 
 from __future__ import annotations
@@ -19,10 +26,13 @@ import pytest
 from scipy.stats import spearmanr
 
 from rem2d_mj.blueprint import Blueprint
+from rem2d_mj.controller import CONTROL_DT
 from rem2d_mj.encodings import ENCODING_NAMES
-from rem2d_mj.evaluation import Evaluator
+from rem2d_mj.evaluation import EvalConfig, Evaluator
+from rem2d_mj.simulation import SimConfig
 
 ELITES = Path(__file__).with_name("data") / "original_elites.jsonl"
+REVERSE = Path(__file__).with_name("data") / "rem2d_elites.jsonl"
 RECORDED_WITH = "4.1.0"  # the MuJoCo that scored the ``rem2d_mj`` column
 KEEP = 0.8  # a creature keeps its gait when it keeps 80 % of its fitness
 # what this world reaches on the shipped elites (docs/fidelity.md), less a small margin: a change to
@@ -33,6 +43,16 @@ MIN_KEEP = 0.75  # reached: 78 %
 MIN_KEEP_STEP_ROBUST = 0.85
 # reached: 99, 73, 93, 85 %
 MIN_KEEP_STEP_ROBUST_PER_ENCODING = {"direct": 0.95, "lsystem": 0.67, "cppn": 0.88, "ce": 0.80}
+# the reverse set, scored in the original: reached 0.68 and 76 % over all; of the elites whose
+# fitness here survives a 4x finer step here, 90 % (98, 86, 84, 91 % per encoding)
+MIN_REVERSE_RANK_CORRELATION = 0.62
+MIN_REVERSE_KEEP = 0.72
+MIN_REVERSE_KEEP_STEP_ROBUST = 0.85
+MIN_REVERSE_KEEP_STEP_ROBUST_PER_ENCODING = {"direct": 0.93, "lsystem": 0.80, "cppn": 0.78, "ce": 0.85}
+# elites whose fitness survives a 4x finer step in *both* engines (gaits each computes robustly):
+# reached 100, 78, 98, 100 % forward and 100, 91, 94, 94 % on the reverse set
+MIN_KEEP_ROBUST_IN_BOTH = {"direct": 0.95, "lsystem": 0.72, "cppn": 0.93, "ce": 0.95}
+MIN_REVERSE_KEEP_ROBUST_IN_BOTH = {"direct": 0.95, "lsystem": 0.85, "cppn": 0.88, "ce": 0.88}
 
 
 @lru_cache(maxsize=1)
@@ -57,6 +77,35 @@ def test_the_world_scores_them_as_recorded_bit_for_bit() -> None:
     assert fits.tolist() == [r["rem2d_mj"] for r in rows]
 
 
+def _survives(fitness: np.ndarray, finer: np.ndarray) -> np.ndarray:
+    """Whether each fitness survives its engine's 4x finer step (within 0.8-1.25x)."""
+    return (finer >= KEEP * fitness) & (finer <= fitness / KEEP)
+
+
+@pytest.mark.skipif(
+    mujoco.__version__ != RECORDED_WITH, reason=f"scores recorded with MuJoCo {RECORDED_WITH}"
+)
+def test_the_finer_step_column_is_what_it_says() -> None:
+    rows, _ = _scored()
+    finer = Evaluator(EvalConfig(simulation=SimConfig(timestep=CONTROL_DT / 4)))
+    for r in rows[::60]:  # a few of them: a 4x finer step costs 4x
+        assert finer(Blueprint.from_dict(r["blueprint"])).fitness == r["rem2d_mj_finer"]
+
+
+@pytest.mark.parametrize("encoding", ENCODING_NAMES)
+def test_gaits_both_engines_compute_robustly_transfer(encoding: str) -> None:
+    rows, fits = _scored()
+    mine = np.array([r["encoding"] == encoding for r in rows])
+    original = np.array([r["fitness"] for r in rows])
+    sure = (
+        mine
+        & _survives(original, np.array([r["original_finer"] for r in rows]))
+        & _survives(fits, np.array([r["rem2d_mj_finer"] for r in rows]))
+    )
+    assert sure.sum() >= mine.sum() // 3
+    assert np.mean(fits[sure] >= KEEP * original[sure]) >= MIN_KEEP_ROBUST_IN_BOTH[encoding]
+
+
 def test_they_keep_their_gaits() -> None:
     rows, fits = _scored()
     original = np.array([r["fitness"] for r in rows])
@@ -78,3 +127,64 @@ def test_each_encoding_keeps_its_step_robust_gaits(encoding: str) -> None:
     assert np.mean(
         fits[mine][robust] >= KEEP * original[robust]
     ) >= MIN_KEEP_STEP_ROBUST_PER_ENCODING[encoding]
+
+
+@lru_cache(maxsize=1)
+def _reverse() -> tuple[list[dict], np.ndarray]:
+    rows = [json.loads(line) for line in REVERSE.read_text().splitlines() if line.strip()]
+    evaluator = Evaluator()
+    return rows, np.array([evaluator(Blueprint.from_dict(r["blueprint"])).fitness for r in rows])
+
+
+def test_the_reverse_set_covers_every_encoding() -> None:
+    rows, _ = _reverse()
+    assert {r["encoding"] for r in rows} == set(ENCODING_NAMES)
+    assert all(
+        r["fitness"] > 0 and r["original"] > 0 and r["rem2d_mj_finer"] > 0 and r["original_finer"] > 0
+        for r in rows
+    )
+
+
+@pytest.mark.skipif(
+    mujoco.__version__ != RECORDED_WITH, reason=f"scores recorded with MuJoCo {RECORDED_WITH}"
+)
+def test_the_world_scores_the_reverse_set_as_recorded_bit_for_bit() -> None:
+    rows, fits = _reverse()
+    assert fits.tolist() == [r["fitness"] for r in rows]
+    # and the finer-step column is what the name says (a few of them: a 4x finer step costs 4x)
+    finer = Evaluator(EvalConfig(simulation=SimConfig(timestep=CONTROL_DT / 4)))
+    for r in rows[::40]:
+        assert finer(Blueprint.from_dict(r["blueprint"])).fitness == r["rem2d_mj_finer"]
+
+
+def test_creatures_evolved_here_keep_their_gaits_in_the_original() -> None:
+    rows, fits = _reverse()
+    original = np.array([r["original"] for r in rows])
+    assert spearmanr(fits, original).statistic >= MIN_REVERSE_RANK_CORRELATION
+    assert np.mean(original >= KEEP * fits) >= MIN_REVERSE_KEEP
+    robust = _survives(fits, np.array([r["rem2d_mj_finer"] for r in rows]))
+    assert robust.sum() >= len(rows) // 2
+    assert np.mean(original[robust] >= KEEP * fits[robust]) >= MIN_REVERSE_KEEP_STEP_ROBUST
+
+
+@pytest.mark.parametrize("encoding", ENCODING_NAMES)
+def test_each_encoding_keeps_its_step_robust_gaits_in_the_original(encoding: str) -> None:
+    rows, fits = _reverse()
+    mine = np.array([r["encoding"] == encoding for r in rows])
+    original = np.array([r["original"] for r in rows])
+    robust = _survives(fits, np.array([r["rem2d_mj_finer"] for r in rows])) & mine
+    assert np.mean(
+        original[robust] >= KEEP * fits[robust]
+    ) >= MIN_REVERSE_KEEP_STEP_ROBUST_PER_ENCODING[encoding]
+
+
+@pytest.mark.parametrize("encoding", ENCODING_NAMES)
+def test_gaits_both_engines_compute_robustly_transfer_back(encoding: str) -> None:
+    rows, fits = _reverse()
+    mine = np.array([r["encoding"] == encoding for r in rows])
+    original = np.array([r["original"] for r in rows])
+    here_finer = np.array([r["rem2d_mj_finer"] for r in rows])
+    original_finer = np.array([r["original_finer"] for r in rows])
+    sure = mine & _survives(fits, here_finer) & _survives(original, original_finer)
+    assert sure.sum() >= mine.sum() // 3
+    assert np.mean(original[sure] >= KEEP * fits[sure]) >= MIN_REVERSE_KEEP_ROBUST_IN_BOTH[encoding]

@@ -10,6 +10,7 @@ import pytest
 from tests._scripts import load_script
 
 ELITES = Path(__file__).with_name("data") / "original_elites.jsonl"
+REVERSE = Path(__file__).with_name("data") / "rem2d_elites.jsonl"
 
 
 def _script():
@@ -34,6 +35,42 @@ def test_stored_elites_need_no_original(
     scored = [json.loads(line) for line in saved.read_text().splitlines()]
     assert [s["rem2d_mj"] for s in scored] == [json.loads(r)["rem2d_mj"] for r in rows]  # as recorded
     assert "step-robust" in table.splitlines()[0]  # the stored finer-step fitness is used
+    assert "robust in both" in table.splitlines()[0]  # rem2d-mj's too
+
+
+def test_stored_reverse_elites_need_no_original(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch
+) -> None:
+    monkeypatch.delenv("REM2D_ORIGINAL", raising=False)
+    rows = REVERSE.read_text().splitlines()[::10]
+    sample = tmp_path / "sample.jsonl"
+    sample.write_text("\n".join(rows) + "\n")
+    saved = tmp_path / "scored.jsonl"
+    assert _script().main(
+        ["--from", "rem2d", "--elites", str(sample), "--out", str(tmp_path), "--save-elites", str(saved)]
+    ) == 0
+    head = capsys.readouterr().out.splitlines()[0]
+    assert "rem2d-mj at 1/K step" in head and "step-robust" in head  # the stored finer-step fitness
+    assert "robust in both" in head  # the original's finer-step fitness, stored too
+    summary = json.loads((tmp_path / "summary_from_rem2d.json").read_text())["summary"]
+    assert summary["all"]["n"] == len(rows)
+    scored = [json.loads(line) for line in saved.read_text().splitlines()]
+    assert [s["original"] for s in scored] == [json.loads(r)["original"] for r in rows]  # as stored
+    assert [s["rem2d_mj_finer"] for s in scored] == [json.loads(r)["rem2d_mj_finer"] for r in rows]
+    assert [s["original_finer"] for s in scored] == [json.loads(r)["original_finer"] for r in rows]
+
+
+def test_reverse_elites_without_the_original_fitness_need_the_original(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch
+) -> None:
+    monkeypatch.delenv("REM2D_ORIGINAL", raising=False)
+    monkeypatch.delenv("REM2D_ORIGINAL_PYTHON", raising=False)
+    row = json.loads(REVERSE.read_text().splitlines()[0])
+    del row["original"]
+    sample = tmp_path / "sample.jsonl"
+    sample.write_text(json.dumps(row) + "\n")
+    assert _script().main(["--from", "rem2d", "--elites", str(sample), "--out", str(tmp_path)]) == 2
+    assert capsys.readouterr().err.startswith("transfer_check: the original is not installed here")
 
 
 def test_without_the_original_it_says_so(
