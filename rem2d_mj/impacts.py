@@ -37,7 +37,6 @@ IMPACTS_NUMERIC = "rem2d_impacts"
 
 _STATE = mujoco.mjtState.mjSTATE_INTEGRATION
 _POSITION_STAGE = int(mujoco.mjtStage.mjSTAGE_POS)
-_CONTACT_ROW = int(mujoco.mjtConstraint.mjCNSTR_CONTACT_FRICTIONLESS)  # and above: contact rows
 _SKIPPABLE = {int(mujoco.mjtIntegrator.mjINT_EULER), int(mujoco.mjtIntegrator.mjINT_IMPLICIT),
               int(mujoco.mjtIntegrator.mjINT_IMPLICITFAST)}
 
@@ -118,8 +117,9 @@ class Stepper:
             else:
                 mujoco.mj_step(m, d)
             mujoco.mj_fwdPosition(m, d)
-            # a contact row (its distance, less the contact's margin) too deep: again, in sub-steps
-            if d.ncon and ((d.efc_pos < d.efc_margin - depth) & (d.efc_type >= _CONTACT_ROW)).any():
+            # a contact row (its distance, less the contact's margin) too deep: again, in sub-steps;
+            # MuJoCo orders the rows equality, friction, limit, contact, so the contacts' are last
+            if d.ncon and (d.efc_pos[(c := d.ne + d.nf + d.nl) :] < d.efc_margin[c:] - depth).any():
                 self.impacts += 1
                 mujoco.mj_setState(m, d, state, _STATE)
                 h = m.opt.timestep

@@ -22,6 +22,7 @@ from tests.strategies import blueprints
 ELITES = Path(__file__).with_name("data") / "original_elites.jsonl"
 REPLAY = Path(__file__).resolve().parent.parent / "docs" / "examples" / "replay_mjcf.py"
 STATE = mujoco.mjtState.mjSTATE_INTEGRATION
+CONTACT = int(mujoco.mjtConstraint.mjCNSTR_CONTACT_FRICTIONLESS)  # and above: contact rows
 
 
 @cache
@@ -67,6 +68,9 @@ def test_the_stepper_is_the_plain_rule_bit_for_bit(bp: Blueprint) -> None:
         _drive(model, a, k)
         _drive(model, b, k)
         stepper()
+        # the stepper reads the contacts' rows as the last ones (MuJoCo's order)
+        rows = a.ne + a.nf + a.nl
+        assert (a.efc_type[:rows] < CONTACT).all() and (a.efc_type[rows : a.nefc] >= CONTACT).all()
         redone += reference_step(model, b, state)
         assert np.array_equal(a.qpos, b.qpos) and np.array_equal(a.qvel, b.qvel), k
     assert stepper.impacts == redone
