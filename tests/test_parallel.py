@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import logging
 import pickle
+import subprocess
 import sys
 import time
 from collections.abc import Iterator
@@ -19,6 +20,7 @@ import pytest
 
 from rem2d_mj.errors import ConfigError
 from rem2d_mj.parallel import Backend, Outcome, make_backend
+from rem2d_mj.parallel.process import QUIET_TRACKER
 from tests._parallel_helpers import (
     ENV_FLAG,
     crash_first_time,
@@ -266,3 +268,18 @@ def test_worker_side_functions_pickle_by_name_under_their_former_name_too(name: 
     assert pickle.loads(pickle.dumps(fn)) is fn  # by its module in the package
     # as pickled when parallel.py was one module
     assert pickle.loads(f"crem2d_mj.parallel\n{name}\n.".encode()) is fn
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_the_resource_tracker_starts_quiet_about_semaphores_an_interrupt_left() -> None:
+    # a SIGTERM between a semaphore's unlink and its unregistering made the tracker warn after
+    # "rem2d-mj evolve: terminated"; the process backend starts it with that warning ignored
+    code = (
+        "from multiprocessing import resource_tracker\n"
+        "from rem2d_mj.parallel import make_backend\n"
+        "with make_backend('process', workers=1) as backend:\n"
+        "    assert [o.value for o in backend.map(abs, [-1])] == [1]\n"
+        "    print(open(f'/proc/{resource_tracker._resource_tracker._pid}/cmdline').read())\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert "-W" + QUIET_TRACKER in out.split("\0")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import multiprocessing
 import pickle
+import sys
 import time
 from collections import deque
 from collections.abc import Callable, Sequence
@@ -29,6 +30,11 @@ from rem2d_mj.parallel.pool import POOL_WAIT_S, _WorkerPool
 
 MAX_UNATTRIBUTED_BREAKS = 3  # pool deaths in a row with no evaluation running before giving up
 FORKSERVER_PRELOAD = "rem2d_mj.parallel"  # the package the forkserver imports once for every worker
+# The resource tracker (a process that multiprocessing starts with this interpreter's -W options)
+# warns when it exits about a semaphore it was told of and finds already gone: what an interrupt
+# (SIGTERM, Ctrl-C) between a semaphore's unlink and its unregistering leaves. After an orderly
+# stop that is no leak, and its warning would follow the command's one-line message.
+QUIET_TRACKER = "ignore:resource_tracker:UserWarning"
 
 
 @dataclass(frozen=True, slots=True)
@@ -98,6 +104,8 @@ class ProcessBackend(Backend):
         self._retries = retries
         self._initializer = initializer
         self._pool_wait = pool_wait
+        if QUIET_TRACKER not in sys.warnoptions:  # before the tracker starts (with the first pool)
+            sys.warnoptions.append(QUIET_TRACKER)
         self._context = multiprocessing.get_context("forkserver")
         self._context.set_forkserver_preload([FORKSERVER_PRELOAD])
         self._pool: _WorkerPool | None = None
