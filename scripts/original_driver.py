@@ -13,7 +13,8 @@ Usage (from anywhere)::
                  [--substeps K] [--velocity-iterations N] [--position-iterations N]
                  [--no-continuous] [--no-warm-starting]
     path/to/its/venv/bin/python scripts/original_driver.py --original-dir $ORIG \
-        evolve --encoding direct --generations 20 --population 100 --seed 1 --workers 1 --out DIR
+        evolve --encoding direct --generations 20 --population 100 --seed 1 --workers 1 --out DIR \
+               [--substeps K]
 
 ``evaluate``: one rem2d-mj blueprint JSON object per input line; one result line per input:
 ``{"fitness", "steps"}`` and, with ``--trajectory``, the root's x / y / angle and every built
@@ -23,8 +24,9 @@ this driver's own step loop, which must equal the original's ``evaluate``).
 
 ``evolve``: the original's generational EA (tournament of 4 over the whole population, deep copy,
 every child mutated with the original's own mutation operators, no elitism, no crossover) with the
-paper's Table 1 rates. Writes ``elites.jsonl`` (best of every generation as a rem2d-mj blueprint)
-and ``log.csv``.
+paper's Table 1 rates (``--substeps K``: in the original with every Box2D step split in K, a
+numerical study of the original's own world). Writes ``elites.jsonl`` (best of every generation
+as a rem2d-mj blueprint) and ``log.csv``.
 
 Conversion conventions (original tree <-> rem2d-mj blueprint):
 * site by the sign s = enum value[0] of the parent's connection site: -1 left, 0 top, +1 right
@@ -465,6 +467,7 @@ def cmd_evolve(args):
     import numpy as np
 
     setup_original(args.original_dir)
+    patch_box2d_step(args.substeps)
     from deap import tools
 
     out = os.path.abspath(args.out)
@@ -600,6 +603,8 @@ def main(argv=None):
     eo.add_argument("--seed", type=int, required=True)
     eo.add_argument("--workers", type=int, default=1)
     eo.add_argument("--out", required=True)
+    eo.add_argument("--substeps", type=int, default=1,
+                    help="evolve in the original with every Box2D step split in K (a study)")
     eo.add_argument(
         "--rates",
         type=lambda t: tuple(float(x) for x in t.split(",")),
