@@ -249,8 +249,7 @@ def main(argv: list[str] | None = None) -> int:
     # 1. the creatures, with their fitness in the source engine
     creatures: list[Creature] = []
     stored_other: list[float] = []
-    stored_finer: list[float] = []
-    stored_target_finer: list[float] = []
+    stored_finer: dict[str, list[float]] = {key: [] for key in keys}  # each engine's, by its key
     if args.elites:
         for rows in stored:
             for r in rows:
@@ -258,8 +257,8 @@ def main(argv: list[str] | None = None) -> int:
                     Creature(r["encoding"], r.get("seed"), r.get("generation"), r["blueprint"], r["fitness"])
                 )
                 stored_other.append(float(r.get(target_key, "nan")))
-                stored_finer.append(float(r.get(f"{source_key}_finer") or "nan"))
-                stored_target_finer.append(float(r.get(f"{target_key}_finer") or "nan"))
+                for key in keys:
+                    stored_finer[key].append(float(r.get(f"{key}_finer") or "nan"))
     else:
         for encoding in args.encodings:
             for seed in args.seeds:
@@ -289,21 +288,13 @@ def main(argv: list[str] | None = None) -> int:
     # 3. optionally, both engines at a finer step (each one's agreement with itself): rem2d-mj
     # computes its own; the original's is computed where it is installed, else taken as stored
     nan = [float("nan")] * len(creatures)
-    rem2d_finer: list[float] = nan
-    original_finer = stored_finer if args.source == "original" else stored_target_finer
+    finer = {key: stored_finer[key] or nan for key in keys}
     if args.finer:
-        rem2d_finer = score_in_rem2d(blueprints, args.finer)
+        finer["rem2d_mj"] = score_in_rem2d(blueprints, args.finer)
         if original is not None:
-            original_finer = original.score(blueprints, args.finer)
-    elif args.source == "rem2d":
-        rem2d_finer = stored_finer
-    else:
-        rem2d_finer = stored_target_finer
-    finer, target_finer = (
-        (original_finer, rem2d_finer) if args.source == "original" else (rem2d_finer, original_finer)
-    )
+            finer["original"] = original.score(blueprints, args.finer)
     creatures = [Creature(c.encoding, c.seed, c.generation, c.blueprint, c.source, t, f, tf)
-                 for c, t, f, tf in zip(creatures, other, finer or nan, target_finer or nan, strict=False)]
+                 for c, t, f, tf in zip(creatures, other, finer[source_key], finer[target_key], strict=False)]
 
     text, summary = table(creatures, "original" if args.source == "original" else "rem2d-mj", target)
     print(text)

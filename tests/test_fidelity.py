@@ -55,11 +55,33 @@ MIN_KEEP_ROBUST_IN_BOTH = {"direct": 0.95, "lsystem": 0.72, "cppn": 0.93, "ce": 
 MIN_REVERSE_KEEP_ROBUST_IN_BOTH = {"direct": 0.95, "lsystem": 0.85, "cppn": 0.88, "ce": 0.88}
 
 
-@lru_cache(maxsize=1)
-def _scored() -> tuple[list[dict], np.ndarray]:
-    rows = [json.loads(line) for line in ELITES.read_text().splitlines() if line.strip()]
+@lru_cache(maxsize=2)
+def _load(path: Path) -> tuple[list[dict], np.ndarray]:
+    """A shipped set's rows and rem2d-mj's fitness of each, now."""
+    rows = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
     evaluator = Evaluator()
     return rows, np.array([evaluator(Blueprint.from_dict(r["blueprint"])).fitness for r in rows])
+
+
+def _scored() -> tuple[list[dict], np.ndarray]:
+    return _load(ELITES)
+
+
+def _reverse() -> tuple[list[dict], np.ndarray]:
+    return _load(REVERSE)
+
+
+def _assert_finer_column(rows: list[dict], every: int) -> None:
+    """Every ``every``-th row's ``rem2d_mj_finer`` is rem2d-mj at a 4x finer step, bit for bit
+    (a few of them: a 4x finer step costs 4x)."""
+    finer = Evaluator(EvalConfig(simulation=SimConfig(timestep=CONTROL_DT / 4)))
+    for r in rows[::every]:
+        assert finer(Blueprint.from_dict(r["blueprint"])).fitness == r["rem2d_mj_finer"]
+
+
+def _survives(fitness: np.ndarray, finer: np.ndarray) -> np.ndarray:
+    """Whether each fitness survives its engine's 4x finer step (within 0.8-1.25x)."""
+    return (finer >= KEEP * fitness) & (finer <= fitness / KEEP)
 
 
 def test_the_shipped_elites_cover_every_encoding() -> None:
@@ -77,19 +99,11 @@ def test_the_world_scores_them_as_recorded_bit_for_bit() -> None:
     assert fits.tolist() == [r["rem2d_mj"] for r in rows]
 
 
-def _survives(fitness: np.ndarray, finer: np.ndarray) -> np.ndarray:
-    """Whether each fitness survives its engine's 4x finer step (within 0.8-1.25x)."""
-    return (finer >= KEEP * fitness) & (finer <= fitness / KEEP)
-
-
 @pytest.mark.skipif(
     mujoco.__version__ != RECORDED_WITH, reason=f"scores recorded with MuJoCo {RECORDED_WITH}"
 )
 def test_the_finer_step_column_is_what_it_says() -> None:
-    rows, _ = _scored()
-    finer = Evaluator(EvalConfig(simulation=SimConfig(timestep=CONTROL_DT / 4)))
-    for r in rows[::60]:  # a few of them: a 4x finer step costs 4x
-        assert finer(Blueprint.from_dict(r["blueprint"])).fitness == r["rem2d_mj_finer"]
+    _assert_finer_column(_scored()[0], 60)
 
 
 @pytest.mark.parametrize("encoding", ENCODING_NAMES)
@@ -112,7 +126,7 @@ def test_they_keep_their_gaits() -> None:
     finer = np.array([r["original_finer"] for r in rows])
     assert spearmanr(original, fits).statistic >= MIN_RANK_CORRELATION
     assert np.mean(fits >= KEEP * original) >= MIN_KEEP
-    robust = (finer >= KEEP * original) & (finer <= original / KEEP)
+    robust = _survives(original, finer)
     assert robust.sum() >= len(rows) // 2
     assert np.mean(fits[robust] >= KEEP * original[robust]) >= MIN_KEEP_STEP_ROBUST
 
@@ -123,17 +137,10 @@ def test_each_encoding_keeps_its_step_robust_gaits(encoding: str) -> None:
     mine = np.array([r["encoding"] == encoding for r in rows])
     original = np.array([r["fitness"] for r in rows])[mine]
     finer = np.array([r["original_finer"] for r in rows])[mine]
-    robust = (finer >= KEEP * original) & (finer <= original / KEEP)
+    robust = _survives(original, finer)
     assert np.mean(
         fits[mine][robust] >= KEEP * original[robust]
     ) >= MIN_KEEP_STEP_ROBUST_PER_ENCODING[encoding]
-
-
-@lru_cache(maxsize=1)
-def _reverse() -> tuple[list[dict], np.ndarray]:
-    rows = [json.loads(line) for line in REVERSE.read_text().splitlines() if line.strip()]
-    evaluator = Evaluator()
-    return rows, np.array([evaluator(Blueprint.from_dict(r["blueprint"])).fitness for r in rows])
 
 
 def test_the_reverse_set_covers_every_encoding() -> None:
@@ -151,10 +158,7 @@ def test_the_reverse_set_covers_every_encoding() -> None:
 def test_the_world_scores_the_reverse_set_as_recorded_bit_for_bit() -> None:
     rows, fits = _reverse()
     assert fits.tolist() == [r["fitness"] for r in rows]
-    # and the finer-step column is what the name says (a few of them: a 4x finer step costs 4x)
-    finer = Evaluator(EvalConfig(simulation=SimConfig(timestep=CONTROL_DT / 4)))
-    for r in rows[::40]:
-        assert finer(Blueprint.from_dict(r["blueprint"])).fitness == r["rem2d_mj_finer"]
+    _assert_finer_column(rows, 40)  # and the finer-step column is what the name says
 
 
 def test_creatures_evolved_here_keep_their_gaits_in_the_original() -> None:
