@@ -9,7 +9,7 @@ from types import SimpleNamespace
 
 
 def make_kernels() -> SimpleNamespace:
-    """Compile-on-first-launch Warp kernels ``drive``, ``record`` and ``advance``."""
+    """Compile-on-first-launch Warp kernels: the servo, the episode's end of step and the impact rule."""
     import warp as wp
 
     @wp.kernel
@@ -93,4 +93,66 @@ def make_kernels() -> SimpleNamespace:
     def advance(step: wp.array(dtype=int)):
         step[0] = step[0] + 1
 
-    return SimpleNamespace(drive=drive, record=record, advance=advance)
+    @wp.kernel
+    def impacts(
+        nacon: wp.array(dtype=int),
+        dist: wp.array(dtype=float),
+        includemargin: wp.array(dtype=float),
+        worldid: wp.array(dtype=int),
+        kind: wp.array(dtype=int),
+        done: wp.array(dtype=int),
+        depth: float,
+        redo: wp.array(dtype=int),
+        any_redo: wp.array(dtype=int),
+    ):
+        # rem2d_mj.impacts.Stepper's test, per contact: more than depth below its resting distance
+        i = wp.tid()
+        if i >= nacon[0]:
+            return
+        world = worldid[i]
+        if done[world] != 0 or (kind[i] & 1) == 0:  # an ended world, or not a constraint contact
+            return
+        if dist[i] < includemargin[i] - depth:
+            redo[world] = 1
+            any_redo[0] = 1
+
+    @wp.kernel
+    def select_rows(
+        mask: wp.array(dtype=int), want: int, source: wp.array2d(dtype=float), target: wp.array2d(dtype=float)
+    ):
+        # target's rows of the worlds whose mask is want, from source
+        world, j = wp.tid()
+        if mask[world] == want:
+            target[world, j] = source[world, j]
+
+    @wp.kernel
+    def select_values(
+        mask: wp.array(dtype=int), want: int, source: wp.array(dtype=float), target: wp.array(dtype=float)
+    ):
+        world = wp.tid()
+        if mask[world] == want:
+            target[world] = source[world]
+
+    @wp.kernel
+    def select_flags(
+        mask: wp.array(dtype=int), want: int, source: wp.array(dtype=int), target: wp.array(dtype=int)
+    ):
+        world = wp.tid()
+        if mask[world] == want:
+            target[world] = source[world]
+
+    @wp.kernel
+    def tally(redo: wp.array(dtype=int), count: wp.array(dtype=int)):
+        world = wp.tid()
+        count[world] = count[world] + redo[world]
+
+    return SimpleNamespace(
+        drive=drive,
+        record=record,
+        advance=advance,
+        impacts=impacts,
+        select_rows=select_rows,
+        select_values=select_values,
+        select_flags=select_flags,
+        tally=tally,
+    )

@@ -21,7 +21,9 @@ done.
 The episode is the default path's (:mod:`rem2d_mj.episode`, :mod:`rem2d_mj.simulation`), run per
 world in Warp kernels:
 each control step the clocks' speeds are set by the servo law ``SERVO_GAIN * (target - angle)``
-from the open-loop sine targets, the model takes its substeps, then the root's x is recorded, the
+from the open-loop sine targets, the model takes its substeps (each with the model's impact rule,
+:mod:`rem2d_mj.impacts`: a world whose step left a module too deep in the ground takes it again
+in sub-steps; see :meth:`_Group._physics_step`), then the root's x is recorded, the
 wall of death (a float64 running sum of ``wall_speed``) moves, and the world ends when the wall
 has passed the root (or the root is behind the start), past ``bonus_x``, or after ``max_steps``;
 fitness is :func:`rem2d_mj.fitness.fitness` of that trajectory. Numerical trouble, as far as it
@@ -31,6 +33,8 @@ applies: ``exploded`` for a root jump above ``MAX_ROOT_JUMP`` (every step) or a 
 (Warp's counterparts of MuJoCo's reset warnings, which it does not have), checked every step;
 MuJoCo's ``FatalError`` has no counterpart. Closed-loop creatures (feedback gains) are not supported.
 
+Warp's model of a group collides the disc modules as spheres of their radius (the same circle in
+this planar world; Warp's cylinder-box contact is off-centre, see :func:`_discs_as_spheres`).
 The engine differs (Warp computes in float32 and solves its own way), so fitness agrees with the
 default path statistically, not bit for bit: ``docs/performance.md`` ("A batched path") gives the
 measured agreement and speed.
@@ -54,6 +58,7 @@ from rem2d_mj.blueprint import Blueprint
 from rem2d_mj.episode import CHECK_EVERY, MAX_ROOT_JUMP, MAX_SPEED, root_joints
 from rem2d_mj.evaluation import EvalConfig, EvaluationResult, Evaluator, Prepared
 from rem2d_mj.fitness import fitness
+from rem2d_mj.impacts import impact_rule
 from rem2d_mj.mjcf import build_model
 from rem2d_mj.morphology import Morphology, place
 from rem2d_mj.servo import SERVO_GAIN, Servo
@@ -169,7 +174,7 @@ class _Group:
         self.nu = servo.n
         batched = self._batched_values(models, mjw)
         with wp.ScopedDevice(device):
-            self.model = mjw.put_model(base, batch_sizes={name: n for name in batched})
+            self.model = mjw.put_model(_discs_as_spheres(base), batch_sizes={name: n for name in batched})
             self.model.opt.warn_overflow = 0  # the overflows are read, per world, in record
             for name, values in batched.items():
                 _assign(wp, getattr(self.model, name), values, name)
@@ -189,9 +194,99 @@ class _Group:
             self.flag = wp.zeros(n, dtype=int)
             self.wall = wp.zeros(n, dtype=wp.float64)
             self.xs = wp.zeros((n, sim.max_steps), dtype=wp.float64)
+            self._setup_impact_rule(base)
         self.device = self.data.qpos.device
+        # the same results either way: worlds that keep their step get it back after the sub-steps
+        self.unconditional_redo = self.device.is_cuda
         self._bad_overflow = _overflow_mask(mjw)
         self._graph: Any = None
+
+    # the state a physics step starts from, as mjSTATE_INTEGRATION has it for these models (the
+    # clocks' speeds, which the servo sets, are in qvel); overflow is not state, but Warp's bits
+    # are sticky, so a world whose step is kept gets its own back after the sub-steps
+    _STATE = ("qpos", "qvel", "act", "qacc_warmstart")
+
+    def _setup_impact_rule(self, base: mujoco.MjModel) -> None:
+        """Buffers for :mod:`rem2d_mj.impacts`' rule, per world (``rule_substeps`` 1: no rule)."""
+        wp, d = self._wp, self.data
+        self.rule_substeps, self.rule_depth = impact_rule(base)
+        self.impacts = wp.zeros(self.n, dtype=int)  # physics steps taken again, per world
+        if self.rule_substeps <= 1:
+            return
+        names = [name for name in self._STATE if getattr(d, name).shape[1] > 0]
+        self._rows = names
+        self._start = {name: wp.empty_like(getattr(d, name)) for name in (*names, "time")}
+        self._after = {name: wp.empty_like(getattr(d, name)) for name in (*names, "time", "overflow")}
+        self.redo = wp.zeros(self.n, dtype=int)
+        self.any_redo = wp.zeros(1, dtype=int)
+        timestep = self.model.opt.timestep
+        self._timestep = wp.clone(timestep)
+        self._sub_timestep = wp.array(timestep.numpy() / self.rule_substeps, dtype=float)
+
+    def _physics_step(self) -> None:
+        """One physics step of every world, with the model's impact rule (``Stepper``'s, per world).
+
+        After the step every running world's contacts are found at its new state; a world with one
+        more than ``rule_depth`` below its resting distance takes the step again from its start as
+        ``rule_substeps`` sub-steps. Batched stepping cannot step some worlds only, so all worlds
+        take the sub-steps and those that keep their step get its result back.
+        """
+        wp, mjw, kernels, m, d = self._wp, self._mjw, self._kernels, self.model, self.data
+        if self.rule_substeps <= 1:
+            mjw.step(m, d)
+            return
+        for name, saved in self._start.items():
+            wp.copy(saved, getattr(d, name))
+        mjw.step(m, d)
+        mjw.fwd_kinematics(m, d)
+        mjw.collision(m, d)
+        self.redo.zero_()
+        self.any_redo.zero_()
+        contact = d.contact
+        wp.launch(
+            kernels.impacts,
+            dim=d.naconmax,
+            inputs=[
+                d.nacon,
+                contact.dist,
+                contact.includemargin,
+                contact.worldid,
+                contact.type,
+                self.done,
+                float(self.rule_depth),
+                self.redo,
+                self.any_redo,
+            ],
+        )
+        if self.unconditional_redo:  # inside a captured CUDA graph: no branch on a device's flag
+            self._redo()
+        else:
+            wp.capture_if(self.any_redo, on_true=self._redo)
+
+    def _redo(self) -> None:
+        """The worlds marked in ``redo`` take the step again as sub-steps; the others keep theirs."""
+        wp, mjw, kernels, m, d = self._wp, self._mjw, self._kernels, self.model, self.data
+        for name, saved in self._after.items():
+            wp.copy(saved, getattr(d, name))
+        self._select(1, self._start)
+        wp.copy(m.opt.timestep, self._sub_timestep)
+        for _ in range(self.rule_substeps):
+            mjw.step(m, d)
+        wp.copy(m.opt.timestep, self._timestep)
+        self._select(0, self._after)
+        wp.launch(kernels.tally, dim=self.n, inputs=[self.redo, self.impacts])
+
+    def _select(self, want: int, source: dict[str, Any]) -> None:
+        """Copy ``source``'s arrays into the data's, for the worlds whose ``redo`` is ``want``."""
+        wp, kernels, d = self._wp, self._kernels, self.data
+        for name, values in source.items():
+            target = getattr(d, name)
+            if name in self._rows:
+                wp.launch(kernels.select_rows, dim=target.shape, inputs=[self.redo, want, values, target])
+            elif name == "overflow":
+                wp.launch(kernels.select_flags, dim=self.n, inputs=[self.redo, want, values, target])
+            else:
+                wp.launch(kernels.select_values, dim=self.n, inputs=[self.redo, want, values, target])
 
     @staticmethod
     def _batched_values(models: Sequence[mujoco.MjModel], mjw: Any) -> dict[str, np.ndarray]:
@@ -229,7 +324,7 @@ class _Group:
 
     def _launch_step(self) -> None:
         """One control step of every world: drive, substeps, record, advance the step counter."""
-        wp, mjw, kernels, sim = self._wp, self._mjw, self._kernels, self._config
+        wp, kernels, sim = self._wp, self._kernels, self._config
         d = self.data
         if self.nu:
             wp.launch(
@@ -238,7 +333,7 @@ class _Group:
                 inputs=[self.step, self.targets, self.hinge_qpos, self.clock_dof, SERVO_GAIN, d.qpos, d.qvel],
             )
         for _ in range(self.substeps):
-            mjw.step(self.model, d)
+            self._physics_step()
         wp.launch(
             kernels.record,
             dim=self.n,
@@ -308,6 +403,24 @@ class _Group:
         return out
 
 
+def _discs_as_spheres(model: mujoco.MjModel) -> mujoco.MjModel:
+    """A copy of ``model`` whose cylinders (the disc modules) collide as spheres of their radius.
+
+    Warp collides a cylinder with a box by its general convex test, which puts the contact of a
+    disc resting on the ground up to 1.7 cm off the disc's lowest point, so a lone disc rolls
+    (0.3 m in an episode) where MuJoCo's C collision puts it exactly below the centre.
+    In this planar world a sphere of the disc's radius meets the ground boxes in the same circle,
+    and Warp's sphere-box test is exact. Only the collision type changes: sizes, masses and
+    inertias stay the cylinder's.
+    """
+    cylinders = model.geom_type == mujoco.mjtGeom.mjGEOM_CYLINDER
+    if not cylinders.any():
+        return model
+    out = model.__copy__()
+    out.geom_type[cylinders] = mujoco.mjtGeom.mjGEOM_SPHERE
+    return out
+
+
 def _overflow_mask(mjw: Any) -> int:
     """The bits of Warp's per-world ``overflow`` that flag a world ``bad_state``."""
     kinds = mjw.OverflowType
@@ -344,6 +457,8 @@ class BatchedEvaluator:
 
     Attributes:
         last_timing: the :class:`BatchTiming` of the last :meth:`evaluate` call.
+        last_impacts: per creature of the last call, in its order, how many physics steps the
+            impact rule took again as sub-steps (:mod:`rem2d_mj.impacts`).
 
     Raises:
         ImportError: when ``mujoco_warp`` is not installed.
@@ -365,6 +480,7 @@ class BatchedEvaluator:
         self.njmax = njmax
         self._evaluator = Evaluator(config)  # its model cache and pool of MjData make the models
         self.last_timing: BatchTiming | None = None
+        self.last_impacts: list[int] = []
 
     def _model(self, morphology: Morphology) -> mujoco.MjModel:
         """The compiled model of ``morphology``, a copy to keep (the model cache's, or compiled)."""
@@ -415,9 +531,11 @@ class BatchedEvaluator:
         wp.synchronize()
         self.last_timing = BatchTiming(prepared - started, time.perf_counter() - prepared, len(groups), step)
         results: list[EvaluationResult | None] = [None] * len(blueprints)
+        impacts = [0] * len(blueprints)
         for indices, group in zip(members, groups, strict=False):
-            for i, result in zip(indices, group.results(), strict=False):
-                results[i] = result
+            for i, result, count in zip(indices, group.results(), group.impacts.numpy(), strict=False):
+                results[i], impacts[i] = result, int(count)
+        self.last_impacts = impacts
         return [r for r in results if r is not None]
 
     __call__ = evaluate

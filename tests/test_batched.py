@@ -14,12 +14,18 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import mujoco
 import numpy as np
 import pytest
 
 from rem2d_mj import Evaluator, SineController
 from rem2d_mj.batched import group_by_structure, is_available
+from rem2d_mj.blueprint import Blueprint, Node
+from rem2d_mj.evaluation import prepare
+from rem2d_mj.impacts import Stepper
+from rem2d_mj.modules import Disc, Rectangle
 from rem2d_mj.morphology import place
+from rem2d_mj.simulation import substeps_for
 from tests._scripts import load_script
 
 MEAN_ABS_TOLERANCE = 0.05  # m: mean |batched - default| fitness over the population
@@ -96,3 +102,27 @@ def test_sibling_keeps_the_tree() -> None:
     assert [(n.parent, n.site, n.module.type) for n in child.nodes] == [
         (n.parent, n.site, n.module.type) for n in founder.nodes
     ]
+
+
+@needs_warp
+def test_the_impact_rule_takes_the_same_landing_steps_again_as_the_default_path(batched_evaluator) -> None:
+    # lone modules dropped from the start height: most land fast enough to trigger the rule; the
+    # rectangles (and the discs) share a structure, so a group holds worlds that take a step
+    # again and worlds that keep theirs. Warp collides the discs as spheres (batched.py says
+    # why), and they rest where they fell.
+    shapes = [Rectangle(0.5, 0.5), Rectangle(1.0, 0.76), Rectangle(0.75, 1.0), Disc(0.25), Disc(0.5)]
+    blueprints = [Blueprint((Node(shape),)) for shape in shapes]
+    expected = []
+    for bp in blueprints:
+        model = prepare(bp).model
+        data = mujoco.MjData(model)
+        stepper = Stepper(model, data, substeps_for(model))
+        for _ in range(126):  # the episode's length, and more: the landings are over by then
+            stepper()
+        expected.append(stepper.impacts)
+    results = batched_evaluator(blueprints)
+    assert batched_evaluator.last_timing.groups == 2
+    assert 0 in expected and sum(count > 0 for count in expected) >= 3  # both kinds of world
+    assert batched_evaluator.last_impacts == expected, (batched_evaluator.last_impacts, expected)
+    for result in results:
+        assert abs(result.fitness - 5.0) < 1e-3 and result.flags == ()
