@@ -17,12 +17,16 @@ The population is the benchmark's (``scripts/bench.py``: random genomes of the f
 each mutated 3 times at its Table-1 rates, ``--population`` of them); with ``--siblings K`` each
 of ``population / K`` creatures comes with ``K - 1`` siblings of its structure (module sizes and
 controllers jittered, culling redone), as in an evolved population, where two thirds of the
-creatures share a structure with one evaluated before.
+creatures share a structure with one evaluated before. ``--elites FILE`` takes the population
+from a JSON-lines file of creatures instead (each line with a ``blueprint``, as the shipped
+``tests/data/original_elites.jsonl`` and ``tests/data/rem2d_elites.jsonl``; ``--every K``: every
+K-th line): evolved gaits, whose landings the impact rule decides.
 
 Usage (on a GPU machine; ``--device cpu`` runs Warp on the CPU, slowly):
 
     pip install -e '.[warp]'
     python scripts/bench_batched.py --population 100 [--siblings 4] [--device cuda:0] [--json OUT.json]
+    python scripts/bench_batched.py --elites tests/data/original_elites.jsonl --every 4 --device cpu
 """
 
 from __future__ import annotations
@@ -93,6 +97,13 @@ def population(size: int, siblings: int, seed: int = 0) -> list[Blueprint]:
     return out[:size]
 
 
+def elites(path: str, every: int = 1) -> list[Blueprint]:
+    """The blueprints of every ``every``-th line of a JSON-lines file of creatures."""
+    with open(path, encoding="utf-8") as f:
+        rows = [json.loads(line) for line in f if line.strip()]
+    return [Blueprint.from_dict(row["blueprint"]) for row in rows[::every]]
+
+
 def agreement(reference: list[EvaluationResult], batched: list[EvaluationResult]) -> dict[str, float]:
     """How closely the batched results follow the reference (default-path) ones."""
     a = np.array([r.fitness for r in reference])
@@ -104,6 +115,7 @@ def agreement(reference: list[EvaluationResult], batched: list[EvaluationResult]
         "max_abs_diff": float(diff.max()),
         "spearman": rho,
         "within_0.05": float((diff <= 0.05).mean()),
+        "keep_80": float((b >= 0.8 * a).mean()),
         "same_steps": float(np.mean([r.steps == s.steps for r, s in zip(reference, batched, strict=False)])),
         "same_flags": float(np.mean([r.flags == s.flags for r, s in zip(reference, batched, strict=False)])),
         "mean_fitness_reference": float(a.mean()),
@@ -126,6 +138,8 @@ def main(argv: list[str] | None = None) -> int:
         "--device", default=None, help="Warp device (default: Warp's, a GPU when there is one)"
     )
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--elites", default=None, help="a JSON-lines file of creatures, not random ones")
+    parser.add_argument("--every", type=int, default=1, help="with --elites: every K-th line")
     parser.add_argument(
         "--calls", type=int, default=2, help="batched calls; the last is timed (the first compiles)"
     )
@@ -138,7 +152,10 @@ def main(argv: list[str] | None = None) -> int:
 
     from rem2d_mj.batched import BatchedEvaluator
 
-    blueprints = population(args.population, args.siblings, args.seed)
+    if args.elites:
+        blueprints = elites(args.elites, args.every)
+    else:
+        blueprints = population(args.population, args.siblings, args.seed)
     evaluator = Evaluator()
     for bp in blueprints:  # warm the model cache: the structures are then re-parametrised, as in evolution
         evaluator(bp)
@@ -164,6 +181,7 @@ def main(argv: list[str] | None = None) -> int:
         "population": len(blueprints),
         "groups": timing.groups,
         "control_steps_launched": timing.control_steps,
+        "steps_taken_again": sum(batched.last_impacts),
         "default_evals_per_s": len(blueprints) / default_s,
         "batched_evals_per_s": len(blueprints) / batched_s,
         "batched_prepare_s": timing.prepare,
