@@ -302,9 +302,9 @@ class _CellNetwork:
                 for p in range(self.n_passes)
                 for source, weight in self.outputs
             ]
-        out = np.zeros((len(inputs), self.n_out))
-        for i, value in enumerate(arriving[: max(self.n_out, len(self.outputs))]):
-            out[:, i % self.n_out] += value
+            out = np.zeros((len(inputs), self.n_out))
+            for i, value in enumerate(arriving[: max(self.n_out, len(self.outputs))]):
+                out[:, i % self.n_out] += value  # inf + -inf gives NaN, which the decoding reads as 0
         return out
 
     def _signal(self, activity: list[NDArray[np.float64]], source: int, weight: float) -> NDArray[np.float64]:

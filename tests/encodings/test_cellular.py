@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import re
+import warnings
 from typing import Any
 
 import numpy as np
@@ -342,3 +343,22 @@ def test_bad_json_names_the_field(label: str, edit: Any, message: str) -> None:
     edit(data)
     with pytest.raises(GenomeError, match=re.escape(message)):
         encoding.from_json(data)
+
+
+def test_overflowing_networks_give_nan_outputs_without_a_warning() -> None:
+    # inputs of ±1e308 overflow some networks to inf and -inf, which meet in one output (NaN, read
+    # as 0 by the decoding); that must not leak numpy's RuntimeWarning into a run's output. With
+    # these genomes the last accumulation once ran outside the errstate block and warned.
+    encoding = CellularEncoding()
+    extreme = np.array([[1e308, -1e308, 1.0], [-1e308, 1e308, 1.0], [1e308, 1e308, -1e308]])
+    nan_seen = False
+    for seed in (1, 3, 7):
+        rng = np.random.default_rng(seed)
+        genome = encoding.random_genome(rng)
+        for _ in range(5):
+            genome = encoding.mutate(genome, MutationRates(1.0, 1.0), rng)
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            out = network_outputs(genome, extreme)
+        nan_seen |= bool(np.isnan(out).any())
+    assert nan_seen
