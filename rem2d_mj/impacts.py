@@ -35,7 +35,9 @@ __all__ = ["IMPACTS_NUMERIC", "Stepper", "impact_rule"]
 
 IMPACTS_NUMERIC = "rem2d_impacts"
 
-_STATE = mujoco.mjtState.mjSTATE_INTEGRATION
+# what a step changes, to take it again from its start: the state less the user's inputs (controls,
+# applied forces, mocap poses, equality switches, user data), which no step changes
+_STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS | mujoco.mjtState.mjSTATE_WARMSTART
 _POSITION_STAGE = int(mujoco.mjtStage.mjSTAGE_POS)
 _SKIPPABLE = {int(mujoco.mjtIntegrator.mjINT_EULER), int(mujoco.mjtIntegrator.mjINT_IMPLICIT),
               int(mujoco.mjtIntegrator.mjINT_IMPLICITFAST)}
@@ -59,6 +61,15 @@ def impact_rule(model: mujoco.MjModel) -> tuple[int, float]:
             f"model numeric {IMPACTS_NUMERIC}: expected [substeps >= 1, depth >= 0], got {values.tolist()}"
         )
     return int(values[0]), float(values[1])
+
+
+def _too_deep(pos: list[float], margin: list[float], first: int, depth: float) -> bool:
+    """Whether a row from ``first`` on is more than ``depth`` below its margin (plain floats: a
+    creature has a few dozen rows, for which a loop is twice as fast as numpy's array operations)."""
+    for i in range(first, len(pos)):
+        if pos[i] < margin[i] - depth:
+            return True
+    return False
 
 
 class Stepper:
@@ -119,7 +130,7 @@ class Stepper:
             mujoco.mj_fwdPosition(m, d)
             # a contact row (its distance, less the contact's margin) too deep: again, in sub-steps;
             # MuJoCo orders the rows equality, friction, limit, contact, so the contacts' are last
-            if d.ncon and (d.efc_pos[(c := d.ne + d.nf + d.nl) :] < d.efc_margin[c:] - depth).any():
+            if d.ncon and _too_deep(d.efc_pos.tolist(), d.efc_margin.tolist(), d.ne + d.nf + d.nl, depth):
                 self.impacts += 1
                 mujoco.mj_setState(m, d, state, _STATE)
                 h = m.opt.timestep

@@ -129,3 +129,18 @@ def test_a_malformed_rule_is_refused(values: list[float]) -> None:
     spec.numeric(IMPACTS_NUMERIC).data = values
     with pytest.raises(ValueError, match=IMPACTS_NUMERIC):
         impact_rule(spec.compile())
+
+
+def test_the_depth_check_on_plain_floats_is_numpys() -> None:
+    from rem2d_mj.impacts import _too_deep
+
+    rng = np.random.default_rng(0)
+    for _ in range(2000):
+        n = int(rng.integers(0, 30))
+        first = int(rng.integers(0, n + 1))
+        pos = rng.normal(0.0, 0.02, n)
+        margin = rng.choice([0.0, 0.005, 0.015], n)
+        if n and rng.random() < 0.3:  # on the edge: exactly depth below the margin
+            pos[-1] = margin[-1] - 0.01
+        expected = bool((pos[first:] < margin[first:] - 0.01).any())
+        assert _too_deep(pos.tolist(), margin.tolist(), first, 0.01) == expected
