@@ -6,6 +6,7 @@ module imports without Warp, and :func:`make_kernels` imports it.
 """
 
 from types import SimpleNamespace
+from typing import Any
 
 
 def make_kernels() -> SimpleNamespace:
@@ -127,16 +128,10 @@ def make_kernels() -> SimpleNamespace:
 
     @wp.kernel
     def select_values(
-        mask: wp.array(dtype=int), want: int, source: wp.array(dtype=float), target: wp.array(dtype=float)
+        mask: wp.array(dtype=int), want: int, source: wp.array(dtype=Any), target: wp.array(dtype=Any)
     ):
-        world = wp.tid()
-        if mask[world] == want:
-            target[world] = source[world]
-
-    @wp.kernel
-    def select_flags(
-        mask: wp.array(dtype=int), want: int, source: wp.array(dtype=int), target: wp.array(dtype=int)
-    ):
+        # the same for one value per world (float times, int overflow bits: Warp makes an overload
+        # per dtype at launch)
         world = wp.tid()
         if mask[world] == want:
             target[world] = source[world]
@@ -153,6 +148,5 @@ def make_kernels() -> SimpleNamespace:
         impacts=impacts,
         select_rows=select_rows,
         select_values=select_values,
-        select_flags=select_flags,
         tally=tally,
     )

@@ -214,7 +214,6 @@ class _Group:
         if self.rule_substeps <= 1:
             return
         names = [name for name in self._STATE if getattr(d, name).shape[1] > 0]
-        self._rows = names
         self._start = {name: wp.empty_like(getattr(d, name)) for name in (*names, "time")}
         self._after = {name: wp.empty_like(getattr(d, name)) for name in (*names, "time", "overflow")}
         self.redo = wp.zeros(self.n, dtype=int)
@@ -281,12 +280,8 @@ class _Group:
         wp, kernels, d = self._wp, self._kernels, self.data
         for name, values in source.items():
             target = getattr(d, name)
-            if name in self._rows:
-                wp.launch(kernels.select_rows, dim=target.shape, inputs=[self.redo, want, values, target])
-            elif name == "overflow":
-                wp.launch(kernels.select_flags, dim=self.n, inputs=[self.redo, want, values, target])
-            else:
-                wp.launch(kernels.select_values, dim=self.n, inputs=[self.redo, want, values, target])
+            kernel = kernels.select_rows if target.ndim == 2 else kernels.select_values
+            wp.launch(kernel, dim=target.shape, inputs=[self.redo, want, values, target])
 
     @staticmethod
     def _batched_values(models: Sequence[mujoco.MjModel], mjw: Any) -> dict[str, np.ndarray]:
