@@ -17,44 +17,44 @@ def _script():
     return load_script("transfer_check")
 
 
-def test_stored_elites_need_no_original(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch
-) -> None:
-    monkeypatch.delenv("REM2D_ORIGINAL", raising=False)
-    rows = ELITES.read_text().splitlines()[::15]
+def _run_stored(
+    path: Path, every: int, source: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> tuple[list[str], list[str], list[dict]]:
+    """Every ``every``-th stored creature of ``path`` through ``transfer_check --from source``
+    (its summary counting them all): the lines taken, the printed table's lines and the creatures
+    it saved."""
+    rows = path.read_text().splitlines()[::every]
     sample = tmp_path / "sample.jsonl"
     sample.write_text("\n".join(rows) + "\n")
     saved = tmp_path / "scored.jsonl"
     assert _script().main(
-        ["--from", "original", "--elites", str(sample), "--out", str(tmp_path), "--save-elites", str(saved)]
+        ["--from", source, "--elites", str(sample), "--out", str(tmp_path), "--save-elites", str(saved)]
     ) == 0
-    table = capsys.readouterr().out
-    assert table.splitlines()[0].startswith("encoding") and table.splitlines()[-1].startswith("all")
-    summary = json.loads((tmp_path / "summary_from_original.json").read_text())["summary"]
+    table = capsys.readouterr().out.splitlines()
+    summary = json.loads((tmp_path / f"summary_from_{source}.json").read_text())["summary"]
     assert summary["all"]["n"] == len(rows)
-    scored = [json.loads(line) for line in saved.read_text().splitlines()]
+    return rows, table, [json.loads(line) for line in saved.read_text().splitlines()]
+
+
+def test_stored_elites_need_no_original(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch
+) -> None:
+    monkeypatch.delenv("REM2D_ORIGINAL", raising=False)
+    rows, table, scored = _run_stored(ELITES, 15, "original", tmp_path, capsys)
+    assert table[0].startswith("encoding") and table[-1].startswith("all")
     assert [s["rem2d_mj"] for s in scored] == [json.loads(r)["rem2d_mj"] for r in rows]  # as recorded
-    assert "step-robust" in table.splitlines()[0]  # the stored finer-step fitness is used
-    assert "robust in both" in table.splitlines()[0]  # rem2d-mj's too
+    assert "step-robust" in table[0]  # the stored finer-step fitness is used
+    assert "robust in both" in table[0]  # rem2d-mj's too
 
 
 def test_stored_reverse_elites_need_no_original(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch
 ) -> None:
     monkeypatch.delenv("REM2D_ORIGINAL", raising=False)
-    rows = REVERSE.read_text().splitlines()[::10]
-    sample = tmp_path / "sample.jsonl"
-    sample.write_text("\n".join(rows) + "\n")
-    saved = tmp_path / "scored.jsonl"
-    assert _script().main(
-        ["--from", "rem2d", "--elites", str(sample), "--out", str(tmp_path), "--save-elites", str(saved)]
-    ) == 0
-    head = capsys.readouterr().out.splitlines()[0]
+    rows, table, scored = _run_stored(REVERSE, 10, "rem2d", tmp_path, capsys)
+    head = table[0]
     assert "rem2d-mj at 1/K step" in head and "step-robust" in head  # the stored finer-step fitness
     assert "robust in both" in head  # the original's finer-step fitness, stored too
-    summary = json.loads((tmp_path / "summary_from_rem2d.json").read_text())["summary"]
-    assert summary["all"]["n"] == len(rows)
-    scored = [json.loads(line) for line in saved.read_text().splitlines()]
     assert [s["original"] for s in scored] == [json.loads(r)["original"] for r in rows]  # as stored
     assert [s["rem2d_mj_finer"] for s in scored] == [json.loads(r)["rem2d_mj_finer"] for r in rows]
     assert [s["original_finer"] for s in scored] == [json.loads(r)["original_finer"] for r in rows]
