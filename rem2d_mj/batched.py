@@ -34,7 +34,7 @@ applies: ``exploded`` for a root jump above ``MAX_ROOT_JUMP`` (every step) or a 
 MuJoCo's ``FatalError`` has no counterpart. Closed-loop creatures (feedback gains) are not supported.
 
 Warp's model of a group collides the disc modules as spheres of their radius (the same circle in
-this planar world; Warp's cylinder-box contact is off-centre, see :func:`_discs_as_spheres`).
+this planar world; Warp's cylinder-box contact is off-centre, see :func:`_warp_model`).
 The engine differs (Warp computes in float32 and solves its own way), so fitness agrees with the
 default path statistically, not bit for bit: ``docs/performance.md`` ("A batched path") gives the
 measured agreement and speed.
@@ -69,7 +69,8 @@ __all__ = ["BatchTiming", "BatchedEvaluator", "group_by_structure", "is_availabl
 MAX_VALUE = 1e10  # MuJoCo's mjMAXVAL: a position or speed beyond it is a bad state
 _FLAG_NAMES = {1: "bad_state", 2: "exploded"}
 # Fields that differ between creatures of one structure and that Warp keeps one copy of: it reads
-# dof_length only to put bodies to sleep, which the scene leaves off (checked).
+# dof_length only to put bodies to sleep, which no creature's tree may (checked: the scene's sleep
+# flag is on only to skip the static ground, and every tree's policy is "never").
 _SHARED_UNUSED = frozenset({"dof_length"})
 # Warp's overflow bits that mean lost contacts or constraints or a bad number (its counterparts of
 # MuJoCo's reset warnings); its solver and line-search iteration limits are not trouble.
@@ -84,6 +85,13 @@ _BAD_OVERFLOWS = (
     "EPA_HORIZON",
     "BADQACC",
 )
+
+
+def _may_sleep(model: mujoco.MjModel) -> bool:
+    """Whether any tree of ``model`` may fall asleep (the sleep flag on, a policy not "never")."""
+    if not model.opt.enableflags & mujoco.mjtEnableBit.mjENBL_SLEEP:
+        return False
+    return bool(np.any(model.tree_sleep_policy != int(mujoco.mjtSleepPolicy.mjSLEEP_NEVER)))
 
 
 def is_available() -> bool:
@@ -174,7 +182,7 @@ class _Group:
         self.nu = servo.n
         batched = self._batched_values(models, mjw)
         with wp.ScopedDevice(device):
-            self.model = mjw.put_model(_discs_as_spheres(base), batch_sizes={name: n for name in batched})
+            self.model = mjw.put_model(_warp_model(base), batch_sizes={name: n for name in batched})
             self.model.opt.warn_overflow = 0  # the overflows are read, per world, in record
             for name, values in batched.items():
                 _assign(wp, getattr(self.model, name), values, name)
@@ -297,7 +305,7 @@ class _Group:
             values = [np.asarray(getattr(model, name)) for model in models]
             if all(np.array_equal(values[0], v) for v in values[1:]):
                 continue
-            sleeping = bool(models[0].opt.enableflags & mujoco.mjtEnableBit.mjENBL_SLEEP)
+            sleeping = _may_sleep(models[0])
             if batchable:
                 out[name] = np.stack(values)
             elif name not in _SHARED_UNUSED or sleeping:
@@ -398,8 +406,8 @@ class _Group:
         return out
 
 
-def _discs_as_spheres(model: mujoco.MjModel) -> mujoco.MjModel:
-    """A copy of ``model`` whose cylinders (the disc modules) collide as spheres of their radius.
+def _warp_model(model: mujoco.MjModel) -> mujoco.MjModel:
+    """A copy of ``model`` as Warp takes it: the discs collide as spheres, and the sleep flag is off.
 
     Warp collides a cylinder with a box by its general convex test, which puts the contact of a
     disc resting on the ground up to 1.7 cm off the disc's lowest point, so a lone disc rolls
@@ -407,12 +415,15 @@ def _discs_as_spheres(model: mujoco.MjModel) -> mujoco.MjModel:
     In this planar world a sphere of the disc's radius meets the ground boxes in the same circle,
     and Warp's sphere-box test is exact. Only the collision type changes: sizes, masses and
     inertias stay the cylinder's.
+
+    The scene's sleep flag only skips posing the static ground again (no creature's tree may
+    sleep); Warp has no "never" policy, and with the flag off it poses the ground every step, which
+    changes nothing.
     """
-    cylinders = model.geom_type == mujoco.mjtGeom.mjGEOM_CYLINDER
-    if not cylinders.any():
-        return model
     out = model.__copy__()
-    out.geom_type[cylinders] = mujoco.mjtGeom.mjGEOM_SPHERE
+    out.geom_type[out.geom_type == mujoco.mjtGeom.mjGEOM_CYLINDER] = mujoco.mjtGeom.mjGEOM_SPHERE
+    out.opt.enableflags &= ~int(mujoco.mjtEnableBit.mjENBL_SLEEP)
+    out.tree_sleep_policy[:] = int(mujoco.mjtSleepPolicy.mjSLEEP_AUTO_NEVER)
     return out
 
 

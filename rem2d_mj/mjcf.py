@@ -58,6 +58,9 @@ TERRAIN_HALF_WIDTH = 1.0  # m: half-extent of the heightfield along y
 TERRAIN_BASE = 1.0  # m: depth of the heightfield's solid base below its lowest point
 GROUND_DEPTH = 0.5  # m: half-thickness of the ground boxes (below the surface; deeper than any step's travel)
 VALLEY_OVERLAP = 0.2  # m: how far neighbouring ground boxes reach into each other at a valley
+# the creature's trees (its root's and every clock's) never sleep: the scene enables MuJoCo's sleep
+# flag only so that the static ground is posed once per MjData (mjcf_templates/scene.xml)
+NEVER_SLEEP = mujoco.mjtSleepPolicy.mjSLEEP_NEVER
 CLOCK_MASS = 1.0  # kg: a clock body's mass (it only turns about its own axis)
 # kg m^2: a clock's inertia; the motor's reaction (<= 50 N m for 0.02 s) changes its speed by < 1e-3 rad/s
 CLOCK_INERTIA = 1000.0
@@ -251,6 +254,7 @@ def build_spec(
         n = names(placed.index)
         if placed.parent is None:
             body = spec.worldbody.add_body(default=module_class)
+            body.sleep = NEVER_SLEEP
             body.pos = values.body_pos[k].tolist()
             root_x, root_z, root_rot = ROOT_JOINTS
             for name, axis in ((root_x, [1, 0, 0]), (root_z, [0, 0, 1])):
@@ -287,6 +291,7 @@ def _add_motor(
 ) -> None:
     """The clock body and the friction tendon that make the hinge ``n["joint"]`` a velocity motor."""
     clock = spec.worldbody.add_body(default=clock_class)
+    clock.sleep = NEVER_SLEEP
     clock.name = n["clock"]
     clock.mass = CLOCK_MASS
     clock.inertia = [CLOCK_INERTIA] * 3

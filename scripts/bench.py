@@ -109,7 +109,7 @@ def _timed(fn: Callable[[], Any]) -> tuple[float, Any]:
     return time.perf_counter() - started, out
 
 
-def _bare_seconds(
+def bare_seconds(
     models: list[mujoco.MjModel], targets: list[np.ndarray], steps: list[int], impacts: bool = True
 ) -> float:
     """Bare MuJoCo: the motors driven and the physics stepped (with the impact rule unless
@@ -162,8 +162,8 @@ def measure(
         t, out = _timed(lambda: whole(reusing))
         times["seen"].append(t)
         assert out == results and cache.hits == hits + first_hits + len(creatures)
-        times["bare"].append(_bare_seconds(models, targets, steps))
-        times["bare_mj_step"].append(_bare_seconds(models, targets, steps, impacts=False))
+        times["bare"].append(bare_seconds(models, targets, steps))
+        times["bare_mj_step"].append(bare_seconds(models, targets, steps, impacts=False))
         times["develop"].append(_timed(lambda: [enc.develop(g) for enc, g in creatures])[0])
         if original is not None:
             times["original"].append(time_original(blueprints, *original) * len(creatures) / 1e3)
@@ -242,7 +242,7 @@ def pieces(creatures: list[Creature], config: EvalConfig) -> dict[str, float]:
         result = run(prepared, data, config)
         add("simulate and score", clock() - t)
         targets = [prepared.targets(1, result.steps)]
-        add("of which bare stepping", _bare_seconds([model], targets, [result.steps]))
+        add("of which bare stepping", bare_seconds([model], targets, [result.steps]))
         t = clock()
         cache.model(morphology, reusing.data_for)
         add("reuse, first sight: build, compile, MjData", clock() - t)

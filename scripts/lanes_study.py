@@ -29,7 +29,7 @@ import mujoco
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(__file__))
-from bench import _bare_seconds, developed, small_set
+from bench import bare_seconds, developed, small_set
 from bench_batched import agreement
 
 from rem2d_mj import Blueprint, EvalConfig, EvaluationResult, Evaluator
@@ -169,7 +169,7 @@ def main(argv: list[str] | None = None) -> int:
     lanes: dict[int, list[float]] = {k: [] for k in args.lanes}
     lane_results: dict[int, list[EvaluationResult]] = {}
     for _ in range(args.repeats):
-        bare.append(_bare_seconds(models, targets, [r.steps for r in reference]) / creature_steps)
+        bare.append(bare_seconds(models, targets, [r.steps for r in reference]) / creature_steps)
         for k in args.lanes:
             results, seconds, world_steps = [], 0.0, 0
             for start in range(0, len(blueprints), k):

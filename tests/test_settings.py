@@ -50,3 +50,26 @@ def test_stability_criteria_on_a_sample() -> None:
         result = ev(bp, on_step=check)
         assert not result.flags
         assert worst["below"] < 0.05 and worst["speed"] < 50.0
+
+
+def test_sleep_only_skips_the_static_ground() -> None:
+    # the scene enables MuJoCo's sleep flag for its static-body optimisation alone: every tree of a
+    # creature (its root's and its clocks') never sleeps, and the results are those with the flag off
+    sleep = int(mujoco.mjtEnableBit.mjENBL_SLEEP)
+    rng = np.random.default_rng(5)
+    for _ in range(12):
+        bp = random_blueprint(rng)
+        on = prepare(bp).model
+        assert on.opt.enableflags & sleep
+        assert np.all(on.tree_sleep_policy == int(mujoco.mjtSleepPolicy.mjSLEEP_NEVER))
+        off = prepare(bp).model
+        off.opt.enableflags &= ~sleep
+        results = []
+        for model in (on, off):
+            data = mujoco.MjData(model)
+            for _ in range(150):
+                mujoco.mj_step(model, data)
+            assert not np.any(data.tree_asleep >= 0)  # no tree asleep
+            results.append((data.qpos.copy(), data.qvel.copy(), data.geom_xpos.copy()))
+        for a, b in zip(*results, strict=True):
+            assert np.array_equal(a, b)
