@@ -51,6 +51,7 @@ __all__ = [
     "compile_raw",
     "copy_raw_into",
     "fix_mmap_threshold",
+    "library_path",
     "raw_deleter",
     "raw_sizes",
     "sizes",
@@ -58,8 +59,10 @@ __all__ = [
     "wrap_raw_copy",
 ]
 
-# the bindings' private members the fast paths use (checked at first use; renamed -> plain bindings)
+# the bindings' private members the fast paths use (checked at first use; renamed -> plain bindings);
+# MjData's address is for rem2d_mj._c_loop, which runs only where these fast paths do
 PRIVATE_MEMBERS = (
+    ("MjData", "_address"),
     ("MjModel", "_address"),
     ("MjModel", "_from_model_ptr"),
     ("MjModel", "_size_fields"),
@@ -157,6 +160,12 @@ def _self_check(fast: _FastPaths) -> bool:
 def available() -> bool:
     """Whether the fast paths are used (loaded and checked at the first call)."""
     return _fast() is not None
+
+
+def library_path() -> str | None:
+    """The checked MuJoCo shared library (the one the bindings load), or ``None`` without it."""
+    fast = _fast()
+    return None if fast is None else str(fast.lib._name)
 
 
 def compile_raw(spec: mujoco.MjSpec) -> int:

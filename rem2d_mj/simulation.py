@@ -29,12 +29,22 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
+from rem2d_mj import _c_loop
 from rem2d_mj._libmujoco import timers_off
 from rem2d_mj.controller import CONTROL_DT, feedback_targets
-from rem2d_mj.episode import BONUS_X, MAX_SPEED, MAX_STEPS, WALL_SPEED, Episode
+from rem2d_mj.episode import (
+    _RESET_WARNINGS,
+    BONUS_X,
+    CHECK_EVERY,
+    MAX_ROOT_JUMP,
+    MAX_SPEED,
+    MAX_STEPS,
+    WALL_SPEED,
+    Episode,
+)
 from rem2d_mj.errors import ConfigError
-from rem2d_mj.impacts import Stepper
-from rem2d_mj.servo import Servo
+from rem2d_mj.impacts import _SKIPPABLE, _STATE, Stepper, impact_rule
+from rem2d_mj.servo import SERVO_GAIN, Servo
 
 __all__ = [
     "BONUS_X",
@@ -196,8 +206,14 @@ def simulate(
     episode = Episode(model, data, config)
     if root_x0 is not None and root_x0 != episode.root.x0:
         raise ValueError(f"simulate: root_x0 {root_x0!r} is not the model's root x {episode.root.x0!r}")
+    fast = _c_loop.loop() if on_step is None and (gains is None or not Servo.of(model).n) else None
     with timers_off():  # data.timer is not needed here, and reading the clock costs ~2 us a step
-        xs = _step_loop(model, data, targets, config.max_steps, episode, on_step, gains)
+        if fast is None:
+            xs = _step_loop(model, data, targets, config.max_steps, episode, on_step, gains)
+        elif fast.checked:
+            xs = _c_step_loop(fast, model, data, targets, config, episode)
+        else:
+            xs = _checked_c_step_loop(fast, model, data, targets, config, episode)
     return Trajectory(xs[: episode.steps].copy(), episode.steps, episode.caught, episode.flags)
 
 
@@ -247,3 +263,93 @@ def _step_loop(
             break
     episode.finish()
     return xs
+
+
+def _c_step_loop(
+    fast: _c_loop.CLoop,
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    targets: TargetFn,
+    config: SimConfig,
+    episode: Episode,
+) -> np.ndarray:
+    """:func:`_step_loop` for an open-loop creature without a hook, in C (:mod:`rem2d_mj._c_loop`):
+    the same numbers, and ``episode`` left as the Python loop leaves it."""
+    setup, buffers = c_loop_setup(model, episode, config)
+    state = _c_loop.LoopState(step=episode.step, x=episode.x, wall_x=episode.wall_x, last_time=math.nan)
+    xs = np.empty(config.max_steps, dtype=np.float64)
+    while True:
+        step = state.step + 1
+        chunk = targets(step, min(TARGET_CHUNK, config.max_steps - step + 1))
+        chunk = np.ascontiguousarray(chunk, dtype=np.float64).reshape(len(chunk), setup.nu)
+        if fast.run_chunk(model, data, setup, state, chunk, xs):
+            break
+    del buffers  # (what setup points into, kept alive until here)
+    episode.step, episode.x, episode.wall_x = state.step, state.x, state.wall_x
+    episode.flags = (_c_loop.FLAGS[state.flag],) if state.flag else ()
+    episode.caught, episode.is_over, episode.is_truncated = bool(state.caught), bool(state.over), bool(
+        state.truncated
+    )
+    episode.finish()
+    return xs
+
+
+def c_loop_setup(
+    model: mujoco.MjModel, episode: Episode, config: SimConfig
+) -> tuple[_c_loop.LoopSetup, tuple[np.ndarray, ...]]:
+    """The C loop's settings for ``model`` under ``config``'s rules, and the arrays they point
+    into, which the caller keeps while the loop runs."""
+    servo = Servo.of(model)
+    rule_substeps, depth = impact_rule(model)
+    integrator = int(model.opt.integrator)
+    hinges = np.ascontiguousarray(servo.hinge_qpos, dtype=np.intc)
+    clocks = np.ascontiguousarray(servo.clock_dof, dtype=np.intc)
+    warnings = np.array([int(w) for w in _RESET_WARNINGS], dtype=np.intc)
+    saved = np.empty(mujoco.mj_stateSize(model, _STATE))
+    setup = _c_loop.LoopSetup(
+        nu=servo.n, nstep=substeps_for(model), substeps=rule_substeps,
+        skip=int(integrator in _SKIPPABLE and not model.nsensor),
+        euler=int(integrator == int(mujoco.mjtIntegrator.mjINT_EULER)), state_sig=int(_STATE),
+        x_adr=episode.root.qpos[0], max_steps=config.max_steps, check_every=CHECK_EVERY,
+        nwarnings=len(warnings), warnings=warnings.ctypes.data, hinge_qpos=hinges.ctypes.data,
+        clock_dof=clocks.ctypes.data, state=saved.ctypes.data, gain=SERVO_GAIN, depth=depth,
+        x0=episode.root.x0, wall_speed=config.wall_speed, bonus_x=config.bonus_x, max_speed=MAX_SPEED,
+        max_root_jump=MAX_ROOT_JUMP,
+    )
+    return setup, (hinges, clocks, warnings, saved)
+
+
+def _checked_c_step_loop(
+    fast: _c_loop.CLoop,
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    targets: TargetFn,
+    config: SimConfig,
+    episode: Episode,
+) -> np.ndarray:
+    """The C loop's first episode in a process, run by the Python loop on a copy of the state too:
+    used from now on if the two agree in every number, else turned off (with a warning) and the
+    Python loop's result kept."""
+    twin = mujoco.MjData(model)
+    mujoco.mj_copyData(twin, model, data)
+    twin_episode = Episode(model, twin, config)
+    expected = _step_loop(model, twin, targets, config.max_steps, twin_episode, None, None)
+    xs = _c_step_loop(fast, model, data, targets, config, episode)
+    fields = ("step", "x", "wall_x", "flags", "caught", "is_over", "is_truncated")
+    steps = episode.steps
+    same = (
+        all(getattr(episode, f) == getattr(twin_episode, f) for f in fields)
+        and xs[:steps].tobytes() == expected[:steps].tobytes()
+        and all(
+            getattr(data, f).tobytes() == getattr(twin, f).tobytes() for f in ("qpos", "qvel", "act", "qacc")
+        )
+        and data.time == twin.time
+    )
+    if same:
+        fast.checked = True
+        return xs
+    _c_loop.disable(f"its first episode differs from the Python loop's ({fast.path})")
+    mujoco.mj_copyData(data, model, twin)
+    for f in fields:
+        setattr(episode, f, getattr(twin_episode, f))
+    return expected

@@ -13,12 +13,14 @@ within a repetition):
 * ``reuse, seen``: the same creatures again: every structure was compiled before, so each model is
   a copy with the creature's values written in (``rem2d_mj._model_cache``; the work is the same
   whether the values differ or not, and ``tests/test_model_cache.py`` checks both);
-* ``bare``: a loop of the world's physics step (``rem2d_mj.impacts.Stepper``: ``mj_step`` with
-  the impact rule) over the same compiled models for the same control steps with the motors
-  driven as in an evaluation (``Servo.driver``), profiling timers off: the least any evaluation of
-  this world does;
-* ``bare mj_step``: the same loop with plain ``mj_step`` (no impact rule; not this world, so not
-  the same results): what the impact rule costs.
+* ``bare``: the world's physics step (``mj_step`` with the impact rule) over the same compiled
+  models for the same control steps with the motors driven as in an evaluation, profiling timers
+  off, in the loop evaluations use: the C loop (``rem2d_mj._c_loop``, with the episode's rules
+  unable to end it early) where it builds, else the Python one: the least any evaluation of this
+  world does;
+* ``bare python``: the same in Python (``rem2d_mj.impacts.Stepper`` and ``Servo.driver``);
+* ``bare mj_step``: the Python loop with plain ``mj_step`` (no impact rule; not this world, so
+  not the same results): what the impact rule costs, against ``bare python``.
 
 A whole evaluation is develop, place, build and compile (or re-parametrise), simulate and score.
 All paths must give identical results (checked). ``--pieces`` adds a per-piece timing table.
@@ -44,6 +46,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import platform
 import statistics
@@ -56,17 +59,18 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from rem2d_mj import Blueprint, EvalConfig, SimConfig, get_encoding
+from rem2d_mj import Blueprint, EvalConfig, SimConfig, _c_loop, get_encoding
 from rem2d_mj._libmujoco import compile_into, timers_off
 from rem2d_mj._model_cache import ModelCache
 from rem2d_mj.encodings import ENCODING_NAMES, Encoding, MutationRates
+from rem2d_mj.episode import Episode
 from rem2d_mj.evaluation import DATA_POOL_SIZE, Evaluator, Prepared, prepare, run
 from rem2d_mj.evolution.presets import TABLE1
 from rem2d_mj.impacts import Stepper
 from rem2d_mj.mjcf import build_spec
 from rem2d_mj.morphology import place
 from rem2d_mj.servo import Servo
-from rem2d_mj.simulation import substeps_for
+from rem2d_mj.simulation import c_loop_setup, substeps_for
 
 Creature = tuple[Encoding, Any]  # an encoding and one of its genomes
 
@@ -130,6 +134,41 @@ def bare_seconds(
     return total
 
 
+def evaluation_bare_seconds(
+    models: list[mujoco.MjModel], targets: list[np.ndarray], steps: list[int]
+) -> float:
+    """Bare stepping in the loop evaluations use: :func:`bare_c_seconds` where the C loop builds,
+    else :func:`bare_seconds`."""
+    in_c = bare_c_seconds(models, targets, steps)
+    return bare_seconds(models, targets, steps) if math.isnan(in_c) else in_c
+
+
+def bare_c_seconds(models: list[mujoco.MjModel], targets: list[np.ndarray], steps: list[int]) -> float:
+    """Bare MuJoCo in C (``rem2d_mj._c_loop``, which evaluations use where it builds): the motors
+    driven and the physics stepped with the impact rule for exactly each creature's steps, the
+    episode's rules made unable to end it early (its root x offset by 1e9 m, no wall, no bonus
+    line; their checks in C cost next to nothing). ``nan`` where the C loop is not available."""
+    fast = _c_loop.loop()
+    if fast is None:
+        return math.nan
+    total = 0.0
+    for model, target, n in zip(models, targets, steps, strict=True):
+        data = mujoco.MjData(model)
+        setup, buffers = c_loop_setup(model, Episode(model, data, SimConfig()), SimConfig(max_steps=n))
+        setup.x0, setup.wall_speed, setup.bonus_x = setup.x0 + 1e9, 0.0, 1e18
+        x_adr = setup.x_adr
+        state = _c_loop.LoopState(x=setup.x0 + data.qpos[x_adr], last_time=math.nan)
+        chunk = np.ascontiguousarray(target[:n], dtype=np.float64).reshape(n, setup.nu)
+        xs = np.empty(n)
+        with timers_off():
+            started = time.perf_counter()
+            fast.run_chunk(model, data, setup, state, chunk, xs)
+            total += time.perf_counter() - started
+        assert state.step == n and not state.flag, "bare C stepping ended early"
+        del buffers
+    return total
+
+
 def measure(
     creatures: list[Creature], config: EvalConfig, repeats: int, original: tuple[str, str] | None = None
 ) -> dict[str, Any]:
@@ -147,7 +186,7 @@ def measure(
     assert whole(reusing) == results
     steps = [r.steps for r in results]
     targets = [prepare(bp, config).targets(1, n) for bp, n in zip(blueprints, steps, strict=True)]
-    paths = ("compile", "first", "seen", "bare", "bare_mj_step", "develop", "original")
+    paths = ("compile", "first", "seen", "bare", "bare_python", "bare_mj_step", "develop", "original")
     times: dict[str, list[float]] = {k: [] for k in paths}
     for _ in range(repeats):
         t, out = _timed(lambda: whole(compiling))
@@ -162,7 +201,8 @@ def measure(
         t, out = _timed(lambda: whole(reusing))
         times["seen"].append(t)
         assert out == results and cache.hits == hits + first_hits + len(creatures)
-        times["bare"].append(bare_seconds(models, targets, steps))
+        times["bare_python"].append(bare_seconds(models, targets, steps))
+        times["bare"].append(evaluation_bare_seconds(models, targets, steps))
         times["bare_mj_step"].append(bare_seconds(models, targets, steps, impacts=False))
         times["develop"].append(_timed(lambda: [enc.develop(g) for enc, g in creatures])[0])
         if original is not None:
@@ -197,9 +237,13 @@ def measure(
             "speedup_over_compile": ratio("compile", path),
         }
         out[path]["speedup_over_original"] = ratio("original", path) if original is not None else "not timed"
+    out["bare_is"] = "the C loop" if _c_loop.loop() is not None else "the Python loop"
     out["bare_ms_per_evaluation"] = 1e3 * med["bare"] / n
+    out["bare_python_ms_per_evaluation"] = 1e3 * med["bare_python"] / n
     out["bare_mj_step_ms_per_evaluation"] = 1e3 * med["bare_mj_step"] / n
-    out["impact_rule_cost"] = ratio("bare", "bare_mj_step")  # the world's step over plain mj_step
+    # the world's step over plain mj_step, both stepped from Python
+    out["impact_rule_cost"] = ratio("bare_python", "bare_mj_step")
+    out["c_loop_over_python_bare"] = ratio("bare", "bare_python")
     out["original_ms_per_evaluation"] = 1e3 * med["original"] / n if original is not None else "not timed"
     return out
 
@@ -242,7 +286,7 @@ def pieces(creatures: list[Creature], config: EvalConfig) -> dict[str, float]:
         result = run(prepared, data, config)
         add("simulate and score", clock() - t)
         targets = [prepared.targets(1, result.steps)]
-        add("of which bare stepping", bare_seconds([model], targets, [result.steps]))
+        add("of which bare stepping", evaluation_bare_seconds([model], targets, [result.steps]))
         t = clock()
         cache.model(morphology, reusing.data_for)
         add("reuse, first sight: build, compile, MjData", clock() - t)

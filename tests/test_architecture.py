@@ -80,7 +80,8 @@ LAYERS: tuple[Layer, ...] = (
         mujoco=True,
     ),
     # below the model and the evaluation, beside them: stepping a compiled model needs no MJCF
-    Layer("simulation", ("simulation",), uses=("core", "bindings"), mujoco=True),
+    # the episode's step loop, and the same loop in C (rem2d_mj._c_loop) that it runs where it can
+    Layer("simulation", ("_c_loop", "simulation"), uses=("core", "bindings"), peers=True, mujoco=True),
     Layer("fitness", ("fitness",), uses=("core", "simulation")),
     Layer(
         "evaluation",

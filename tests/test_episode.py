@@ -8,6 +8,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from rem2d_mj import _c_loop
 from rem2d_mj.blueprint import Blueprint, Node
 from rem2d_mj.controller import SineController
 from rem2d_mj.env import Rem2dEnv
@@ -90,7 +91,8 @@ def test_a_fatal_error_in_a_step_gets_the_same_flag_from_the_env_and_simulate(
         real_step(self)
 
     monkeypatch.setattr(Stepper, "__call__", failing)
-    sim_flags, steps, root_x, env_flags, taken, xs = _both(lambda model: calls.__setitem__(0, 0))
+    with _c_loop.disabled():  # the Python loop, whose Stepper fails (the C loop: tests/test_c_loop.py)
+        sim_flags, steps, root_x, env_flags, taken, xs = _both(lambda model: calls.__setitem__(0, 0))
     assert sim_flags == ("fatal_error",) and steps == 6
     assert tuple(env_flags) == sim_flags and taken == 7
     assert xs[:steps] == root_x.tolist()

@@ -1,0 +1,197 @@
+/* The evaluation's control-step loop in C (rem2d_mj/_c_loop.py builds and loads it).
+
+   The same operations as the Python loop, in the same order, on the same doubles, so the results
+   are the same bit for bit (checked when the library is loaded, and by tests/test_c_loop.py):
+   per control step the motors' command (rem2d_mj.servo.Servo.driver), the physics steps with the
+   impact rule (rem2d_mj.impacts.Stepper) and the episode's rules (rem2d_mj.episode.Episode.end_step).
+   Every constant comes from Python (rem2d_loop_setup); nothing of the world is decided here.
+
+   A MuJoCo error inside a step ends the episode as the Python loop's mujoco.FatalError does: the
+   thread's log handler is replaced for the call, as MuJoCo's Python bindings do, and an error
+   jumps back here; other messages go on to the handler that was active before. */
+
+#include <math.h>
+#include <setjmp.h>
+#include <stddef.h>
+
+#include <mujoco/mujoco.h>
+
+/* in libmujoco, used by MuJoCo's own Python bindings the same way, not in its public headers */
+extern mjfLogHandler _mjPRIVATE_setTlsLogHandler(mjfLogHandler handler);
+extern mjfLogHandler _mjPRIVATE_getGlobalLogHandler(void);
+
+enum { FLAG_NONE = 0, FLAG_BAD_STATE = 1, FLAG_EXPLODED = 2, FLAG_FATAL_ERROR = 3 };
+
+typedef struct {
+  int nu;               /* motors */
+  int nstep;            /* physics steps per control step */
+  int substeps;         /* the impact rule's sub-steps (1: no rule, plain mj_step) */
+  int skip;             /* whether a step may reuse the position stage computed after the last */
+  int euler;            /* the integrator: 1 Euler, 0 implicit / implicitfast */
+  int state_sig;        /* the state saved before each step */
+  int x_adr;            /* qpos address of the root's x slide */
+  int max_steps;
+  int check_every;      /* control steps between checks of warnings and speeds */
+  int nwarnings;
+  const int* warnings;  /* the mjtWarning indices that flag a bad state */
+  const int* hinge_qpos;
+  const int* clock_dof;
+  double* state;        /* mj_stateSize(m, state_sig) doubles */
+  double gain;          /* commanded speed per radian of target error */
+  double depth;         /* the impact rule's depth (m) */
+  double x0;            /* the root's x where its slide is 0 */
+  double wall_speed, bonus_x, max_speed, max_root_jump;
+} rem2d_loop_setup;
+
+typedef struct {
+  int step;             /* control steps ended (the flagged one included) */
+  int flag;             /* FLAG_* */
+  int caught, over, truncated;
+  int impacts;          /* physics steps taken again */
+  double x, wall_x;
+  double last_time;     /* data time where the position stage was last computed (NaN: none) */
+} rem2d_loop_state;
+
+static _Thread_local jmp_buf error_jump;
+static _Thread_local mjfLogHandler forward_handler;
+
+static void log_handler(const mjLogMessage* msg) {
+  if (msg->level != mjLOG_ERROR) {
+    if (forward_handler) forward_handler(msg);
+    return;
+  }
+  longjmp(error_jump, 1);
+}
+
+static int too_deep(const mjData* d, double depth) {
+  /* MuJoCo orders the rows equality, friction, limit, contact: the contacts' are last */
+  for (int i = d->ne + d->nf + d->nl; i < d->nefc; i++) {
+    if (d->efc_pos[i] < d->efc_margin[i] - depth) return 1;
+  }
+  return 0;
+}
+
+/* one physics step with the impact rule (rem2d_mj.impacts.Stepper, one of its nstep) */
+static void rule_step(mjModel* m, mjData* d, const rem2d_loop_setup* s, rem2d_loop_state* e) {
+  mj_getState(m, d, s->state, s->state_sig);
+  if (s->skip && d->time == e->last_time) {
+    mj_checkPos(m, d);
+    mj_checkVel(m, d);
+    if (d->time == e->last_time) {
+      mj_forwardSkip(m, d, mjSTAGE_POS, 0);
+    } else {
+      mj_forward(m, d);
+    }
+    mj_checkAcc(m, d);
+    if (s->euler) {
+      mj_Euler(m, d);
+    } else {
+      mj_implicit(m, d);
+    }
+  } else {
+    mj_step(m, d);
+  }
+  mj_fwdPosition(m, d);
+  if (d->ncon && too_deep(d, s->depth)) {
+    e->impacts++;
+    mj_setState(m, d, s->state, s->state_sig);
+    double h = m->opt.timestep;
+    m->opt.timestep = h / s->substeps;
+    for (int k = 0; k < s->substeps; k++) mj_step(m, d);  /* an error restores h in the caller */
+    m->opt.timestep = h;
+    mj_fwdPosition(m, d);
+  }
+  e->last_time = d->time;
+}
+
+/* rem2d_mj.episode.Episode.end_step; returns whether the episode ended */
+static int end_step(const mjModel* m, const mjData* d, const rem2d_loop_setup* s, rem2d_loop_state* e) {
+  int step = ++e->step;
+  double x = s->x0 + d->qpos[s->x_adr];
+  if (step % s->check_every == 0) {
+    for (int i = 0; i < s->nwarnings; i++) {
+      if (d->warning[s->warnings[i]].number) {
+        e->flag = FLAG_BAD_STATE;
+        e->over = 1;
+        return 1;
+      }
+    }
+    /* numpy's max of |qvel| is NaN when any speed is NaN, and NaN > max_speed is false */
+    double fastest = 0.0;
+    for (int i = 0; i < m->nv; i++) {
+      double v = fabs(d->qvel[i]);
+      if (isnan(v)) {
+        fastest = v;
+        break;
+      }
+      if (v > fastest) fastest = v;
+    }
+    if (fastest > s->max_speed) {
+      e->flag = FLAG_EXPLODED;
+      e->over = 1;
+      return 1;
+    }
+  }
+  if (fabs(x - e->x) > s->max_root_jump) {
+    e->flag = FLAG_EXPLODED;
+    e->over = 1;
+    return 1;
+  }
+  e->x = x;
+  double wall = e->wall_x = e->wall_x + s->wall_speed;  /* a running sum, as the original's */
+  if (wall > x || x < 0.0) {
+    e->caught = e->over = 1;
+  } else if (x > s->bonus_x) {
+    e->over = 1;
+  } else if (step >= s->max_steps) {
+    e->truncated = 1;
+  }
+  return e->over || e->truncated;
+}
+
+/* Control steps e->step + 1 ... on the targets of a chunk of n control steps (row k: step
+   e->step + 1 + k; n * nu doubles), until the chunk or the episode ends. xs[step - 1] is the
+   root's x after each step that counts. Returns 0 when the episode goes on (next chunk), 1 when
+   it ended (e says how). */
+int rem2d_loop_run(const mjModel* m_, mjData* d, const rem2d_loop_setup* s, rem2d_loop_state* e,
+                   const double* targets, int n, double* xs) {
+  mjModel* m = (mjModel*)m_;  /* the impact rule's sub-steps change opt.timestep and restore it */
+  double h = m->opt.timestep;
+  mjfLogHandler previous = _mjPRIVATE_setTlsLogHandler(log_handler);
+  mjfLogHandler previous_forward = forward_handler;
+  forward_handler = previous ? previous : _mjPRIVATE_getGlobalLogHandler();
+  /* what setjmp returns to must not live in registers it changed: volatile */
+  volatile int k = 0;
+  volatile int ended = 0;
+  if (setjmp(error_jump) == 0) {
+    for (; k < n; k++) {
+      const double* row = targets + (size_t)k * s->nu;
+      for (int j = 0; j < s->nu; j++) {
+        d->userdata[j] = row[j];
+        double error = row[j] - d->qpos[s->hinge_qpos[j]];
+        d->qvel[s->clock_dof[j]] = s->gain * error;
+      }
+      if (s->substeps <= 1) {
+        mj_step(m, d);
+        for (int i = 1; i < s->nstep; i++) mj_step(m, d);
+      } else {
+        for (int i = 0; i < s->nstep; i++) rule_step(m, d, s, e);
+      }
+      if (end_step(m, d, s, e)) {
+        if (!e->flag) xs[e->step - 1] = e->x;
+        ended = 1;
+        break;
+      }
+      xs[e->step - 1] = e->x;
+    }
+  } else {  /* a MuJoCo error in a step: rem2d_mj.episode.Episode.fail */
+    m->opt.timestep = h;
+    e->step++;
+    e->flag = FLAG_FATAL_ERROR;
+    e->over = 1;
+    ended = 1;
+  }
+  forward_handler = previous_forward;
+  _mjPRIVATE_setTlsLogHandler(previous);
+  return ended;
+}
