@@ -27,7 +27,9 @@ All paths must give identical results (checked). ``--pieces`` adds a per-piece t
 
 With ``--original DIR --original-python PY`` (the original's checkout and its own interpreter, as
 ``scripts/original_driver.py`` describes) the original is timed on the same ``small`` blueprints in
-each repetition, through that driver (its matplotlib colormap cached), and the ratios are reported.
+each repetition, through that driver, in both of its fair variants (its matplotlib colormap
+cached, as the authors' pinned matplotlib behaved, and its per-step recolouring switched off, its
+physics-plus-Python floor: the same fitness and steps), and the ratios to both are reported.
 Its time comes only from running it side by side: without ``--original`` the figures say it was
 not timed.
 
@@ -186,7 +188,8 @@ def measure(
     assert whole(reusing) == results
     steps = [r.steps for r in results]
     targets = [prepare(bp, config).targets(1, n) for bp, n in zip(blueprints, steps, strict=True)]
-    paths = ("compile", "first", "seen", "bare", "bare_python", "bare_mj_step", "develop", "original")
+    paths = ("compile", "first", "seen", "bare", "bare_python", "bare_mj_step", "develop", "original",
+             "original_no_recolour")
     times: dict[str, list[float]] = {k: [] for k in paths}
     for _ in range(repeats):
         t, out = _timed(lambda: whole(compiling))
@@ -207,6 +210,9 @@ def measure(
         times["develop"].append(_timed(lambda: [enc.develop(g) for enc, g in creatures])[0])
         if original is not None:
             times["original"].append(time_original(blueprints, *original) * len(creatures) / 1e3)
+            times["original_no_recolour"].append(
+                time_original(blueprints, *original, "--no-recolour") * len(creatures) / 1e3
+            )
     n = len(creatures)
     med = {k: statistics.median(v) for k, v in times.items() if v}
 
@@ -237,6 +243,9 @@ def measure(
             "speedup_over_compile": ratio("compile", path),
         }
         out[path]["speedup_over_original"] = ratio("original", path) if original is not None else "not timed"
+        out[path]["speedup_over_original_no_recolour"] = (
+            ratio("original_no_recolour", path) if original is not None else "not timed"
+        )
     out["bare_is"] = "the C loop" if _c_loop.loop() is not None else "the Python loop"
     out["bare_ms_per_evaluation"] = 1e3 * med["bare"] / n
     out["bare_python_ms_per_evaluation"] = 1e3 * med["bare_python"] / n
@@ -245,6 +254,9 @@ def measure(
     out["impact_rule_cost"] = ratio("bare_python", "bare_mj_step")
     out["c_loop_over_python_bare"] = ratio("bare", "bare_python")
     out["original_ms_per_evaluation"] = 1e3 * med["original"] / n if original is not None else "not timed"
+    out["original_no_recolour_ms_per_evaluation"] = (
+        1e3 * med["original_no_recolour"] / n if original is not None else "not timed"
+    )
     return out
 
 
@@ -298,11 +310,12 @@ def pieces(creatures: list[Creature], config: EvalConfig) -> dict[str, float]:
     return {k: 1e3 * v / len(creatures) for k, v in total.items()}
 
 
-def time_original(blueprints: list[Blueprint], folder: str, python: str) -> float:
-    """The original's mean time per evaluation (ms) on ``blueprints``, through the driver."""
+def time_original(blueprints: list[Blueprint], folder: str, python: str, *options: str) -> float:
+    """The original's mean time per evaluation (ms) on ``blueprints``, through the driver
+    (``options``: its ``evaluate`` options, e.g. ``--no-recolour``)."""
     from transfer_check import Original  # scripts/ is on sys.path when this runs as a script
 
-    _, seconds = Original(folder, python).evaluate([b.to_dict() for b in blueprints])
+    _, seconds = Original(folder, python).evaluate([b.to_dict() for b in blueprints], *options)
     return 1e3 * seconds / len(blueprints)
 
 

@@ -412,6 +412,10 @@ def cmd_evaluate(args):
     setup_original(args.original_dir)
     patch_box2d_step(args.substeps, args.velocity_iterations, args.position_iterations,
                      not args.no_continuous, not args.no_warm_starting)
+    if args.no_recolour:
+        import gym_rem2D.envs.Modular2DEnv as environment
+
+        environment.COLOR_CONTROL = False
     jobs = [(ln, args.trajectory) for ln in lines]
     t0 = time.perf_counter()
     if args.workers > 1:
@@ -596,6 +600,9 @@ def main(argv=None):
     ev.add_argument("--no-continuous", action="store_true",
                     help="switch off Box2D's continuous collision (its time-of-impact sub-steps)")
     ev.add_argument("--no-warm-starting", action="store_true", help="switch off Box2D's warm starting")
+    ev.add_argument("--no-recolour", action="store_true",
+                    help="switch off the per-step recolouring of the modules (COLOR_CONTROL = False: the "
+                         "original's physics-plus-Python floor; the same fitness and steps)")
     eo = sub.add_parser("evolve", help="run the original's EA with Table 1 settings")
     eo.add_argument("--encoding", choices=sorted(TABLE1_RATES), required=True)
     eo.add_argument("--generations", type=int, required=True)
