@@ -18,13 +18,15 @@
        (any divisor of 0.02 s); the model a run writes carries the value it was simulated with.
        The solver runs to convergence (Box2D ran 180 velocity iterations), so the motors, joint
        limits and contacts below act as hard constraints. -->
-  <!-- The sleep flag is on only for its static-body optimisation: the ground's boxes are posed
-       once per MjData instead of at every step (a fifth of a physics step here). Nothing may fall
-       asleep: rem2d_mj.mjcf gives the creature's root and its clock bodies sleep="never", so the
-       simulation is the same, bit for bit, as with the flag off (tests/test_settings.py). -->
+  <!-- Two flags that only save time, with the same simulation bit for bit (tests/test_settings.py):
+       sleep is on for its static-body optimisation alone (the ground's boxes are posed once per
+       MjData instead of at every step, a fifth of a physics step here; nothing may fall asleep:
+       rem2d_mj.mjcf gives the creature's root and its clock bodies sleep="never"); island
+       discovery is off (a creature and its clocks, tied by the motor tendons, are one island, so
+       finding islands at every step found nothing to split). -->
   <option timestep="0.02" integrator="implicitfast" gravity="0 0 -10" iterations="50"
           ls_iterations="20" tolerance="1e-10">
-    <flag sleep="enable"/>
+    <flag sleep="enable" island="disable"/>
   </option>
   <!-- Impacts as Box2D resolves them (rem2d_mj/impacts.py): a physics step after which a module is
        more than 0.01 m below its resting distance from the ground (Box2D's time-of-impact trigger)

@@ -52,18 +52,20 @@ def test_stability_criteria_on_a_sample() -> None:
         assert worst["below"] < 0.05 and worst["speed"] < 50.0
 
 
-def test_sleep_only_skips_the_static_ground() -> None:
-    # the scene enables MuJoCo's sleep flag for its static-body optimisation alone: every tree of a
-    # creature (its root's and its clocks') never sleeps, and the results are those with the flag off
-    sleep = int(mujoco.mjtEnableBit.mjENBL_SLEEP)
+def test_the_speed_flags_change_nothing() -> None:
+    # the scene enables MuJoCo's sleep flag for its static-body optimisation alone (every tree of a
+    # creature, its root's and its clocks', never sleeps) and disables island discovery; the
+    # results are those with MuJoCo's defaults for both
+    sleep, island = int(mujoco.mjtEnableBit.mjENBL_SLEEP), int(mujoco.mjtDisableBit.mjDSBL_ISLAND)
     rng = np.random.default_rng(5)
     for _ in range(12):
         bp = random_blueprint(rng)
         on = prepare(bp).model
-        assert on.opt.enableflags & sleep
+        assert on.opt.enableflags & sleep and on.opt.disableflags & island
         assert np.all(on.tree_sleep_policy == int(mujoco.mjtSleepPolicy.mjSLEEP_NEVER))
         off = prepare(bp).model
         off.opt.enableflags &= ~sleep
+        off.opt.disableflags &= ~island
         results = []
         for model in (on, off):
             data = mujoco.MjData(model)
