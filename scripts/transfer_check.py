@@ -55,6 +55,7 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
+import mujoco
 import numpy as np
 from scipy.stats import spearmanr
 
@@ -62,7 +63,8 @@ from rem2d_mj import Blueprint
 from rem2d_mj.atomic import write_text_atomic
 from rem2d_mj.controller import CONTROL_DT
 from rem2d_mj.encodings import ENCODING_NAMES
-from rem2d_mj.evaluation import EvalConfig, Evaluator
+from rem2d_mj.episode import root_joints
+from rem2d_mj.evaluation import EvalConfig, Evaluator, prepare, run
 from rem2d_mj.simulation import SimConfig
 from rem2d_mj.store import read_jsonl
 
@@ -121,13 +123,22 @@ class Original:
         return [r["fitness"] for r in self.evaluate(blueprints, "--substeps", str(substeps))[0]]
 
 
-def score_in_rem2d(blueprints: list[dict], substeps: int = 1) -> list[float]:
-    """rem2d-mj's fitness of each blueprint, at a ``CONTROL_DT / substeps`` physics step."""
+def score_in_rem2d(blueprints: list[dict], substeps: int = 1, nudge: float = 0.0) -> list[float]:
+    """rem2d-mj's fitness of each blueprint, at a ``CONTROL_DT / substeps`` physics step, with the
+    root's start moved ``nudge`` m to the right (0: where the blueprint puts it)."""
     config = EvalConfig()
     if substeps > 1:
         config = EvalConfig(simulation=SimConfig(timestep=CONTROL_DT / substeps))
-    evaluator = Evaluator(config)
-    return [evaluator(Blueprint.from_dict(b)).fitness for b in blueprints]
+    if not nudge:
+        evaluator = Evaluator(config)
+        return [evaluator(Blueprint.from_dict(b)).fitness for b in blueprints]
+    out = []
+    for b in blueprints:
+        prepared = prepare(Blueprint.from_dict(b), config)
+        model = prepared.model
+        model.body_pos[root_joints(model)[2], 0] += nudge
+        out.append(run(prepared, mujoco.MjData(model), config).fitness)
+    return out
 
 
 def evolve_in_rem2d(encoding: str, seed: int, generations: int, population: int, out: Path) -> list[dict]:
@@ -212,11 +223,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--population", type=int, default=100)
     ap.add_argument("--finer", type=int, default=0,
                     help="also score at 1/K step in both engines (each one's agreement with itself)")
+    ap.add_argument("--nudge", type=float, default=0.0,
+                    help="move the root's start by this many m in rem2d-mj (how chaotic the figures are)")
     ap.add_argument("--original", default=os.environ.get("REM2D_ORIGINAL"))
     ap.add_argument("--original-python", default=os.environ.get("REM2D_ORIGINAL_PYTHON"))
     ap.add_argument("--out", default="runs/transfer", help="run directories and summary.json go here")
     ap.add_argument("--save-elites", help="write the creatures and their fitness here (JSON Lines)")
     args = ap.parse_args(argv)
+    if args.nudge and args.source != "original":
+        ap.error("--nudge moves the root in rem2d-mj, where --from original scores the creatures")
 
     target = "rem2d-mj" if args.source == "original" else "original"
     keys = ("original", "rem2d_mj")
@@ -280,7 +295,7 @@ def main(argv: list[str] | None = None) -> int:
     # 2. the same blueprints in the other engine (the original's fitness as stored, without it)
     blueprints = [c.blueprint for c in creatures]
     if args.source == "original":
-        other = score_in_rem2d(blueprints)
+        other = score_in_rem2d(blueprints, nudge=args.nudge)
     elif original is not None:
         other = original.score(blueprints)
     else:

@@ -18,7 +18,7 @@ def _script():
 
 
 def _run_stored(
-    path: Path, every: int, source: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    path: Path, every: int, source: str, tmp_path: Path, capsys: pytest.CaptureFixture[str], *extra: str
 ) -> tuple[list[str], list[str], list[dict]]:
     """Every ``every``-th stored creature of ``path`` through ``transfer_check --from source``
     (its summary counting them all): the lines taken, the printed table's lines and the creatures
@@ -28,7 +28,8 @@ def _run_stored(
     sample.write_text("\n".join(rows) + "\n")
     saved = tmp_path / "scored.jsonl"
     assert _script().main(
-        ["--from", source, "--elites", str(sample), "--out", str(tmp_path), "--save-elites", str(saved)]
+        ["--from", source, "--elites", str(sample), "--out", str(tmp_path), "--save-elites", str(saved),
+         *extra]
     ) == 0
     table = capsys.readouterr().out.splitlines()
     summary = json.loads((tmp_path / f"summary_from_{source}.json").read_text())["summary"]
@@ -45,6 +46,19 @@ def test_stored_elites_need_no_original(
     assert [s["rem2d_mj"] for s in scored] == [json.loads(r)["rem2d_mj"] for r in rows]  # as recorded
     assert "step-robust" in table[0]  # the stored finer-step fitness is used
     assert "robust in both" in table[0]  # rem2d-mj's too
+
+
+def test_a_nudged_start_moves_the_fitness_by_its_size_and_the_chaos(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch
+) -> None:
+    monkeypatch.delenv("REM2D_ORIGINAL", raising=False)
+    rows, _, scored = _run_stored(ELITES, 15, "original", tmp_path, capsys, "--nudge", "1e-6")
+    recorded = [json.loads(r)["rem2d_mj"] for r in rows]
+    nudged = [s["rem2d_mj"] for s in scored]
+    assert nudged != recorded  # the root moved: every fitness is a root x
+    assert all(abs(a - b) < 0.5 * b for a, b in zip(nudged, recorded, strict=True))  # but not by much
+    with pytest.raises(SystemExit):  # rem2d-mj's creatures are scored in the original: no nudge there
+        _script().main(["--from", "rem2d", "--elites", str(REVERSE), "--nudge", "1e-6"])
 
 
 def test_stored_reverse_elites_need_no_original(
