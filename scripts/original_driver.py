@@ -155,17 +155,31 @@ def patch_box2d_step(
     world.Step = patched
 
 
+_NUDGE = [0.0]  # m: every built body moved this far right after the robot is built (--nudge)
+
+
 def counting_env():
-    """The original's singleton env, its step wrapped to count calls (behaviour unchanged)."""
+    """The original's singleton env, its step wrapped to count calls (behaviour unchanged), and its
+    reset to move the built robot by ``_NUDGE`` (0: unchanged)."""
     env = R.getEnv()
     if not getattr(env, "_rem2d_counting", False):
         inner = env.step
+        inner_reset = env.reset
 
         def step(action):
             _STEPS[0] += 1
             return inner(action)
 
+        def reset(*args, **kwargs):
+            out = inner_reset(*args, **kwargs)
+            if _NUDGE[0]:
+                for body in env.unwrapped.robot.components:
+                    x, y = body.position
+                    body.position = (x + _NUDGE[0], y)
+            return out
+
         env.step = step
+        env.reset = reset
         env._rem2d_counting = True
     return env
 
@@ -412,6 +426,7 @@ def cmd_evaluate(args):
     setup_original(args.original_dir)
     patch_box2d_step(args.substeps, args.velocity_iterations, args.position_iterations,
                      not args.no_continuous, not args.no_warm_starting)
+    _NUDGE[0] = args.nudge
     if args.no_recolour:
         import gym_rem2D.envs.Modular2DEnv as environment
 
@@ -600,6 +615,9 @@ def main(argv=None):
     ev.add_argument("--no-continuous", action="store_true",
                     help="switch off Box2D's continuous collision (its time-of-impact sub-steps)")
     ev.add_argument("--no-warm-starting", action="store_true", help="switch off Box2D's warm starting")
+    ev.add_argument("--nudge", type=float, default=0.0,
+                    help="move every built body this many m right before the first step (how chaotic "
+                         "the original's figures are)")
     ev.add_argument("--no-recolour", action="store_true",
                     help="switch off the per-step recolouring of the modules (COLOR_CONTROL = False: the "
                          "original's physics-plus-Python floor; the same fitness and steps)")

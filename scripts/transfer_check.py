@@ -119,8 +119,9 @@ class Original:
             results = read_jsonl(dst)
         return results, float(summary.split(" blueprints in ")[1].split()[0])
 
-    def score(self, blueprints: list[dict], substeps: int = 1) -> list[float]:
-        return [r["fitness"] for r in self.evaluate(blueprints, "--substeps", str(substeps))[0]]
+    def score(self, blueprints: list[dict], substeps: int = 1, nudge: float = 0.0) -> list[float]:
+        options = ("--substeps", str(substeps), f"--nudge={nudge!r}")
+        return [r["fitness"] for r in self.evaluate(blueprints, *options)[0]]
 
 
 def score_in_rem2d(blueprints: list[dict], substeps: int = 1, nudge: float = 0.0) -> list[float]:
@@ -224,14 +225,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--finer", type=int, default=0,
                     help="also score at 1/K step in both engines (each one's agreement with itself)")
     ap.add_argument("--nudge", type=float, default=0.0,
-                    help="move the root's start by this many m in rem2d-mj (how chaotic the figures are)")
+                    help="move the creature's start this many m to the right in the engine that scores it "
+                         "(rem2d-mj with --from original, the original with --from rem2d): how much of "
+                         "a figure is chance")
     ap.add_argument("--original", default=os.environ.get("REM2D_ORIGINAL"))
     ap.add_argument("--original-python", default=os.environ.get("REM2D_ORIGINAL_PYTHON"))
     ap.add_argument("--out", default="runs/transfer", help="run directories and summary.json go here")
     ap.add_argument("--save-elites", help="write the creatures and their fitness here (JSON Lines)")
     args = ap.parse_args(argv)
-    if args.nudge and args.source != "original":
-        ap.error("--nudge moves the root in rem2d-mj, where --from original scores the creatures")
 
     target = "rem2d-mj" if args.source == "original" else "original"
     keys = ("original", "rem2d_mj")
@@ -245,7 +246,7 @@ def main(argv: list[str] | None = None) -> int:
     # the files do not hold them
     needs_original = (
         not args.elites
-        or (args.source == "rem2d" and not all_stored("original"))
+        or (args.source == "rem2d" and (not all_stored("original") or bool(args.nudge)))
         or (args.finer > 0 and not all_stored("original_finer"))
     )
     has_original = bool(args.original and args.original_python)
@@ -297,7 +298,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.source == "original":
         other = score_in_rem2d(blueprints, nudge=args.nudge)
     elif original is not None:
-        other = original.score(blueprints)
+        other = original.score(blueprints, nudge=args.nudge)
     else:
         other = stored_other
     # 3. optionally, both engines at a finer step (each one's agreement with itself): rem2d-mj

@@ -57,8 +57,11 @@ def test_a_nudged_start_moves_the_fitness_by_its_size_and_the_chaos(
     nudged = [s["rem2d_mj"] for s in scored]
     assert nudged != recorded  # the root moved: every fitness is a root x
     assert all(abs(a - b) < 0.5 * b for a, b in zip(nudged, recorded, strict=True))  # but not by much
-    with pytest.raises(SystemExit):  # rem2d-mj's creatures are scored in the original: no nudge there
-        _script().main(["--from", "rem2d", "--elites", str(REVERSE), "--nudge", "1e-6"])
+    # rem2d-mj's creatures are scored in the original: a nudge there needs it installed
+    monkeypatch.delenv("REM2D_ORIGINAL_PYTHON", raising=False)
+    assert _script().main(["--from", "rem2d", "--elites", str(REVERSE), "--nudge", "1e-6",
+                           "--out", str(tmp_path)]) == 2
+    assert "not installed" in capsys.readouterr().err
 
 
 def test_stored_reverse_elites_need_no_original(
