@@ -34,7 +34,7 @@ import numpy as np
 from scipy.stats import spearmanr
 
 import rem2d_mj.impacts as impacts
-from rem2d_mj import Blueprint
+from rem2d_mj import Blueprint, _c_loop
 from rem2d_mj.controller import CONTROL_DT
 from rem2d_mj.evaluation import prepare
 from rem2d_mj.fitness import fitness
@@ -79,11 +79,16 @@ class _ScaledSubsteps:
 
 @contextmanager
 def scaled_substeps(control_dt: float = CONTROL_DT) -> Iterator[None]:
-    """Within the block, the impact rule's sub-steps scale direct-form solrefs (see above)."""
+    """Within the block, the impact rule's sub-steps scale direct-form solrefs (see above).
+
+    The scaling sits in the Python stepper's calls, so evaluations inside take the Python loop
+    (the C loop, :mod:`rem2d_mj._c_loop`, steps without it).
+    """
     module: ModuleType = impacts.mujoco
     impacts.mujoco = _ScaledSubsteps(control_dt)
     try:
-        yield
+        with _c_loop.disabled():
+            yield
     finally:
         impacts.mujoco = module
 

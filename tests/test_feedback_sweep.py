@@ -9,7 +9,7 @@ import mujoco
 import numpy as np
 
 import rem2d_mj.impacts as impacts
-from rem2d_mj import Blueprint, Node, Rectangle
+from rem2d_mj import Blueprint, Node, Rectangle, _c_loop
 from rem2d_mj.evaluation import prepare
 from tests._scripts import load_script
 
@@ -48,3 +48,11 @@ def test_a_lone_module_rests_with_the_scenes_own_feedback_in_direct_form() -> No
     script = load_script("feedback_sweep")
     fitness = script.score(Blueprint((Node(Rectangle(1.0, 0.8)),)), "contacts", (-625.0, -50.0))
     assert abs(fitness - 5.0) < 1e-3
+
+
+def test_the_scaled_sub_steps_take_the_python_stepper() -> None:
+    # the scaling sits in impacts.Stepper's mj_step calls, which the C loop does not make
+    script = load_script("feedback_sweep")
+    with script.scaled_substeps():
+        assert _c_loop.loop() is None
+        assert isinstance(impacts.mujoco, script._ScaledSubsteps)
