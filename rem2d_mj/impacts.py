@@ -31,7 +31,7 @@ import math
 import mujoco
 import numpy as np
 
-__all__ = ["IMPACTS_NUMERIC", "Stepper", "impact_rule"]
+__all__ = ["IMPACTS_NUMERIC", "Stepper", "impact_rule", "step_plan"]
 
 IMPACTS_NUMERIC = "rem2d_impacts"
 
@@ -61,6 +61,15 @@ def impact_rule(model: mujoco.MjModel) -> tuple[int, float]:
             f"model numeric {IMPACTS_NUMERIC}: expected [substeps >= 1, depth >= 0], got {values.tolist()}"
         )
     return int(values[0]), float(values[1])
+
+
+def step_plan(model: mujoco.MjModel) -> tuple[bool, bool]:
+    """How :class:`Stepper` (and the C loop, :mod:`rem2d_mj._c_loop`) takes a step of ``model``:
+    whether it may reuse the position stage computed after the last step (an integrator that
+    ``mj_forwardSkip`` serves and no sensors), and whether it integrates with ``mj_Euler``
+    (else ``mj_implicit``)."""
+    integrator = int(model.opt.integrator)
+    return integrator in _SKIPPABLE and not model.nsensor, integrator == int(mujoco.mjtIntegrator.mjINT_EULER)
 
 
 def _too_deep(pos: list[float], margin: list[float], first: int, depth: float) -> bool:
@@ -95,9 +104,7 @@ class Stepper:
         self._substeps, self._depth = impact_rule(model)
         self._state = np.empty(mujoco.mj_stateSize(model, _STATE))
         self._time = math.nan  # data.time where this stepper last computed the position stage
-        integrator = int(model.opt.integrator)
-        self._skip = integrator in _SKIPPABLE and not model.nsensor
-        euler = integrator == int(mujoco.mjtIntegrator.mjINT_EULER)
+        self._skip, euler = step_plan(model)
         self._integrate = mujoco.mj_Euler if euler else mujoco.mj_implicit
         self.impacts = 0
 

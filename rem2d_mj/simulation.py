@@ -43,7 +43,7 @@ from rem2d_mj.episode import (
     Episode,
 )
 from rem2d_mj.errors import ConfigError
-from rem2d_mj.impacts import _SKIPPABLE, _STATE, Stepper, impact_rule
+from rem2d_mj.impacts import _STATE, Stepper, impact_rule, step_plan
 from rem2d_mj.servo import SERVO_GAIN, Servo
 
 __all__ = [
@@ -55,6 +55,8 @@ __all__ = [
     "simulate",
 ]
 
+# the reset warnings that flag a bad state, as the C loop reads them (one array for the process)
+_C_WARNINGS = np.array([int(w) for w in _RESET_WARNINGS], dtype=np.intc)
 TARGET_CHUNK = 128  # control steps of targets computed at a time (most creatures die at ~125)
 
 TargetFn = Callable[[int, int], np.ndarray]
@@ -301,22 +303,19 @@ def c_loop_setup(
     into, which the caller keeps while the loop runs."""
     servo = Servo.of(model)
     rule_substeps, depth = impact_rule(model)
-    integrator = int(model.opt.integrator)
+    skip, euler = step_plan(model)
     hinges = np.ascontiguousarray(servo.hinge_qpos, dtype=np.intc)
     clocks = np.ascontiguousarray(servo.clock_dof, dtype=np.intc)
-    warnings = np.array([int(w) for w in _RESET_WARNINGS], dtype=np.intc)
     saved = np.empty(mujoco.mj_stateSize(model, _STATE))
     setup = _c_loop.LoopSetup(
-        nu=servo.n, nstep=substeps_for(model), substeps=rule_substeps,
-        skip=int(integrator in _SKIPPABLE and not model.nsensor),
-        euler=int(integrator == int(mujoco.mjtIntegrator.mjINT_EULER)), state_sig=int(_STATE),
-        x_adr=episode.root.qpos[0], max_steps=config.max_steps, check_every=CHECK_EVERY,
-        nwarnings=len(warnings), warnings=warnings.ctypes.data, hinge_qpos=hinges.ctypes.data,
-        clock_dof=clocks.ctypes.data, state=saved.ctypes.data, gain=SERVO_GAIN, depth=depth,
-        x0=episode.root.x0, wall_speed=config.wall_speed, bonus_x=config.bonus_x, max_speed=MAX_SPEED,
-        max_root_jump=MAX_ROOT_JUMP,
+        nu=servo.n, nstep=substeps_for(model), substeps=rule_substeps, skip=int(skip), euler=int(euler),
+        state_sig=int(_STATE), x_adr=episode.root.qpos[0], max_steps=config.max_steps,
+        check_every=CHECK_EVERY, nwarnings=len(_C_WARNINGS), warnings=_C_WARNINGS.ctypes.data,
+        hinge_qpos=hinges.ctypes.data, clock_dof=clocks.ctypes.data, state=saved.ctypes.data,
+        gain=SERVO_GAIN, depth=depth, x0=episode.root.x0, wall_speed=config.wall_speed,
+        bonus_x=config.bonus_x, max_speed=MAX_SPEED, max_root_jump=MAX_ROOT_JUMP,
     )
-    return setup, (hinges, clocks, warnings, saved)
+    return setup, (hinges, clocks, saved)
 
 
 def _checked_c_step_loop(
