@@ -172,8 +172,7 @@ int rem2d_loop_run(const mjModel* m_, mjData* d, const rem2d_loop_setup* s, rem2
         d->qvel[s->clock_dof[j]] = s->gain * error;
       }
       if (s->substeps <= 1) {
-        mj_step(m, d);
-        for (int i = 1; i < s->nstep; i++) mj_step(m, d);
+        for (int i = 0; i < s->nstep; i++) mj_step(m, d);
       } else {
         for (int i = 0; i < s->nstep; i++) rule_step(m, d, s, e);
       }

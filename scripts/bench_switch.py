@@ -28,7 +28,7 @@ import argparse
 import json
 import sys
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from contextlib import AbstractContextManager, contextmanager, nullcontext
 
 import mujoco
@@ -86,7 +86,7 @@ def main(argv: list[str] | None = None) -> int:
     evaluators: dict[bool, Evaluator] = {}
     results = {}
     for on in (True, False):  # (the first pass compiles each structure, with the scene of ``on``)
-        with _scene_flag(args.switch, on) if scene_flag else nullcontext(), _context(scene_flag, on)():
+        with _scene_flag(args.switch, on) if scene_flag else nullcontext(), _context(scene_flag, on):
             evaluators[on] = Evaluator(config)
             results[on] = [evaluators[on](bp) for bp in blueprints]
     if results[True] != results[False]:
@@ -106,7 +106,7 @@ def main(argv: list[str] | None = None) -> int:
     for _ in range(args.rounds):
         for i, (encoding, genome) in enumerate(creatures):
             for on in (True, False) if rng.random() < 0.5 else (False, True):
-                with _context(scene_flag, on)():
+                with _context(scene_flag, on):
                     started = time.perf_counter()
                     evaluators[on](encoding.develop(genome))
                     whole[on] += time.perf_counter() - started
@@ -127,12 +127,10 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def _context(scene_flag: bool, on: bool) -> Callable[[], AbstractContextManager[None]]:
+def _context(scene_flag: bool, on: bool) -> AbstractContextManager[None]:
     """What evaluating with the switch ``on`` needs around the call (the C loop's switch is a
     context; a scene flag is in each evaluator's models)."""
-    if scene_flag or on:
-        return nullcontext
-    return _c_loop.disabled
+    return nullcontext() if scene_flag or on else _c_loop.disabled()
 
 
 if __name__ == "__main__":
