@@ -209,9 +209,10 @@ class _Group:
         self._bad_overflow = _overflow_mask(mjw)
         self._graph: Any = None
 
-    # the state a physics step starts from, as mjSTATE_INTEGRATION has it for these models (the
-    # clocks' speeds, which the servo sets, are in qvel); overflow is not state, but Warp's bits
-    # are sticky, so a world whose step is kept gets its own back after the sub-steps
+    # what a physics step changes, as rem2d_mj.impacts saves it for these models (its
+    # mjSTATE_FULLPHYSICS | mjSTATE_WARMSTART; the clocks' speeds, which the servo sets, are in
+    # qvel); overflow is not state, but Warp's bits are sticky, so a world whose step is kept gets
+    # its own back after the sub-steps
     _STATE = ("qpos", "qvel", "act", "qacc_warmstart")
 
     def _setup_impact_rule(self, base: mujoco.MjModel) -> None:
