@@ -31,7 +31,13 @@ each repetition, through that driver, in both of its fair variants (its matplotl
 cached, as the authors' pinned matplotlib behaved, and its per-step recolouring switched off, its
 physics-plus-Python floor: the same fitness and steps), and the ratios to both are reported.
 Its time comes only from running it side by side: without ``--original`` the figures say it was
-not timed.
+not timed. The original is timed like for like: its evaluations are given trees (the driver's
+JSON and tree conversion is not counted), so they lack its own develop step (``genome.create``),
+which is timed in each repetition on random genomes of its EA mutated as the ``small`` set's are
+(``original_driver.py develop``, 50 per encoding, 3 mutations). Two ratios are reported per
+variant: ``speedup_over_original*``, a whole evaluation against the original's evaluation plus
+its mean develop; and ``blueprint_speedup_over_original*``, an evaluation less develop on both
+sides (a blueprint in, a fitness out).
 
 Blueprint sets (fixed seeds):
 * ``small``: 200 random creatures, 50 per encoding, each a random genome mutated 3 times at its
@@ -189,7 +195,8 @@ def measure(
     steps = [r.steps for r in results]
     targets = [prepare(bp, config).targets(1, n) for bp, n in zip(blueprints, steps, strict=True)]
     paths = ("compile", "first", "seen", "bare", "bare_python", "bare_mj_step", "develop", "original",
-             "original_no_recolour")
+             "original_no_recolour", "original_develop")
+    original_develop: list[dict[str, float]] = []
     times: dict[str, list[float]] = {k: [] for k in paths}
     for _ in range(repeats):
         t, out = _timed(lambda: whole(compiling))
@@ -213,6 +220,10 @@ def measure(
             times["original_no_recolour"].append(
                 time_original(blueprints, *original, "--no-recolour") * len(creatures) / 1e3
             )
+            per_encoding = original_develop_ms(*original, len(creatures) // len(ENCODING_NAMES))
+            original_develop.append(per_encoding)
+            # the set's mix: as many creatures of each encoding (seconds for the whole set)
+            times["original_develop"].append(statistics.fmean(per_encoding.values()) * len(creatures) / 1e3)
     n = len(creatures)
     med = {k: statistics.median(v) for k, v in times.items() if v}
 
@@ -222,6 +233,14 @@ def measure(
     def ratio_without_develop(a: str) -> float:
         rows = zip(times[a], times["develop"], times["bare"], strict=True)
         return statistics.median((x - d) / y for x, d, y in rows)
+
+    def over_original(variant: str, path: str, *, develop: bool) -> float:
+        """The original's time over ``path``'s within each repetition: both with develop
+        (the original's own, timed on its genomes) or both without."""
+        rows = zip(times[variant], times["original_develop"], times[path], times["develop"], strict=True)
+        if develop:
+            return statistics.median((o + od) / x for o, od, x, _ in rows)
+        return statistics.median(o / (x - d) for o, _, x, d in rows)
 
     physics_steps = sum(steps) * substeps_for(models[0])
     out: dict[str, Any] = {
@@ -242,10 +261,15 @@ def measure(
             "over_bare_without_develop": ratio_without_develop(path),
             "speedup_over_compile": ratio("compile", path),
         }
-        out[path]["speedup_over_original"] = ratio("original", path) if original is not None else "not timed"
-        out[path]["speedup_over_original_no_recolour"] = (
-            ratio("original_no_recolour", path) if original is not None else "not timed"
-        )
+        for variant in ("original", "original_no_recolour"):
+            suffix = variant.removeprefix("original")
+            timed = original is not None
+            out[path][f"speedup_over_original{suffix}"] = (
+                over_original(variant, path, develop=True) if timed else "not timed"
+            )
+            out[path][f"blueprint_speedup_over_original{suffix}"] = (
+                over_original(variant, path, develop=False) if timed else "not timed"
+            )
     out["bare_is"] = "the C loop" if _c_loop.loop() is not None else "the Python loop"
     out["bare_ms_per_evaluation"] = 1e3 * med["bare"] / n
     out["bare_python_ms_per_evaluation"] = 1e3 * med["bare_python"] / n
@@ -256,6 +280,10 @@ def measure(
     out["original_ms_per_evaluation"] = 1e3 * med["original"] / n if original is not None else "not timed"
     out["original_no_recolour_ms_per_evaluation"] = (
         1e3 * med["original_no_recolour"] / n if original is not None else "not timed"
+    )
+    out["original_develop_ms"] = (
+        {k: statistics.median(d[k] for d in original_develop) for k in original_develop[0]}
+        if original is not None else "not timed"
     )
     return out
 
@@ -312,11 +340,18 @@ def pieces(creatures: list[Creature], config: EvalConfig) -> dict[str, float]:
 
 def time_original(blueprints: list[Blueprint], folder: str, python: str, *options: str) -> float:
     """The original's mean time per evaluation (ms) on ``blueprints``, through the driver
-    (``options``: its ``evaluate`` options, e.g. ``--no-recolour``)."""
+    (``options``: its ``evaluate`` options, e.g. ``--no-recolour``): its own evaluations alone."""
     from transfer_check import Original  # scripts/ is on sys.path when this runs as a script
 
     _, seconds = Original(folder, python).evaluate([b.to_dict() for b in blueprints], *options)
     return 1e3 * seconds / len(blueprints)
+
+
+def original_develop_ms(folder: str, python: str, n: int) -> dict[str, float]:
+    """The original's own develop step, ms per genome per encoding (``Original.develop_ms``)."""
+    from transfer_check import Original  # scripts/ is on sys.path when this runs as a script
+
+    return Original(folder, python).develop_ms(n)
 
 
 def main(argv: list[str] | None = None) -> int:

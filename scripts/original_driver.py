@@ -15,12 +15,22 @@ Usage (from anywhere)::
     path/to/its/venv/bin/python scripts/original_driver.py --original-dir $ORIG \
         evolve --encoding direct --generations 20 --population 100 --seed 1 --workers 1 --out DIR \
                [--substeps K]
+    path/to/its/venv/bin/python scripts/original_driver.py --original-dir $ORIG \
+        develop [--encodings direct lsystem cppn ce] [--n 50] [--mutations 3] [--repeats 3]
 
 ``evaluate``: one rem2d-mj blueprint JSON object per input line; one result line per input:
 ``{"fitness", "steps"}`` and, with ``--trajectory``, the root's x / y / angle and every built
 joint's angle after each step, the blueprint indices that got a body (``built``), the build pose
 of each built body (``initial_pose``: [index, x, y, angle]) and ``fitness_loop`` (the fitness of
 this driver's own step loop, which must equal the original's ``evaluate``).
+
+``evaluate`` prints ``evaluated N blueprints in T s (evaluations alone E s)``: E is the sum of
+the original's own ``evaluate`` calls (its build and simulation), without this driver's JSON and
+tree conversion; each result line carries its own ``seconds``.
+
+``develop``: the time of the original's own genome-to-tree step (``genome.create``), which
+``evaluate`` does not run (its individuals carry a fixed tree), on random genomes of its EA
+mutated as rem2d-mj's benchmark mutates its own; one JSON line, ms per create per encoding.
 
 ``evolve``: the original's generational EA (tournament of 4 over the whole population, deep copy,
 every child mutated with the original's own mutation operators, no elitism, no crossover) with the
@@ -404,8 +414,10 @@ def _evaluate_line(args):
     line, want_traj = args
     bp = json.loads(line)
     tree, module_list = blueprint_to_tree(bp)
+    started = time.perf_counter()
     fitness, steps = evaluate_individual(FixedIndividual(tree, module_list))
-    res = {"fitness": fitness, "steps": steps}
+    # the original's own evaluation alone: not this driver's JSON and tree conversion
+    res = {"fitness": fitness, "steps": steps, "seconds": time.perf_counter() - started}
     if want_traj:
         tree2, module_list2 = blueprint_to_tree(bp)
         traj = trajectory_loop(tree2, module_list2)
@@ -442,8 +454,9 @@ def cmd_evaluate(args):
     with open(args.out, "w") as fh:
         fh.writelines(json.dumps(r) + "\n" for r in results)
     bad = [i for i, r in enumerate(results) if r.get("agree") is False]
+    alone = sum(r["seconds"] for r in results)
     print(
-        f"evaluated {len(results)} blueprints in {dt:.2f} s"
+        f"evaluated {len(results)} blueprints in {dt:.2f} s (evaluations alone {alone:.4f} s)"
         + (f"; loop/evaluate disagree on {bad}" if bad else ""),
         file=sys.stderr,
     )
@@ -466,6 +479,39 @@ def make_config(encoding, population, rates=None):
     config["morphology"]["max_size"] = str(MAX_SIZE)
     config["ea"]["batch_size"] = str(population)
     return config
+
+
+def cmd_develop(args):
+    """Time the original's own develop step (``genome.create``) on random genomes of its EA.
+
+    Per encoding: ``--n`` individuals made as its EA makes its first generation
+    (``Individual.random``), each mutated ``--mutations`` times at the Table 1 rates (the protocol
+    of rem2d-mj's ``scripts/bench.py`` small set), then each genome's tree created ``--repeats``
+    times. Prints one JSON object: milliseconds per ``create`` for each encoding.
+    """
+    import numpy as np
+
+    setup_original(args.original_dir)
+    out = {}
+    for encoding in args.encodings:
+        random.seed(args.seed)
+        np.random.seed(args.seed)
+        ctrl_rate, morph_rate = TABLE1_RATES[encoding]
+        config = make_config(encoding, args.n)
+        module_list = R.get_module_list()
+        individuals = [R.Individual.random(module_list, config) for _ in range(args.n)]
+        for ind in individuals:
+            for _ in range(args.mutations):
+                R.Individual.mutate(morph_rate, ctrl_rate, SIGMA, ind)
+        seconds = 0.0
+        for _ in range(args.repeats):
+            for ind in individuals:
+                started = time.perf_counter()
+                ind.genome.create(ind.tree_depth)
+                seconds += time.perf_counter() - started
+        out[encoding] = 1e3 * seconds / (args.repeats * args.n)
+    print(json.dumps({"ms_per_develop": out}))
+    return 0
 
 
 def _write_population(out, gen, population, fits, steps):
@@ -621,6 +667,12 @@ def main(argv=None):
     ev.add_argument("--no-recolour", action="store_true",
                     help="switch off the per-step recolouring of the modules (COLOR_CONTROL = False: the "
                          "original's physics-plus-Python floor; the same fitness and steps)")
+    dv = sub.add_parser("develop", help="time the original's genome-to-tree step (cmd_develop)")
+    dv.add_argument("--encodings", nargs="+", choices=sorted(TABLE1_RATES), default=sorted(TABLE1_RATES))
+    dv.add_argument("--n", type=int, default=50, help="random genomes per encoding (default 50)")
+    dv.add_argument("--mutations", type=int, default=3, help="mutations of each (default 3)")
+    dv.add_argument("--repeats", type=int, default=3, help="creates of each genome timed (default 3)")
+    dv.add_argument("--seed", type=int, default=0)
     eo = sub.add_parser("evolve", help="run the original's EA with Table 1 settings")
     eo.add_argument("--encoding", choices=sorted(TABLE1_RATES), required=True)
     eo.add_argument("--generations", type=int, required=True)
@@ -649,7 +701,7 @@ def main(argv=None):
     for key in ("input", "out"):
         if getattr(args, key, None):
             setattr(args, key, os.path.abspath(getattr(args, key)))
-    return cmd_evaluate(args) if args.cmd == "evaluate" else cmd_evolve(args)
+    return {"evaluate": cmd_evaluate, "develop": cmd_develop, "evolve": cmd_evolve}[args.cmd](args)
 
 
 if __name__ == "__main__":

@@ -111,13 +111,23 @@ class Original:
 
     def evaluate(self, blueprints: list[dict], *options: str) -> tuple[list[dict], float]:
         """The driver's result per blueprint (``options`` as for ``original_driver.py evaluate``),
-        and the seconds its evaluations took."""
+        and the seconds the original's own evaluations took (without the driver's JSON and tree
+        conversion)."""
         with tempfile.TemporaryDirectory() as tmp:
             src, dst = Path(tmp, "in.jsonl"), Path(tmp, "out.jsonl")
             src.write_text("".join(json.dumps(b) + "\n" for b in blueprints))
-            summary = self._run("evaluate", "--in", str(src), "--out", str(dst), *options)
+            self._run("evaluate", "--in", str(src), "--out", str(dst), *options)
             results = read_jsonl(dst)
-        return results, float(summary.split(" blueprints in ")[1].split()[0])
+        return results, sum(r["seconds"] for r in results)
+
+    def develop_ms(self, n: int, mutations: int = 3) -> dict[str, float]:
+        """The original's own genome-to-tree step (``genome.create``), ms per genome per encoding,
+        on ``n`` random genomes of its EA per encoding mutated ``mutations`` times at Table 1's
+        rates (``original_driver.py develop``)."""
+        cmd = [self.python, "-W", "ignore", str(DRIVER), "--original-dir", self.folder, "develop",
+               "--n", str(n), "--mutations", str(mutations)]
+        out = subprocess.run(cmd, check=True, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+        return dict(json.loads(out.stdout.strip().splitlines()[-1])["ms_per_develop"])
 
     def score(self, blueprints: list[dict], substeps: int = 1, nudge: float = 0.0) -> list[float]:
         options = ("--substeps", str(substeps), f"--nudge={nudge!r}")
