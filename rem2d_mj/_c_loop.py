@@ -6,7 +6,10 @@ a third of what MuJoCo itself spends on a random creature's step. ``_episode_loo
 operations in the same order on the same doubles, so the results are identical bit for bit; it is
 used by :func:`rem2d_mj.simulation.simulate` for open-loop creatures without a step hook (the
 evaluations), and everything else (feedback controllers, rendering, the gymnasium environment)
-keeps the Python loop.
+keeps the Python loop. The same library holds the model cache's re-parametrisation
+(``_reparametrise.c``: a creature's values written into a compiled model of its structure,
+``mj_setConst``, the model statistics and the reset in one call, bound by
+:mod:`rem2d_mj._model_cache` through :func:`library`).
 
 The library is compiled at the first use in a process, with the C compiler ``$CC`` (default
 ``cc``), against the headers that the installed ``mujoco`` wheel ships and the shared library its
@@ -41,9 +44,11 @@ import numpy as np
 
 from rem2d_mj import _libmujoco
 
-__all__ = ["CLoop", "disabled", "loop"]
+__all__ = ["CLoop", "disabled", "library", "loop"]
 
 FLAGS = ("", "bad_state", "exploded", "fatal_error")  # the C loop's flag codes, by index
+# built into one library: the loop, and the model cache's re-parametrisation (rem2d_mj._model_cache)
+SOURCES = ("_episode_loop.c", "_reparametrise.c")
 _CFLAGS = ("-O2", "-std=c11", "-ffp-contract=off", "-fno-fast-math", "-fPIC", "-shared")
 _P = ctypes.c_void_p
 
@@ -79,6 +84,8 @@ class CLoop:
 
     Attributes:
         path: the shared library.
+        library: the loaded library (its other functions are bound by the modules that use them:
+            ``rem2d_reparametrise`` by :mod:`rem2d_mj._model_cache`).
         checked: whether an episode has been run both ways in this process and agreed.
     """
 
@@ -89,7 +96,7 @@ class CLoop:
         run.argtypes = [_P, _P, ctypes.POINTER(LoopSetup), ctypes.POINTER(LoopState), _P, ctypes.c_int, _P]
         run.restype = ctypes.c_int
         self._run = run
-        self._lib = lib
+        self.library = lib
         self.checked = False
 
     def run_chunk(
@@ -127,6 +134,12 @@ def loop() -> CLoop | None:
     return _loop
 
 
+def library() -> ctypes.CDLL | None:
+    """The loaded C library (:func:`loop`'s), or ``None`` where the Python paths are used."""
+    fast = loop()
+    return None if fast is None else fast.library
+
+
 def disable(reason: str) -> None:
     """Use the Python loop for the rest of the process (a failed check), with a warning."""
     global _loop
@@ -157,17 +170,17 @@ def _load() -> CLoop | None:
     if compiler is None:
         log.debug("C loop off: no C compiler (%s)", os.environ.get("CC", "cc"))
         return None
-    source = resources.files("rem2d_mj").joinpath("_episode_loop.c").read_bytes()
+    sources = {name: resources.files("rem2d_mj").joinpath(name).read_bytes() for name in SOURCES}
     include = Path(mujoco.__file__).parent / "include"
     key = hashlib.sha256(
-        b"\0".join([source, mujoco.__version__.encode(), library.encode(), " ".join(_CFLAGS).encode(),
-                    sys.platform.encode(), compiler.encode()])
+        b"\0".join([*sources.values(), mujoco.__version__.encode(), library.encode(),
+                    " ".join(_CFLAGS).encode(), sys.platform.encode(), compiler.encode()])
     ).hexdigest()[:20]
     for folder in _cache_folders():
         path = folder / f"episode_loop-{key}.so"
         try:
             if not path.exists():
-                _build(compiler, source, include, library, path)
+                _build(compiler, sources, include, library, path)
             return CLoop(path)
         except (OSError, subprocess.SubprocessError) as exc:
             log.debug("C loop: %s failed (%s: %s)", path, type(exc).__name__, exc)
@@ -180,14 +193,16 @@ def _cache_folders() -> list[Path]:
     return [home, Path(tempfile.gettempdir()) / f"rem2d_mj-{os.getuid() if hasattr(os, 'getuid') else 0}"]
 
 
-def _build(compiler: str, source: bytes, include: Path, library: str, path: Path) -> None:
-    """Compile the loop into ``path``, atomically (a build beside it, then renamed)."""
+def _build(compiler: str, sources: dict[str, bytes], include: Path, library: str, path: Path) -> None:
+    """Compile the sources into one library at ``path``, atomically (a build beside it, then renamed)."""
     path.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=path.parent) as work:
-        c_file = Path(work) / "episode_loop.c"
-        c_file.write_bytes(source)
+        c_files = []
+        for name, source in sources.items():
+            c_files.append(Path(work) / name)
+            c_files[-1].write_bytes(source)
         built = Path(work) / path.name
-        command = [compiler, *_CFLAGS, "-I", str(include), str(c_file), "-o", str(built), library, "-lm",
-                   f"-Wl,-rpath,{Path(library).parent}"]
+        command = [compiler, *_CFLAGS, "-I", str(include), *map(str, c_files), "-o", str(built), library,
+                   "-lm", f"-Wl,-rpath,{Path(library).parent}"]
         subprocess.run(command, check=True, capture_output=True, timeout=120)
         os.replace(built, path)

@@ -23,10 +23,15 @@ The result is the model a fresh compile gives, byte for byte (``mj_saveModel``):
 elites, with their fitness, and the cache checks it itself on the first structures it compiles
 (``checks``), so a MuJoCo build that rounds differently turns reuse off instead of changing a
 result. A structure seen for the first time is compiled as before.
+
+Where the C library of :mod:`rem2d_mj._c_loop` is built (the ``native`` argument), the writes,
+``mj_setConst``, the statistics and the reset after it are one call into ``_reparametrise.c``:
+the same operations on the same doubles, about a third of the re-parametrisation's time less.
 """
 
 from __future__ import annotations
 
+import ctypes
 import logging
 from collections import OrderedDict
 from collections.abc import Callable
@@ -53,6 +58,20 @@ log = logging.getLogger(__name__)
 
 # one entry per expressed module: (blueprint index, parent index or -1, is a disc)
 Structure = tuple[tuple[int, int, bool], ...]
+# where the C library (rem2d_mj._c_loop.library) comes from, or None where there is none
+NativeLibrary = Callable[[], "ctypes.CDLL | None"]
+
+_P = ctypes.c_void_p
+
+
+class _NativeStructure(ctypes.Structure):
+    """``rem2d_structure`` of ``_reparametrise.c``: an :class:`_Entry`'s element ids and size candidates."""
+
+    _fields_ = [
+        ("n", ctypes.c_int), ("bodies", _P), ("hinges", _P), ("geoms", _P),
+        ("ncand", ctypes.c_int), ("cand_body", _P), ("cand_point", _P), ("cand_geom", _P),
+        ("nseg", ctypes.c_int), ("seg_start", _P), ("seg_body", _P),
+    ]
 
 
 def structure(morphology: Morphology) -> Structure:
@@ -70,6 +89,8 @@ class _Entry:
         "bodies",
         "geoms",
         "hinges",
+        "native",
+        "native_arrays",
         "raw",
         "reach_body",
         "reach_geom",
@@ -115,6 +136,18 @@ class _Entry:
         self.reach_geom = geom[order][self.reach_slot]
         self.reach_start = np.flatnonzero(np.diff(self.reach_body, prepend=0))
         self.reach_of = self.reach_body[self.reach_start]  # the bodies, 1 ... nbody - 1
+        # the same for the C path: every candidate's geom (-1: a joint anchor), all as int64
+        candidate_geom = np.full(len(self.reach_body), -1, dtype=np.int64)
+        candidate_geom[self.reach_slot] = self.reach_geom
+        arrays = [np.ascontiguousarray(a, dtype=np.int64) for a in (
+            self.bodies, self.hinges, self.geoms, self.reach_body, self.reach_point, candidate_geom,
+            self.reach_start, self.reach_of)]
+        self.native_arrays = arrays  # kept alive: the structure points into them
+        b, h, g, cb, cp, cg, ss, sb = (a.ctypes.data for a in arrays)
+        self.native = _NativeStructure(
+            n=len(self.bodies), bodies=b, hinges=h, geoms=g, ncand=len(self.reach_body), cand_body=cb,
+            cand_point=cp, cand_geom=cg, nseg=len(self.reach_start), seg_start=ss, seg_body=sb,
+        )
 
 
 def _saved(model: mujoco.MjModel) -> bytes:
@@ -199,6 +232,10 @@ class ModelCache:
         checks: how many of the first compiled structures are also re-derived from their own
             values and compared with what the compiler made, byte for byte; on a difference the
             cache stops reusing models (``is_reusing`` turns false) and compiles every creature.
+        native: gives the C library whose ``rem2d_reparametrise`` (``_reparametrise.c``) does the
+            re-parametrisation after the ``MjData`` is reset (the writes, ``mj_setConst``, the
+            statistics, the reset) in one call, the same model bit for bit; ``None``, or where it
+            gives ``None``, the bindings and numpy do it.
 
     Raises:
         RuntimeError: when the C fast path (:func:`rem2d_mj._libmujoco.available`) is missing.
@@ -215,6 +252,7 @@ class ModelCache:
         timestep: float | None,
         capacity: int = CACHE_SIZE,
         checks: int = SELF_CHECKS,
+        native: NativeLibrary | None = None,
     ) -> None:
         if not _libmujoco.available():
             raise RuntimeError("ModelCache: MuJoCo's C library was not found; use the compiling path")
@@ -227,6 +265,9 @@ class ModelCache:
         self._holds: dict[bytes, Structure] = {}  # which structure each wrapper holds
         self._materials: dict[str, int] = {}
         self._checks_left = checks
+        self._native = native
+        self._native_library: ctypes.CDLL | None = None
+        self._native_function: Any = None
         self.is_reusing = True
         self.hits = 0
         self.misses = 0
@@ -274,12 +315,37 @@ class ModelCache:
         data_for: Callable[[mujoco.MjModel], mujoco.MjData],
     ) -> mujoco.MjData:
         """Write ``morphology``'s values into ``model`` (of its structure) and derive the rest."""
-        self._write(entry, model, creature_parameters(morphology))
+        values = creature_parameters(morphology)
+        native = self._native_reparametrise()
+        if native is not None:
+            data = data_for(model)
+            matid = np.array([self._materials[name] for name in values.material], dtype=np.intc)
+            packed = np.concatenate(  # one row per module: the C side's rem2d_values, in its order
+                (values.body_pos, values.body_quat, values.joint_pos, values.mass[:, None], values.inertia,
+                 values.geom_size), axis=1,
+            )
+            if not native(model._address, data._address, ctypes.byref(entry.native), packed.ctypes.data,
+                          matid.ctypes.data):
+                return data
+            # a MuJoCo error in C: the Python path below meets it again and raises it
+        self._write(entry, model, values)
         data = data_for(model)  # reset: the state the compiler's mj_setConst starts from
         mujoco.mj_setConst(model, data)
         _set_statistics(model, data, entry)
         mujoco.mj_resetData(model, data)
         return data
+
+    def _native_reparametrise(self) -> Any:
+        """``rem2d_reparametrise`` of the C library, bound once per library; ``None`` without one."""
+        library = self._native() if self._native is not None else None
+        if library is None:
+            return None
+        if library is not self._native_library:
+            function = library.rem2d_reparametrise
+            function.argtypes = [_P, _P, ctypes.POINTER(_NativeStructure), _P, _P]
+            function.restype = ctypes.c_int
+            self._native_library, self._native_function = library, function
+        return self._native_function
 
     def _compile(
         self, key: Structure, morphology: Morphology, data_for: Callable[[mujoco.MjModel], mujoco.MjData]

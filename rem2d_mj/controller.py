@@ -38,7 +38,9 @@ __all__ = [
     "PHASE_RANGE",
     "SineController",
     "feedback_targets",
+    "sine_parameters",
     "sine_targets",
+    "sine_targets_of",
 ]
 
 CONTROL_DT = 0.02  # s: the original's 50 Hz control (and Box2D) step
@@ -137,12 +139,21 @@ def sine_targets(
 
     Step ``k`` uses time ``t = k * dt``.
     """
-    n = len(controllers)
-    if n == 0:
+    if not controllers:
         return np.zeros((n_steps, 0))
-    params = np.array(
-        [(c.amplitude, c.phase, c.frequency, c.offset) for c in controllers], dtype=np.float64
-    )
+    return sine_targets_of(sine_parameters(controllers), n_steps, start=start, dt=dt)
+
+
+def sine_parameters(controllers: Sequence[SineController]) -> np.ndarray:
+    """The controllers' ``(amplitude, phase, frequency, offset)``, shape (n_joints, 4), for
+    :func:`sine_targets_of`."""
+    return np.array([(c.amplitude, c.phase, c.frequency, c.offset) for c in controllers], dtype=np.float64)
+
+
+def sine_targets_of(
+    params: np.ndarray, n_steps: int, *, start: int = 1, dt: float = CONTROL_DT
+) -> np.ndarray:
+    """:func:`sine_targets` from :func:`sine_parameters` (at least one joint), shape (n_steps, n_joints)."""
     t = (np.arange(start, start + n_steps, dtype=np.float64) * dt)[:, None]
     return params[:, 0] * np.sin(t * params[:, 2] + params[:, 1]) + params[:, 3]
 

@@ -17,11 +17,11 @@ from functools import cached_property
 import mujoco
 import numpy as np
 
-from rem2d_mj import _libmujoco
+from rem2d_mj import _c_loop, _libmujoco
 from rem2d_mj._libmujoco import compile_into
 from rem2d_mj._model_cache import ModelCache
 from rem2d_mj.blueprint import Blueprint
-from rem2d_mj.controller import SineController, sine_targets
+from rem2d_mj.controller import SineController, sine_parameters, sine_targets_of
 from rem2d_mj.fitness import FAILURE_FITNESS, fitness
 from rem2d_mj.mjcf import build_spec, scene_timestep
 from rem2d_mj.morphology import Morphology, place
@@ -111,7 +111,12 @@ class Prepared:
         For a closed-loop creature (``gains`` is not ``None``) this is the sine part, to which the
         simulation adds the feedback.
         """
-        return sine_targets(self.controllers, n, start=start)
+        params = self._sine_parameters
+        return np.zeros((n, 0)) if params is None else sine_targets_of(params, n, start=start)
+
+    @cached_property
+    def _sine_parameters(self) -> np.ndarray | None:
+        return sine_parameters(self.controllers) if self.controllers else None
 
 
 def prepare(blueprint: Blueprint, config: EvalConfig = EvalConfig()) -> Prepared:
@@ -159,7 +164,8 @@ class Evaluator:
         self._pool: OrderedDict[bytes, mujoco.MjData] = OrderedDict()
         self._models: OrderedDict[bytes, mujoco.MjModel] = OrderedDict()
         use_cache = reuse_models and _libmujoco.available()
-        self.model_cache = ModelCache(config.terrain, config.simulation.timestep) if use_cache else None
+        timestep = config.simulation.timestep
+        self.model_cache = ModelCache(config.terrain, timestep, native=_c_loop.library) if use_cache else None
 
     def data_for(self, model: mujoco.MjModel) -> mujoco.MjData:
         """A reset ``MjData`` for ``model`` (reused when one for a model of the same sizes exists).

@@ -57,6 +57,7 @@ __all__ = [
 
 # the reset warnings that flag a bad state, as the C loop reads them (one array for the process)
 _C_WARNINGS = np.array([int(w) for w in _RESET_WARNINGS], dtype=np.intc)
+_C_WARNINGS_ADDRESS = _C_WARNINGS.ctypes.data  # (the array lives as long as the module)
 TARGET_CHUNK = 128  # control steps of targets computed at a time (most creatures die at ~125)
 
 TargetFn = Callable[[int, int], np.ndarray]
@@ -310,7 +311,7 @@ def c_loop_setup(
     setup = _c_loop.LoopSetup(
         nu=servo.n, nstep=substeps_for(model), substeps=rule_substeps, skip=int(skip), euler=int(euler),
         state_sig=int(_STATE), x_adr=episode.root.qpos[0], max_steps=config.max_steps,
-        check_every=CHECK_EVERY, nwarnings=len(_C_WARNINGS), warnings=_C_WARNINGS.ctypes.data,
+        check_every=CHECK_EVERY, nwarnings=len(_C_WARNINGS), warnings=_C_WARNINGS_ADDRESS,
         hinge_qpos=hinges.ctypes.data, clock_dof=clocks.ctypes.data, state=saved.ctypes.data,
         gain=SERVO_GAIN, depth=depth, x0=episode.root.x0, wall_speed=config.wall_speed,
         bonus_x=config.bonus_x, max_speed=MAX_SPEED, max_root_jump=MAX_ROOT_JUMP,

@@ -8,6 +8,7 @@ evaluation result (``==`` on every float).
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 from functools import lru_cache
@@ -16,7 +17,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from rem2d_mj import _libmujoco, _model_cache
+from rem2d_mj import _c_loop, _libmujoco, _model_cache
 from rem2d_mj._model_cache import ModelCache, structure
 from rem2d_mj.blueprint import Blueprint
 from rem2d_mj.encodings import ENCODING_NAMES, MutationRates, get_encoding
@@ -88,9 +89,19 @@ class _Data:
         return data
 
 
-def test_a_reparametrised_model_is_the_compiled_model_byte_for_byte() -> None:
+@pytest.fixture(params=["python", "c"])
+def native(request: pytest.FixtureRequest) -> _model_cache.NativeLibrary | None:
+    """The re-parametrisation's two paths: the bindings and numpy, or ``_reparametrise.c``."""
+    if request.param == "python":
+        return None
+    if _c_loop.library() is None:
+        pytest.skip("the C library is not available (no compiler?)")
+    return _c_loop.library
+
+
+def test_a_reparametrised_model_is_the_compiled_model_byte_for_byte(native) -> None:
     rng = np.random.default_rng(20)
-    cache, data_for = ModelCache(TerrainConfig(), None), _Data()
+    cache, data_for = ModelCache(TerrainConfig(), None, native=native), _Data()
     checked = 0
     for _ in range(40):
         blueprint = random_blueprint(rng)
@@ -106,10 +117,10 @@ def test_a_reparametrised_model_is_the_compiled_model_byte_for_byte() -> None:
     assert cache.hits >= checked
 
 
-def test_timestep_and_terrain_carry_over() -> None:
+def test_timestep_and_terrain_carry_over(native) -> None:
     rng = np.random.default_rng(21)
     terrain = TerrainConfig(seed=9, mode="modern")
-    cache, data_for = ModelCache(terrain, 0.005), _Data()
+    cache, data_for = ModelCache(terrain, 0.005, native=native), _Data()
     for _ in range(10):
         blueprint = random_blueprint(rng)
         variant = _variant(blueprint, rng)
@@ -166,9 +177,9 @@ def test_the_shipped_elites_score_as_compiled_through_the_cache() -> None:
     assert fits[::16] == [evaluate(Blueprint.from_dict(r["blueprint"])).fitness for r in sample]
 
 
-def test_a_structure_compiled_again_after_eviction_is_fresh() -> None:
+def test_a_structure_compiled_again_after_eviction_is_fresh(native) -> None:
     rng = np.random.default_rng(24)
-    cache, data_for = ModelCache(TerrainConfig(), None, capacity=1), _Data()
+    cache, data_for = ModelCache(TerrainConfig(), None, capacity=1, native=native), _Data()
     first = random_blueprint(rng, max_modules=5)
     variant = _variant(first, rng)
     assert variant is not None
@@ -178,20 +189,89 @@ def test_a_structure_compiled_again_after_eviction_is_fresh() -> None:
         assert _saved(model) == _saved(build_spec(place(blueprint)).compile())
 
 
-def test_a_failed_self_check_turns_reuse_off(monkeypatch: pytest.MonkeyPatch) -> None:
-    real = _model_cache._set_statistics
+def test_a_failed_self_check_turns_reuse_off(monkeypatch: pytest.MonkeyPatch, native) -> None:
+    if native is None:  # the Python path's statistics, one bit off
+        real = _model_cache._set_statistics
 
-    def rounded_differently(model, *args):
-        real(model, *args)
-        model.stat.meanmass = np.nextafter(model.stat.meanmass, np.inf)
+        def rounded_differently(model, *args):
+            real(model, *args)
+            model.stat.meanmass = np.nextafter(model.stat.meanmass, np.inf)
 
-    monkeypatch.setattr(_model_cache, "_set_statistics", rounded_differently)
+        monkeypatch.setattr(_model_cache, "_set_statistics", rounded_differently)
+    else:  # the C path's result, one bit off
+        real_native = ModelCache._native_reparametrise
+
+        def native_rounding_differently(self):
+            function = real_native(self)
+
+            def call(model_address, *args):
+                failed = function(model_address, *args)
+                model = self._wrappers[next(reversed(self._wrappers))]  # the wrapper just written
+                model.stat.meanmass = np.nextafter(model.stat.meanmass, np.inf)
+                return failed
+
+            return call
+
+        monkeypatch.setattr(ModelCache, "_native_reparametrise", native_rounding_differently)
     rng = np.random.default_rng(25)
-    evaluator = Evaluator()
-    blueprints = [random_blueprint(rng, max_modules=6) for _ in range(4)]
-    results = [evaluator(b) for b in blueprints + blueprints]
+    with _c_loop.disabled() if native is None else contextlib.nullcontext():
+        evaluator = Evaluator()
+        blueprints = [random_blueprint(rng, max_modules=6) for _ in range(4)]
+        results = [evaluator(b) for b in blueprints + blueprints]
     assert not evaluator.model_cache.is_reusing and evaluator.model_cache.hits == 0
     assert results == [evaluate(b) for b in blueprints + blueprints]
+
+
+def test_an_error_in_the_c_path_hands_over_to_the_python_path(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Where ``rem2d_reparametrise`` reports a MuJoCo error (its values written), the bindings'
+    path takes over: it derives the same model, or raises the error as ``mujoco.FatalError``."""
+    if _c_loop.library() is None:
+        pytest.skip("the C library is not available (no compiler?)")
+    real_native = ModelCache._native_reparametrise
+    calls = []
+
+    def failing(self):
+        function = real_native(self)
+
+        def call(*args):
+            calls.append(function(*args))
+            return 1
+
+        return call
+
+    monkeypatch.setattr(ModelCache, "_native_reparametrise", failing)
+    rng = np.random.default_rng(29)
+    cache, data_for = ModelCache(TerrainConfig(), None, native=_c_loop.library), _Data()
+    for _ in range(6):
+        blueprint = random_blueprint(rng)
+        variant = _variant(blueprint, rng)
+        if variant is None:
+            continue
+        cache.model(place(variant), data_for)
+        model, _ = cache.model(place(blueprint), data_for)
+        assert _saved(model) == _saved(build_spec(place(blueprint)).compile())
+    assert calls and not any(calls) and cache.is_reusing
+
+
+def test_the_shipped_elites_score_the_same_through_both_paths() -> None:
+    """A sample of the shipped elites through a cache hit on each path: the same results."""
+    if _c_loop.library() is None:
+        pytest.skip("the C library is not available (no compiler?)")
+    rows = _elites()[::8]
+    rng = np.random.default_rng(28)
+    variants = [_variant(Blueprint.from_dict(r["blueprint"]), rng) for r in rows]
+    results = []
+    for path in ("c", "python"):
+        with _c_loop.disabled() if path == "python" else contextlib.nullcontext():
+            evaluator = Evaluator()
+            out = []
+            for row, variant in zip(rows, variants, strict=True):
+                assert variant is not None
+                evaluator.model_cache.model(place(variant), evaluator.data_for)
+                out.append(evaluator(Blueprint.from_dict(row["blueprint"])))
+            assert evaluator.model_cache.hits >= len(rows)  # every creature a hit (and some variants)
+            results.append(out)
+    assert results[0] == results[1]
 
 
 def test_reuse_can_be_turned_off() -> None:
