@@ -32,6 +32,10 @@ Directions:
 
 ``--save-elites FILE`` writes the creatures with every fitness found, in the ``--elites`` format.
 
+``--home`` scores the creatures again in the engine they come from instead of the other; with
+``--nudge DX`` that is the engine's agreement with itself when the creature's start is moved DX m
+(the chance that the transfer figures carry, measured at home).
+
 The original needs its own Python (``shared/reference/running_the_original.md``): pass its
 ``ModularER_2D`` folder as ``--original`` and its interpreter as ``--original-python`` (or set
 ``REM2D_ORIGINAL`` and ``REM2D_ORIGINAL_PYTHON``). Without them only ``--elites`` with
@@ -238,13 +242,19 @@ def main(argv: list[str] | None = None) -> int:
                     help="move the creature's start this many m to the right in the engine that scores it "
                          "(rem2d-mj with --from original, the original with --from rem2d): how much of "
                          "a figure is chance")
+    ap.add_argument("--home", action="store_true",
+                    help="score the creatures in the engine they come from instead of the other (with "
+                         "--nudge: that engine's agreement with itself under a moved start)")
     ap.add_argument("--original", default=os.environ.get("REM2D_ORIGINAL"))
     ap.add_argument("--original-python", default=os.environ.get("REM2D_ORIGINAL_PYTHON"))
     ap.add_argument("--out", default="runs/transfer", help="run directories and summary.json go here")
     ap.add_argument("--save-elites", help="write the creatures and their fitness here (JSON Lines)")
     args = ap.parse_args(argv)
 
-    target = "rem2d-mj" if args.source == "original" else "original"
+    scores_in = {"original": "rem2d", "rem2d": "original"}[args.source] if not args.home else args.source
+    target = "rem2d-mj" if scores_in == "rem2d" else "original"
+    if args.home:
+        target += f" (start moved {args.nudge:g} m)" if args.nudge else " (again)"
     keys = ("original", "rem2d_mj")
     source_key, target_key = keys if args.source == "original" else keys[::-1]
     stored = [read_jsonl(path) for path in args.elites or []]
@@ -256,7 +266,7 @@ def main(argv: list[str] | None = None) -> int:
     # the files do not hold them
     needs_original = (
         not args.elites
-        or (args.source == "rem2d" and (not all_stored("original") or bool(args.nudge)))
+        or (scores_in == "original" and (args.home or not all_stored("original") or bool(args.nudge)))
         or (args.finer > 0 and not all_stored("original_finer"))
     )
     has_original = bool(args.original and args.original_python)
@@ -304,8 +314,9 @@ def main(argv: list[str] | None = None) -> int:
         ]
 
     # 2. the same blueprints in the other engine (the original's fitness as stored, without it)
+    # (with --home: again in the engine they come from)
     blueprints = [c.blueprint for c in creatures]
-    if args.source == "original":
+    if scores_in == "rem2d":
         other = score_in_rem2d(blueprints, nudge=args.nudge)
     elif original is not None:
         other = original.score(blueprints, nudge=args.nudge)
@@ -319,6 +330,8 @@ def main(argv: list[str] | None = None) -> int:
         finer["rem2d_mj"] = score_in_rem2d(blueprints, args.finer)
         if original is not None:
             finer["original"] = original.score(blueprints, args.finer)
+    if args.home:  # the scoring engine is the source's: no other engine's finer step belongs here
+        finer[target_key] = nan
     creatures = [Creature(c.encoding, c.seed, c.generation, c.blueprint, c.source, t, f, tf)
                  for c, t, f, tf in zip(creatures, other, finer[source_key], finer[target_key], strict=False)]
 
@@ -329,7 +342,10 @@ def main(argv: list[str] | None = None) -> int:
          "target": c.target, "finer": None if np.isnan(c.finer) else c.finer,
          "target_finer": None if np.isnan(c.target_finer) else c.target_finer} for c in creatures]}
     write_text_atomic(out / f"summary_from_{args.source}.json", json.dumps(record, indent=1))
-    if args.save_elites:
+    if args.save_elites and args.home:
+        print("transfer_check: --save-elites is not written with --home (the other engine was not run)",
+              file=sys.stderr)
+    elif args.save_elites:
         lines = []
         for c in creatures:
             row = {"encoding": c.encoding, "seed": c.seed, "generation": c.generation,

@@ -98,3 +98,26 @@ def test_without_the_original_it_says_so(
     assert _script().main(["--from", "rem2d", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("transfer_check: the original is not installed here") and "\n" not in err
+
+
+def test_home_scores_the_creatures_again_where_they_come_from(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch
+) -> None:
+    monkeypatch.delenv("REM2D_ORIGINAL", raising=False)
+    monkeypatch.delenv("REM2D_ORIGINAL_PYTHON", raising=False)
+    sample = tmp_path / "sample.jsonl"
+    sample.write_text("\n".join(REVERSE.read_text().splitlines()[::20]) + "\n")
+    for nudge, keep in (("0", 1.0), ("1e-3", None)):
+        assert _script().main(["--from", "rem2d", "--elites", str(sample), "--home", "--nudge", nudge,
+                               "--out", str(tmp_path)]) == 0  # rem2d-mj's creatures, in rem2d-mj: no original
+        table = capsys.readouterr().out.splitlines()
+        assert "rem2d-mj (" in table[0]
+        creatures = json.loads((tmp_path / "summary_from_rem2d.json").read_text())["creatures"]
+        if keep is not None:  # unmoved: exactly the recorded fitness
+            assert all(c["target"] == c["source"] for c in creatures)
+        else:
+            assert any(c["target"] != c["source"] for c in creatures)
+    # the original's creatures at home need the original
+    home = ["--from", "original", "--elites", str(ELITES), "--home", "--out", str(tmp_path)]
+    assert _script().main(home) == 2
+    assert "not installed" in capsys.readouterr().err
