@@ -46,7 +46,7 @@ static void log_handler(const mjLogMessage* msg) {
   if (msg->level == mjLOG_ERROR) longjmp(error_jump, 1);
 }
 
-/* Python's max(a, b) and min(a, b) on two floats: the first unless the second is strictly beyond */
+/* Python's max(a, b) on two floats: the first unless the second is strictly larger */
 static double py_max(double a, double b) { return b > a ? b : a; }
 
 static void write_values(mjModel* m, const rem2d_structure* s, const double* values, const int* matid) {
