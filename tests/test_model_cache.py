@@ -120,15 +120,23 @@ def test_a_reparametrised_model_is_the_compiled_model_byte_for_byte(native) -> N
 def test_timestep_and_terrain_carry_over(native) -> None:
     rng = np.random.default_rng(21)
     terrain = TerrainConfig(seed=9, mode="modern")
-    cache, data_for = ModelCache(terrain, 0.005, native=native), _Data()
-    for _ in range(10):
+    _hit_each_as_compiled(ModelCache(terrain, 0.005, native=native), rng, 10, terrain, 0.005)
+
+
+def _hit_each_as_compiled(
+    cache: ModelCache, rng: np.random.Generator, n: int, terrain: TerrainConfig, timestep: float | None
+) -> None:
+    """``n`` random creatures, each through a hit (a variant of its structure compiled first):
+    byte for byte the model a fresh compile gives."""
+    data_for = _Data()
+    for _ in range(n):
         blueprint = random_blueprint(rng)
         variant = _variant(blueprint, rng)
         if variant is None:
             continue
         cache.model(place(variant), data_for)
         model, _ = cache.model(place(blueprint), data_for)
-        assert _saved(model) == _saved(build_spec(place(blueprint), terrain, timestep=0.005).compile())
+        assert _saved(model) == _saved(build_spec(place(blueprint), terrain, timestep=timestep).compile())
 
 
 @pytest.mark.parametrize("encoding", ENCODING_NAMES)
@@ -241,15 +249,8 @@ def test_an_error_in_the_c_path_hands_over_to_the_python_path(monkeypatch: pytes
 
     monkeypatch.setattr(ModelCache, "_native_reparametrise", failing)
     rng = np.random.default_rng(29)
-    cache, data_for = ModelCache(TerrainConfig(), None, native=_c_loop.library), _Data()
-    for _ in range(6):
-        blueprint = random_blueprint(rng)
-        variant = _variant(blueprint, rng)
-        if variant is None:
-            continue
-        cache.model(place(variant), data_for)
-        model, _ = cache.model(place(blueprint), data_for)
-        assert _saved(model) == _saved(build_spec(place(blueprint)).compile())
+    cache = ModelCache(TerrainConfig(), None, native=_c_loop.library)
+    _hit_each_as_compiled(cache, rng, 6, TerrainConfig(), None)
     assert calls and not any(calls) and cache.is_reusing
 
 
