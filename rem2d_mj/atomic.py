@@ -87,9 +87,10 @@ def write_text_atomic(path: str | os.PathLike[str], text: str) -> None:
         tmp.write_text(text, encoding="utf-8")
 
 
-def write_json_atomic(path: str | os.PathLike[str], data: Any) -> None:
-    """Write ``data`` as indented JSON to ``path`` atomically."""
-    write_text_atomic(path, json.dumps(data, indent=1) + "\n")
+def write_json_atomic(path: str | os.PathLike[str], data: Any, *, indent: int | None = 1) -> None:
+    """Write ``data`` as JSON to ``path`` atomically, indented by ``indent`` (``None``: on one line,
+    which the standard library's C encoder writes several times faster)."""
+    write_text_atomic(path, json.dumps(data, indent=indent) + "\n")
 
 
 def is_temporary(name: str) -> bool:

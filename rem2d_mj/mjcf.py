@@ -342,6 +342,12 @@ _DIRECTIONS = ("dir", "axis")  # attributes MuJoCo normalises (the raw spec valu
 _INERTIAL_FIELD = {"pos": "ipos", "quat": "iquat", "mass": "mass", "diaginertia": "inertia"}
 
 
+def _all_close(a: list[float], b: list[float], tolerance: float = 1e-5) -> bool:
+    """``np.allclose(a, b, rtol=tolerance, atol=tolerance)`` on two lists of floats, in plain Python
+    (numpy's costs more than the comparison on a few numbers; a few thousand per model here)."""
+    return all(x == y or abs(x - y) <= tolerance + tolerance * abs(y) for x, y in zip(a, b, strict=True))
+
+
 def _exact_numbers(root: ElementTree.Element, spec: mujoco.MjSpec) -> None:
     lookup = {
         "body": spec.body, "geom": spec.geom, "joint": spec.joint, "fixed": spec.tendon,
@@ -365,11 +371,12 @@ def _exact_numbers(root: ElementTree.Element, spec: mujoco.MjSpec) -> None:
             compared = exact[: len(written)]
             if attr in _DIRECTIONS and np.linalg.norm(compared) > 0:  # written normalised
                 compared = compared / np.linalg.norm(compared)
-            if not np.allclose(compared, written, rtol=1e-5, atol=1e-5):
+            if not _all_close(compared.tolist(), written):
                 continue  # not the field that was written (or not a number): leave it
-            if any(p.lstrip("-").isdigit() for p in parts) and np.array_equal(exact[: len(written)], written):
+            values = exact[: len(written)].tolist()
+            if any(p.lstrip("-").isdigit() for p in parts) and values == written:
                 continue  # integers, written exactly
-            element.set(attr, " ".join(repr(float(v)) for v in exact[: len(written)]))
+            element.set(attr, " ".join(repr(v) for v in values))
 
     def walk(element: ElementTree.Element, default_class: str | None) -> None:
         tag = element.tag

@@ -468,8 +468,9 @@ class RunStore:
         return read_checkpoint(self.path)
 
     def write_checkpoint(self, state: dict[str, Any]) -> None:
-        """Commit a generation: written last, atomically."""
-        write_json_atomic(self.path / "checkpoint.json", state)
+        """Commit a generation: written last, atomically (on one line: the whole population's
+        genomes, written every generation, take 4-5x longer to encode indented)."""
+        write_json_atomic(self.path / "checkpoint.json", state, indent=None)
 
     def truncate_after(self, generation: int) -> None:
         """Drop every log row, elite and population file of generations after ``generation``.
