@@ -13,6 +13,9 @@ within a repetition):
 * ``reuse, seen``: the same creatures again: every structure was compiled before, so each model is
   a copy with the creature's values written in (``rem2d_mj._model_cache``; the work is the same
   whether the values differ or not, and ``tests/test_model_cache.py`` checks both);
+* ``seen_blueprints``: the same from the developed blueprints (no develop in the loop): a
+  blueprint in, a fitness out, timed as such (``over_bare_without_develop`` of the paths above
+  subtracts develop timed on its own, whose caches are warmer than inside an evaluation's loop);
 * ``bare``: the world's physics step (``mj_step`` with the impact rule) over the same compiled
   models for the same control steps with the motors driven as in an evaluation, profiling timers
   off, in the loop evaluations use: the C loop (``rem2d_mj._c_loop``, with the episode's rules
@@ -194,8 +197,8 @@ def measure(
     assert whole(reusing) == results
     steps = [r.steps for r in results]
     targets = [prepare(bp, config).targets(1, n) for bp, n in zip(blueprints, steps, strict=True)]
-    paths = ("compile", "first", "seen", "bare", "bare_python", "bare_mj_step", "develop", "original",
-             "original_no_recolour", "original_develop")
+    paths = ("compile", "first", "seen", "seen_blueprints", "bare", "bare_python", "bare_mj_step", "develop",
+             "original", "original_no_recolour", "original_develop")
     original_develop: list[dict[str, float]] = []
     times: dict[str, list[float]] = {k: [] for k in paths}
     for _ in range(repeats):
@@ -211,6 +214,9 @@ def measure(
         t, out = _timed(lambda: whole(reusing))
         times["seen"].append(t)
         assert out == results and cache.hits == hits + first_hits + len(creatures)
+        t, out = _timed(lambda: [reusing(bp) for bp in blueprints])  # the same, blueprints in
+        times["seen_blueprints"].append(t)
+        assert out == results
         times["bare_python"].append(bare_seconds(models, targets, steps))
         times["bare"].append(evaluation_bare_seconds(models, targets, steps))
         times["bare_mj_step"].append(bare_seconds(models, targets, steps, impacts=False))
@@ -270,6 +276,17 @@ def measure(
             out[path][f"blueprint_speedup_over_original{suffix}"] = (
                 over_original(variant, path, develop=False) if timed else "not timed"
             )
+    # an evaluation from its blueprint (structure seen), timed as such rather than less develop
+    out["seen_blueprints"] = {
+        "ms_per_evaluation": 1e3 * med["seen_blueprints"] / n,
+        "over_bare": ratio("seen_blueprints", "bare"),
+        "speedup_over_original": (
+            ratio("original", "seen_blueprints") if original is not None else "not timed"
+        ),
+        "speedup_over_original_no_recolour": (
+            ratio("original_no_recolour", "seen_blueprints") if original is not None else "not timed"
+        ),
+    }
     out["bare_is"] = "the C loop" if _c_loop.loop() is not None else "the Python loop"
     out["bare_ms_per_evaluation"] = 1e3 * med["bare"] / n
     out["bare_python_ms_per_evaluation"] = 1e3 * med["bare_python"] / n
