@@ -15,7 +15,16 @@ against the fitness stored with them (the original's, in ``tests/data/original_e
 rank correlation and the share keeping 80 % of it, over all and per encoding. The first line,
 ``now``, is rem2d-mj as it is (bit for bit its recorded fitness).
 
-Usage: python scripts/feedback_sweep.py [--target contacts|limits] [--elites FILE ...] K,B [K,B ...]
+With ``--where substeps`` the variant replaces the solref in the impact rule's sub-steps only, as
+given (the normal step keeps the scene's): the sub-steps' own position feedback. ``--reverse``
+evolves in each world instead (rem2d-mj's EA, Table 1, population 100, generations 0-20, seeds
+1..N of every encoding) and scores every generation's best in the original (its fitness against
+rem2d-mj's, per encoding).
+
+Usage: python scripts/feedback_sweep.py [--target contacts|limits] [--where everywhere|substeps]
+       [--elites FILE ...] K,B [K,B ...]
+       python scripts/feedback_sweep.py --reverse [--seeds N] --original DIR --original-python PY
+       [--out DIR] [--where ...] K,B [K,B ...]
 """
 
 from __future__ import annotations
@@ -77,6 +86,56 @@ class _ScaledSubsteps:
                 f[:] = values
 
 
+class _SubstepSolref:
+    """``mujoco`` as :mod:`rem2d_mj.impacts` sees it, but in the impact rule's sub-steps (a timestep
+    below ``control_dt``) ``mj_step`` sets ``rows``' ``geom_solref`` or ``jnt_solref`` (``field``)
+    to ``solref`` (unscaled), and puts the model's own values back after; the normal step keeps them."""
+
+    def __init__(self, solref: tuple[float, float], field: str, control_dt: float) -> None:
+        self._solref, self._field, self._control_dt = solref, field, control_dt
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(mujoco, name)
+
+    def mj_step(self, m: mujoco.MjModel, d: mujoco.MjData, nstep: int = 1) -> None:
+        if self._control_dt / m.opt.timestep <= 1.0 + 1e-9:
+            mujoco.mj_step(m, d, nstep)
+            return
+        values = getattr(m, self._field)
+        rows = _rows(m, self._field)
+        saved = values.copy()
+        values[rows] = self._solref
+        try:
+            mujoco.mj_step(m, d, nstep)
+        finally:
+            values[:] = saved
+
+
+def _rows(model: mujoco.MjModel, field: str) -> np.ndarray:
+    """The rows of ``field`` (``geom_solref``: collidable geoms; ``jnt_solref``: limited hinges)."""
+    if field == "geom_solref":
+        return (model.geom_contype != 0) | (model.geom_conaffinity != 0)
+    return (model.jnt_type == mujoco.mjtJoint.mjJNT_HINGE) & (model.jnt_limited == 1)
+
+
+@contextmanager
+def substep_solref(
+    solref: tuple[float, float], target: str = "contacts", control_dt: float = CONTROL_DT
+) -> Iterator[None]:
+    """Within the block, the impact rule's sub-steps take ``target``'s ``solref`` (direct form,
+    unscaled) instead of the model's; evaluations inside take the Python loop (see above)."""
+    module: ModuleType = impacts.mujoco
+    impacts.mujoco = _SubstepSolref(solref, _FIELD[target], control_dt)  # type: ignore[assignment]
+    try:
+        with _c_loop.disabled():
+            yield
+    finally:
+        impacts.mujoco = module
+
+
+_FIELD = {"contacts": "geom_solref", "limits": "jnt_solref"}
+
+
 @contextmanager
 def scaled_substeps(control_dt: float = CONTROL_DT) -> Iterator[None]:
     """Within the block, the impact rule's sub-steps scale direct-form solrefs (see above).
@@ -93,21 +152,56 @@ def scaled_substeps(control_dt: float = CONTROL_DT) -> Iterator[None]:
         impacts.mujoco = module
 
 
-def score(blueprint: Blueprint, target: str = "contacts", solref: tuple[float, float] | None = None) -> float:
-    """rem2d-mj's fitness of ``blueprint`` with ``target``'s solref set to ``solref`` (``None``: as is)."""
+def score(
+    blueprint: Blueprint, target: str = "contacts", solref: tuple[float, float] | None = None,
+    where: str = "everywhere",
+) -> float:
+    """rem2d-mj's fitness of ``blueprint`` with ``target``'s solref set to ``solref`` (``None``: as
+    is) ``everywhere`` (scaled in the sub-steps) or in the impact rule's ``substeps`` only."""
     prepared = prepare(blueprint)
     model = prepared.model
-    if solref is not None:
-        if target == "contacts":
-            rows = (model.geom_contype != 0) | (model.geom_conaffinity != 0)
-            model.geom_solref[rows] = solref
-        else:
-            rows = (model.jnt_type == mujoco.mjtJoint.mjJNT_HINGE) & (model.jnt_limited == 1)
-            model.jnt_solref[rows] = solref
     config = SimConfig()
-    with scaled_substeps():
+    with world(model, target, solref, where):
         trajectory = simulate(model, mujoco.MjData(model), prepared.targets, config)
     return fitness(trajectory, config)
+
+
+@contextmanager
+def world(
+    model: mujoco.MjModel | None, target: str, solref: tuple[float, float] | None, where: str
+) -> Iterator[None]:
+    """The variant's world around evaluations: ``everywhere`` writes ``solref`` into ``model`` (a
+    ``None`` model: into every model rem2d-mj's evaluations run, for evolving in it) and scales it
+    in the sub-steps; ``substeps`` changes it in the sub-steps only; ``solref`` ``None``: as is."""
+    if solref is None:
+        with scaled_substeps():
+            yield
+        return
+    if where == "substeps":
+        with substep_solref(solref, target):
+            yield
+        return
+    field = _FIELD[target]
+    if model is not None:
+        getattr(model, field)[_rows(model, field)] = solref
+        with scaled_substeps():
+            yield
+        return
+    import rem2d_mj.evaluation as evaluation  # every evaluation's model, as it is run
+
+    real_run = evaluation.run
+
+    def run(prepared: Any, data: Any, config: Any, **kw: Any) -> Any:
+        m = prepared.model
+        getattr(m, field)[_rows(m, field)] = solref
+        return real_run(prepared, data, config, **kw)
+
+    evaluation.run = run  # type: ignore[assignment]
+    try:
+        with scaled_substeps():
+            yield
+    finally:
+        evaluation.run = real_run  # type: ignore[assignment]
 
 
 def summary(reference: np.ndarray, fitnesses: np.ndarray, encodings: np.ndarray) -> str:
@@ -138,9 +232,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     parser.add_argument("variants", nargs="*", type=_variant, metavar="K,B")
     parser.add_argument("--target", choices=("contacts", "limits"), default="contacts")
+    parser.add_argument("--where", choices=("everywhere", "substeps"), default="everywhere",
+                        help="the variant everywhere (scaled in the sub-steps) or in the impact rule's "
+                             "sub-steps only (as given; the normal step keeps the scene's)")
     parser.add_argument("--elites", nargs="+", default=[str(DEFAULT_ELITES)],
                         help="JSON-lines files of creatures with 'blueprint', 'fitness' and 'encoding'")
+    parser.add_argument("--reverse", action="store_true",
+                        help="instead: evolve in each world (now and every variant) and score every "
+                             "generation's best in the original (needs --original, --original-python)")
+    parser.add_argument("--seeds", type=int, default=10, help="--reverse: seeds 1..N per encoding")
+    parser.add_argument("--original", help="--reverse: the original's ModularER_2D folder")
+    parser.add_argument("--original-python", help="--reverse: the original's interpreter")
+    parser.add_argument("--out", default="runs/feedback_sweep", help="--reverse: the run directories")
     args = parser.parse_args(argv)
+    worlds = [("now", None)] + [(f"k {k:g}, b {b:g}", (-k, -b)) for k, b in args.variants]
+    if args.reverse:
+        return reverse(worlds, args)
     rows: list[dict[str, Any]] = []
     for path in args.elites:
         try:
@@ -152,9 +259,35 @@ def main(argv: Sequence[str] | None = None) -> int:
     blueprints = [Blueprint.from_dict(r["blueprint"]) for r in rows]
     reference = np.array([r["fitness"] for r in rows])
     encodings = np.array([r["encoding"] for r in rows])
-    for name, solref in [("now", None)] + [(f"k {k:g}, b {b:g}", (-k, -b)) for k, b in args.variants]:
-        fitnesses = np.array([score(bp, args.target, solref) for bp in blueprints])
+    for name, solref in worlds:
+        fitnesses = np.array([score(bp, args.target, solref, args.where) for bp in blueprints])
         print(f"{name:>16}: {summary(reference, fitnesses, encodings)}", flush=True)
+    return 0
+
+
+def reverse(worlds: list[tuple[str, tuple[float, float] | None]], args: argparse.Namespace) -> int:
+    """Per world: rem2d-mj's EA (Table 1, population 100, generations 0-20) for every encoding and
+    seed 1..``--seeds`` evolving in it, every generation's best scored in the original; the
+    original's fitness against rem2d-mj's, as the forward lines (run directories are resumed)."""
+    if not (args.original and args.original_python):
+        print("feedback_sweep: --reverse needs the original (--original DIR --original-python PY)",
+              file=sys.stderr)
+        return 2
+    from transfer_check import Original, evolve_in_rem2d  # scripts/ is on sys.path as a script
+
+    original = Original(args.original, args.original_python)
+    for name, solref in worlds:
+        label = "now" if solref is None else f"k{-solref[0]:g}_b{-solref[1]:g}_{args.where}"
+        rows = []
+        with world(None, args.target, solref, args.where):
+            for encoding in ENCODINGS:
+                for seed in range(1, args.seeds + 1):
+                    where = Path(args.out) / args.target / label / f"{encoding}_s{seed}"
+                    rows += [(encoding, e) for e in evolve_in_rem2d(encoding, seed, 20, 100, where)]
+        there = np.array(original.score([e["blueprint"] for _, e in rows]))
+        here = np.array([e["fitness"] for _, e in rows])
+        encodings = np.array([encoding for encoding, _ in rows])
+        print(f"{name:>16}: {summary(here, there, encodings)}", flush=True)
     return 0
 
 

@@ -56,3 +56,32 @@ def test_the_scaled_sub_steps_take_the_python_stepper() -> None:
     with script.scaled_substeps():
         assert _c_loop.loop() is None
         assert isinstance(impacts.mujoco, script._ScaledSubsteps)
+
+
+def test_sub_step_solref_applies_in_the_sub_steps_only_and_puts_them_back() -> None:
+    script = load_script("feedback_sweep")
+    model = prepare(Blueprint((Node(Rectangle(1.0, 0.8)),))).model
+    own = model.geom_solref.copy()
+    proxy = script._SubstepSolref((-300.0, -60.0), "geom_solref", 0.02)
+    replaced = model.__copy__()
+    rows = (replaced.geom_contype != 0) | (replaced.geom_conaffinity != 0)
+    replaced.geom_solref[rows] = (-300.0, -60.0)
+    for timestep, expect_changed in ((0.02, False), (0.005, True)):
+        model.opt.timestep = replaced.opt.timestep = timestep
+        data, same, other = mujoco.MjData(model), mujoco.MjData(model), mujoco.MjData(replaced)
+        for d in (data, same, other):
+            d.qvel[1] = -6.0  # falling onto the ground: it lands within the 200 steps
+        for _ in range(200):
+            proxy.mj_step(model, data)
+            mujoco.mj_step(model, same)
+            mujoco.mj_step(replaced, other)
+        assert data.ncon > 0
+        reference = other if expect_changed else same
+        assert np.array_equal(data.qpos, reference.qpos) and np.array_equal(data.qvel, reference.qvel)
+        assert np.array_equal(model.geom_solref, own)  # put back
+
+
+def test_reverse_needs_the_original(capsys) -> None:
+    script = load_script("feedback_sweep")
+    assert script.main(["--reverse", "625,40"]) == 2
+    assert "needs the original" in capsys.readouterr().err
