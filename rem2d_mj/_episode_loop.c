@@ -63,6 +63,37 @@ static void log_handler(const mjLogMessage* msg) {
   longjmp(error_jump, 1);
 }
 
+/* the thread's handlers as they were before guard_install, for guard_restore */
+typedef struct {
+  mjfLogHandler previous, previous_forward;
+} guard_saved;
+
+/* MuJoCo errors jump to error_jump from now on; other messages go on to the handler that was active */
+static guard_saved guard_install(void) {
+  guard_saved saved = {_mjPRIVATE_setTlsLogHandler(log_handler), forward_handler};
+  forward_handler = saved.previous ? saved.previous : _mjPRIVATE_getGlobalLogHandler();
+  return saved;
+}
+
+static void guard_restore(guard_saved saved) {
+  forward_handler = saved.previous_forward;
+  _mjPRIVATE_setTlsLogHandler(saved.previous);
+}
+
+/* fn(arg) with MuJoCo's errors caught as the Python bindings catch them: 0 when it returned, 1
+   when a MuJoCo error stopped it (for the library's other entry points, _reparametrise.c) */
+int rem2d_guarded_call(void (*fn)(void*), void* arg) {
+  guard_saved saved = guard_install();
+  volatile int failed = 0;
+  if (setjmp(error_jump) == 0) {
+    fn(arg);
+  } else {
+    failed = 1;
+  }
+  guard_restore(saved);
+  return failed;
+}
+
 static int too_deep(const mjData* d, double depth) {
   /* MuJoCo orders the rows equality, friction, limit, contact: the contacts' are last */
   for (int i = d->ne + d->nf + d->nl; i < d->nefc; i++) {
@@ -157,9 +188,7 @@ int rem2d_loop_run(const mjModel* m_, mjData* d, const rem2d_loop_setup* s, rem2
                    const double* targets, int n, double* xs) {
   mjModel* m = (mjModel*)m_;  /* the impact rule's sub-steps change opt.timestep and restore it */
   double h = m->opt.timestep;
-  mjfLogHandler previous = _mjPRIVATE_setTlsLogHandler(log_handler);
-  mjfLogHandler previous_forward = forward_handler;
-  forward_handler = previous ? previous : _mjPRIVATE_getGlobalLogHandler();
+  guard_saved saved = guard_install();
   /* what setjmp returns to must not live in registers it changed: volatile */
   volatile int k = 0;
   volatile int ended = 0;
@@ -190,7 +219,6 @@ int rem2d_loop_run(const mjModel* m_, mjData* d, const rem2d_loop_setup* s, rem2
     e->over = 1;
     ended = 1;
   }
-  forward_handler = previous_forward;
-  _mjPRIVATE_setTlsLogHandler(previous);
+  guard_restore(saved);
   return ended;
 }

@@ -7,16 +7,17 @@
    paths): the creature's values written as the compiler stores them (body quaternions normalised
    as its mjuu_normvec), mj_setConst, the model statistics as _model_cache._set_statistics computes
    them (the compiler's formulas, its sums in its order), and mj_resetData. A MuJoCo error inside
-   returns 1 with the model's values written; the caller then takes the Python path, which raises
-   it through the bindings. */
+   (caught by the episode loop's rem2d_guarded_call, other messages passed on as there) returns 1
+   with the model's values written; the caller then takes the Python path, which raises it
+   through the bindings. */
 
 #include <math.h>
-#include <setjmp.h>
 #include <stddef.h>
 
 #include <mujoco/mujoco.h>
 
-extern mjfLogHandler _mjPRIVATE_setTlsLogHandler(mjfLogHandler handler);
+/* _episode_loop.c: fn(arg) with MuJoCo's errors caught; 1 when one stopped it */
+int rem2d_guarded_call(void (*fn)(void*), void* arg);
 
 #define NORM_EPS 1e-14      /* mjEPS of MuJoCo's compiler (_model_cache._EPS) */
 #define MIN_BODY_SIZE 1e-5  /* the compiler's floor on a body's size (_model_cache._MIN_BODY_SIZE) */
@@ -39,12 +40,6 @@ typedef struct {
    body pos (3), body quat as built (4, normalised here), joint pos (3; the root's row is not
    written), mass (1), inertia (3), geom size (3); and its material ids, one int per module */
 enum { POS = 0, QUAT = 3, JOINT = 7, MASS = 10, INERTIA = 11, SIZE = 14, VALUES = 17 };
-
-static _Thread_local jmp_buf error_jump;
-
-static void log_handler(const mjLogMessage* msg) {
-  if (msg->level == mjLOG_ERROR) longjmp(error_jump, 1);
-}
 
 /* Python's max(a, b) on two floats: the first unless the second is strictly larger */
 static double py_max(double a, double b) { return b > a ? b : a; }
@@ -141,19 +136,23 @@ static void set_statistics(mjModel* m, const mjData* d, const rem2d_structure* s
   }
 }
 
+typedef struct {
+  mjModel* m;
+  mjData* d;
+  const rem2d_structure* s;
+} derive_args;
+
+static void derive(void* arg) {
+  derive_args* a = arg;
+  mj_setConst(a->m, a->d);
+  set_statistics(a->m, a->d, a->s);
+  mj_resetData(a->m, a->d);
+}
+
 /* Write the values, derive the constants and statistics, reset d. 0: done; 1: a MuJoCo error */
 int rem2d_reparametrise(mjModel* m, mjData* d, const rem2d_structure* s, const double* values,
                         const int* matid) {
   write_values(m, s, values, matid);
-  mjfLogHandler previous = _mjPRIVATE_setTlsLogHandler(log_handler);
-  volatile int failed = 0;
-  if (setjmp(error_jump) == 0) {
-    mj_setConst(m, d);
-    set_statistics(m, d, s);
-    mj_resetData(m, d);
-  } else {
-    failed = 1;
-  }
-  _mjPRIVATE_setTlsLogHandler(previous);
-  return failed;
+  derive_args args = {m, d, s};
+  return rem2d_guarded_call(derive, &args);
 }

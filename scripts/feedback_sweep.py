@@ -123,14 +123,9 @@ def substep_solref(
     solref: tuple[float, float], target: str = "contacts", control_dt: float = CONTROL_DT
 ) -> Iterator[None]:
     """Within the block, the impact rule's sub-steps take ``target``'s ``solref`` (direct form,
-    unscaled) instead of the model's; evaluations inside take the Python loop (see above)."""
-    module: ModuleType = impacts.mujoco
-    impacts.mujoco = _SubstepSolref(solref, _FIELD[target], control_dt)  # type: ignore[assignment]
-    try:
-        with _c_loop.disabled():
-            yield
-    finally:
-        impacts.mujoco = module
+    unscaled) instead of the model's; evaluations inside take the Python loop (see below)."""
+    with _stepping_through(_SubstepSolref(solref, _FIELD[target], control_dt)):
+        yield
 
 
 _FIELD = {"contacts": "geom_solref", "limits": "jnt_solref"}
@@ -138,13 +133,20 @@ _FIELD = {"contacts": "geom_solref", "limits": "jnt_solref"}
 
 @contextmanager
 def scaled_substeps(control_dt: float = CONTROL_DT) -> Iterator[None]:
-    """Within the block, the impact rule's sub-steps scale direct-form solrefs (see above).
+    """Within the block, the impact rule's sub-steps scale direct-form solrefs (see above)."""
+    with _stepping_through(_ScaledSubsteps(control_dt)):
+        yield
 
-    The scaling sits in the Python stepper's calls, so evaluations inside take the Python loop
+
+@contextmanager
+def _stepping_through(proxy: Any) -> Iterator[None]:
+    """:mod:`rem2d_mj.impacts` steps through ``proxy`` (its ``mujoco``) within the block.
+
+    The change sits in the Python stepper's calls, so evaluations inside take the Python loop
     (the C loop, :mod:`rem2d_mj._c_loop`, steps without it).
     """
     module: ModuleType = impacts.mujoco
-    impacts.mujoco = _ScaledSubsteps(control_dt)
+    impacts.mujoco = proxy
     try:
         with _c_loop.disabled():
             yield
