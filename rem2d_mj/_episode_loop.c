@@ -135,17 +135,22 @@ static void rule_step(mjModel* m, mjData* d, const rem2d_loop_setup* s, rem2d_lo
   e->last_time = d->time;
 }
 
+static int has_reset_warning(const mjData* d, const rem2d_loop_setup* s) {
+  for (int i = 0; i < s->nwarnings; i++) {
+    if (d->warning[s->warnings[i]].number) return 1;
+  }
+  return 0;
+}
+
 /* rem2d_mj.episode.Episode.end_step; returns whether the episode ended */
 static int end_step(const mjModel* m, const mjData* d, const rem2d_loop_setup* s, rem2d_loop_state* e) {
   int step = ++e->step;
   double x = s->x0 + d->qpos[s->x_adr];
   if (step % s->check_every == 0) {
-    for (int i = 0; i < s->nwarnings; i++) {
-      if (d->warning[s->warnings[i]].number) {
-        e->flag = FLAG_BAD_STATE;
-        e->over = 1;
-        return 1;
-      }
+    if (has_reset_warning(d, s)) {
+      e->flag = FLAG_BAD_STATE;
+      e->over = 1;
+      return 1;
     }
     /* numpy's max of |qvel| is NaN when any speed is NaN, and NaN > max_speed is false */
     double fastest = 0.0;
@@ -183,7 +188,7 @@ static int end_step(const mjModel* m, const mjData* d, const rem2d_loop_setup* s
 /* Control steps e->step + 1 ... on the targets of a chunk of n control steps (row k: step
    e->step + 1 + k; n * nu doubles), until the chunk or the episode ends. xs[step - 1] is the
    root's x after each step that counts. Returns 0 when the episode goes on (next chunk), 1 when
-   it ended (e says how). */
+   it ended (e says how, Episode.finish's last check of the warnings included). */
 int rem2d_loop_run(const mjModel* m_, mjData* d, const rem2d_loop_setup* s, rem2d_loop_state* e,
                    const double* targets, int n, double* xs) {
   mjModel* m = (mjModel*)m_;  /* the impact rule's sub-steps change opt.timestep and restore it */
@@ -206,7 +211,14 @@ int rem2d_loop_run(const mjModel* m_, mjData* d, const rem2d_loop_setup* s, rem2
         for (int i = 0; i < s->nstep; i++) rule_step(m, d, s, e);
       }
       if (end_step(m, d, s, e)) {
-        if (!e->flag) xs[e->step - 1] = e->x;
+        if (!e->flag) {
+          xs[e->step - 1] = e->x;
+          /* rem2d_mj.episode.Episode.finish: the warnings raised since the last check */
+          if (has_reset_warning(d, s)) {
+            e->flag = FLAG_BAD_STATE;
+            e->over = 1;
+          }
+        }
         ended = 1;
         break;
       }

@@ -293,10 +293,16 @@ class ModelCache:
         return self.hits / total if total else 0.0
 
     def model(
-        self, morphology: Morphology, data_for: Callable[[mujoco.MjModel], mujoco.MjData]
+        self,
+        morphology: Morphology,
+        data_for: Callable[[mujoco.MjModel], mujoco.MjData],
+        *,
+        key: Structure | None = None,
     ) -> tuple[mujoco.MjModel, mujoco.MjData]:
-        """The compiled model of ``morphology`` and a reset ``MjData`` for it (from ``data_for``)."""
-        key = structure(morphology)
+        """The compiled model of ``morphology`` and a reset ``MjData`` for it (from ``data_for``);
+        ``key``: ``structure(morphology)`` where the caller has it already."""
+        if key is None:
+            key = structure(morphology)
         entry = self._entries.get(key)
         if entry is None:
             self.misses += 1
@@ -320,11 +326,8 @@ class ModelCache:
         if native is not None:
             data = data_for(model)
             matid = np.array([self._materials[name] for name in values.material], dtype=np.intc)
-            packed = np.concatenate(  # one row per module: the C side's rem2d_values, in its order
-                (values.body_pos, values.body_quat, values.joint_pos, values.mass[:, None], values.inertia,
-                 values.geom_size), axis=1,
-            )
-            if not native(model._address, data._address, ctypes.byref(entry.native), packed.ctypes.data,
+            # values.table: one row per module, the C side's rem2d_values in its order
+            if not native(model._address, data._address, ctypes.byref(entry.native), values.table.ctypes.data,
                           matid.ctypes.data):
                 return data
             # a MuJoCo error in C: the Python path below meets it again and raises it

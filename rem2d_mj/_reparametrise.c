@@ -36,7 +36,7 @@ typedef struct {
   const long long* seg_body;    /* reach_of */
 } rem2d_structure;
 
-/* the creature's values (_model_cache.CreatureParameters), one row of VALUES doubles per module:
+/* the creature's values (rem2d_mj.mjcf.CreatureParameters.table), one row of VALUES doubles per module:
    body pos (3), body quat as built (4, normalised here), joint pos (3; the root's row is not
    written), mass (1), inertia (3), geom size (3); and its material ids, one int per module */
 enum { POS = 0, QUAT = 3, JOINT = 7, MASS = 10, INERTIA = 11, SIZE = 14, VALUES = 17 };

@@ -19,18 +19,19 @@ import numpy as np
 
 from rem2d_mj import _c_loop, _libmujoco
 from rem2d_mj._libmujoco import compile_into
-from rem2d_mj._model_cache import ModelCache
+from rem2d_mj._model_cache import ModelCache, Structure, structure
 from rem2d_mj.blueprint import Blueprint
 from rem2d_mj.controller import SineController, sine_parameters, sine_targets_of
 from rem2d_mj.fitness import FAILURE_FITNESS, fitness
 from rem2d_mj.mjcf import build_spec, scene_timestep
 from rem2d_mj.morphology import Morphology, place
-from rem2d_mj.simulation import SimConfig, StepHook, simulate
+from rem2d_mj.simulation import LoopPlan, SimConfig, StepHook, loop_plan, simulate
 from rem2d_mj.terrain import TerrainConfig
 
 __all__ = ["EvalConfig", "EvaluationResult", "Evaluator", "Prepared", "evaluate", "prepare", "run"]
 
 DATA_POOL_SIZE = 80  # MjData kept per Evaluator, one per model size (~0.6 MB each)
+PLAN_CACHE_SIZE = 1024  # the C loop's plans kept per Evaluator, one per structure (~1 KB each)
 
 
 @dataclass(frozen=True, slots=True)
@@ -163,6 +164,7 @@ class Evaluator:
         self.config = config
         self._pool: OrderedDict[bytes, mujoco.MjData] = OrderedDict()
         self._models: OrderedDict[bytes, mujoco.MjModel] = OrderedDict()
+        self._plans: OrderedDict[Structure, LoopPlan] = OrderedDict()
         use_cache = reuse_models and _libmujoco.available()
         timestep = config.simulation.timestep
         self.model_cache = ModelCache(config.terrain, timestep, native=_c_loop.library) if use_cache else None
@@ -185,6 +187,17 @@ class Evaluator:
             self._pool.popitem(last=False)
         return data
 
+    def _plan(self, key: Structure, model: mujoco.MjModel) -> LoopPlan:
+        """The C loop's plan for the models of structure ``key`` (made from ``model`` the first time)."""
+        plan = self._plans.get(key)
+        if plan is None:
+            plan = self._plans[key] = loop_plan(model, self.config.simulation)
+            while len(self._plans) > PLAN_CACHE_SIZE:
+                self._plans.popitem(last=False)
+        else:
+            self._plans.move_to_end(key)
+        return plan
+
     def __call__(self, blueprint: Blueprint, *, on_step: StepHook | None = None) -> EvaluationResult:
         """Simulate ``blueprint`` on the course and score it.
 
@@ -194,13 +207,16 @@ class Evaluator:
         if on_step is not None:
             return evaluate(blueprint, self.config, on_step=on_step)
         morphology = place(blueprint)
+        key = structure(morphology)
         try:
             if self.model_cache is not None:
-                model, data = self.model_cache.model(morphology, self.data_for)
-                return run(Prepared(morphology, None, model), data, self.config)
-            spec = build_spec(morphology, self.config.terrain, timestep=self.config.simulation.timestep)
-            prepared = Prepared(morphology, spec, compile_into(spec, self._models, DATA_POOL_SIZE))
-            return run(prepared, self.data_for(prepared.model), self.config)
+                model, data = self.model_cache.model(morphology, self.data_for, key=key)
+                prepared = Prepared(morphology, None, model)
+            else:
+                spec = build_spec(morphology, self.config.terrain, timestep=self.config.simulation.timestep)
+                prepared = Prepared(morphology, spec, compile_into(spec, self._models, DATA_POOL_SIZE))
+                data = self.data_for(prepared.model)
+            return run(prepared, data, self.config, plan=self._plan(key, prepared.model))
         except mujoco.FatalError:  # numerical trouble outside the steps, which simulate() flags itself
             return EvaluationResult(
                 fitness=FAILURE_FITNESS, steps=0, final_x=float("nan"), caught=False, flags=("fatal_error",),
@@ -209,11 +225,18 @@ class Evaluator:
 
 
 def run(
-    prepared: Prepared, data: mujoco.MjData, config: EvalConfig, *, on_step: StepHook | None = None
+    prepared: Prepared,
+    data: mujoco.MjData,
+    config: EvalConfig,
+    *,
+    on_step: StepHook | None = None,
+    plan: LoopPlan | None = None,
 ) -> EvaluationResult:
-    """Simulate a prepared creature from ``data`` (a reset state of its model) and score it."""
+    """Simulate a prepared creature from ``data`` (a reset state of its model) and score it
+    (``plan``: its structure's :class:`~rem2d_mj.simulation.LoopPlan`, to spare the look-ups)."""
     trajectory = simulate(
-        prepared.model, data, prepared.targets, config.simulation, on_step=on_step, gains=prepared.gains
+        prepared.model, data, prepared.targets, config.simulation, on_step=on_step, gains=prepared.gains,
+        plan=plan,
     )
     final_x = float(trajectory.root_x[-1]) if trajectory.steps else float("nan")
     return EvaluationResult(

@@ -170,10 +170,15 @@ def _add_surface(spec: mujoco.MjSpec, terrain: Terrain) -> None:
     geom.pos = [terrain.x[0] + half_length, 0.0, zmin]
 
 
+# the columns of CreatureParameters.table: body pos, body quat, joint pos, mass, inertia, geom size
+_POS, _QUAT, _JOINT, _MASS, _INERTIA, _SIZE, _COLUMNS = 0, 3, 7, 10, 11, 14, 17
+
+
 class CreatureParameters(NamedTuple):
     """The values :func:`build_spec` gives the creature's elements: all that depends on the blueprint.
 
-    One row per expressed module, in ``Morphology.modules`` order (the root first).
+    One row per expressed module, in ``Morphology.modules`` order (the root first). The numeric
+    fields are views into one array, ``table``.
 
     Attributes:
         body_pos: shape (n, 3): each body's position in its parent's frame (m).
@@ -187,6 +192,8 @@ class CreatureParameters(NamedTuple):
         is_disc: shape (n,): whether the module is a disc (a cylinder geom turned by
             ``DISC_QUAT``) rather than a rectangle (a box).
         material: each geom's material.
+        table: shape (n, 17), C-contiguous: the numeric fields side by side, in the order above
+            (pos 3, quat 4, joint pos 3, mass 1, inertia 3, size 3).
     """
 
     body_pos: np.ndarray
@@ -197,40 +204,42 @@ class CreatureParameters(NamedTuple):
     geom_size: np.ndarray
     is_disc: np.ndarray
     material: tuple[str, ...]
+    table: np.ndarray
 
 
 def creature_parameters(morphology: Morphology) -> CreatureParameters:
     """The blueprint-dependent values of the creature of ``morphology`` (see :class:`CreatureParameters`)."""
     frames: dict[int, tuple[float, float, float]] = {}
-    pos, quat, joint_pos, mass, inertia, size, is_disc, material = [], [], [], [], [], [], [], []
+    rows: list[list[float]] = []
+    is_disc, material = [], []
     for placed in morphology.modules:
         module = placed.node.module
         if placed.parent is None:
-            pos.append((placed.x, 0.0, placed.z))
-            quat.append([1.0, 0.0, 0.0, 0.0])
-            joint_pos.append((0.0, 0.0, 0.0))
+            row = [placed.x, 0.0, placed.z, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
         else:
             px, pz, pangle = frames[placed.parent]
             dx, dz = placed.x - px, placed.z - pz
             c, s = math.cos(-pangle), math.sin(-pangle)
-            pos.append((c * dx - s * dz, 0.0, s * dx + c * dz))
-            quat.append(_quat(placed.angle - pangle))
-            joint_pos.append((0.0, 0.0, -module.half_height))
+            row = [c * dx - s * dz, 0.0, s * dx + c * dz, *_quat(placed.angle - pangle)]
+            row += (0.0, 0.0, -module.half_height)
+        row.append(module.mass)
+        row += (module.inertia,) * 3
         if isinstance(module, Rectangle):
-            size.append((module.width / 2, MODULE_THICKNESS, module.height / 2))
+            row += (module.width / 2, MODULE_THICKNESS, module.height / 2)
             is_disc.append(False)
         else:
             assert isinstance(module, Disc)
-            size.append((module.radius, MODULE_THICKNESS, 0.0))
+            row += (module.radius, MODULE_THICKNESS, 0.0)
             is_disc.append(True)
+        rows.append(row)
         template = placed.node.template
         material.append(f"template{template}" if template is not None else module.type.value)
-        mass.append(module.mass)
-        inertia.append((module.inertia,) * 3)
         frames[placed.index] = (placed.x, placed.z, placed.angle)
+    table = np.array(rows, dtype=np.float64).reshape(len(rows), _COLUMNS)
     return CreatureParameters(
-        np.array(pos), np.array(quat), np.array(joint_pos), np.array(mass), np.array(inertia),
-        np.array(size), np.array(is_disc, dtype=bool), tuple(material),
+        table[:, _POS:_QUAT], table[:, _QUAT:_JOINT], table[:, _JOINT:_MASS], table[:, _MASS],
+        table[:, _INERTIA:_SIZE], table[:, _SIZE:_COLUMNS], np.array(is_disc, dtype=bool), tuple(material),
+        table,
     )
 
 

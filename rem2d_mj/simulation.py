@@ -41,6 +41,7 @@ from rem2d_mj.episode import (
     MAX_STEPS,
     WALL_SPEED,
     Episode,
+    root_joints,
 )
 from rem2d_mj.errors import ConfigError
 from rem2d_mj.impacts import _STATE, Stepper, impact_rule, step_plan
@@ -50,8 +51,10 @@ __all__ = [
     "BONUS_X",
     "MAX_SPEED",
     "WALL_SPEED",
+    "LoopPlan",
     "SimConfig",
     "Trajectory",
+    "loop_plan",
     "simulate",
 ]
 
@@ -114,6 +117,56 @@ class Trajectory:
     steps: int
     caught: bool
     flags: tuple[str, ...] = field(default=())
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class LoopPlan:
+    """What the C loop (:mod:`rem2d_mj._c_loop`) needs of a model that its *structure* decides.
+
+    Every model of one structure (``rem2d_mj._model_cache.structure``: the same expressed
+    blueprint indices, parents and module shapes) has the same element addresses, motors and impact
+    rule, so an :class:`~rem2d_mj.evaluation.Evaluator` makes a plan once per structure
+    (:func:`loop_plan`) and hands it to :func:`simulate` for each creature of it, instead of looking
+    all of it up again. Only the root's build x is read from each model. Not for two episodes at
+    once: the plan holds the loop's scratch state.
+
+    Attributes:
+        config: the rules the plan was made under.
+        setup: the C loop's settings (its ``x0`` is written for each model).
+        buffers: the arrays ``setup`` points into.
+        root_body: the root module's body id.
+        ntendon: the model's tendons (one per motor), a check that a plan fits a model.
+    """
+
+    config: SimConfig
+    setup: _c_loop.LoopSetup
+    buffers: tuple[np.ndarray, ...]
+    root_body: int
+    ntendon: int
+
+
+def loop_plan(model: mujoco.MjModel, config: SimConfig = SimConfig()) -> LoopPlan:
+    """The :class:`LoopPlan` of ``model`` under ``config``'s rules (see there).
+
+    Raises:
+        ValueError: the model has no root joints.
+    """
+    qpos, _, body, x0, _ = root_joints(model)
+    servo = Servo.of(model)
+    rule_substeps, depth = impact_rule(model)
+    skip, euler = step_plan(model)
+    hinges = np.ascontiguousarray(servo.hinge_qpos, dtype=np.intc)
+    clocks = np.ascontiguousarray(servo.clock_dof, dtype=np.intc)
+    saved = np.empty(mujoco.mj_stateSize(model, _STATE))
+    setup = _c_loop.LoopSetup(
+        nu=servo.n, nstep=substeps_for(model), substeps=rule_substeps, skip=int(skip), euler=int(euler),
+        state_sig=int(_STATE), x_adr=qpos[0], max_steps=config.max_steps,
+        check_every=CHECK_EVERY, nwarnings=len(_C_WARNINGS), warnings=_C_WARNINGS_ADDRESS,
+        hinge_qpos=hinges.ctypes.data, clock_dof=clocks.ctypes.data, state=saved.ctypes.data,
+        gain=SERVO_GAIN, depth=depth, x0=x0, wall_speed=config.wall_speed,
+        bonus_x=config.bonus_x, max_speed=MAX_SPEED, max_root_jump=MAX_ROOT_JUMP,
+    )
+    return LoopPlan(config, setup, (hinges, clocks, saved), body, model.ntendon)
 
 
 def substeps_for(model: mujoco.MjModel) -> int:
@@ -185,6 +238,7 @@ def simulate(
     root_x0: float | None = None,
     on_step: StepHook | None = None,
     gains: np.ndarray | None = None,
+    plan: LoopPlan | None = None,
 ) -> Trajectory:
     """Run ``model`` from ``data``'s state until its episode ends (:class:`rem2d_mj.episode.Episode`).
 
@@ -201,11 +255,23 @@ def simulate(
             and tests) unless the step was flagged; leave ``None`` for speed.
         gains: closed-loop feedback gains ``(k_angle, k_contact, k_orient)`` per motor, shape
             (n_motors, 3); ``None`` (the default) runs open loop on the precomputed targets.
+        plan: ``model``'s :class:`LoopPlan` under ``config`` (made by :func:`loop_plan` for a model
+            of its structure), which spares the C loop's look-ups; ``None`` makes them here.
 
     Raises:
-        ValueError: ``root_x0`` is not the model's root position, or the model has no root joints.
+        ValueError: ``root_x0`` is not the model's root position, the model has no root joints,
+            or ``plan`` was made under other rules or for a model with other motors.
     """
     route_mujoco_warnings()
+    if plan is not None and (
+        plan.ntendon != model.ntendon or not (plan.config is config or plan.config == config)
+    ):
+        raise ValueError("simulate: the plan was made for another structure or under other rules")
+    if on_step is None and gains is None and root_x0 is None and plan is not None:
+        fast = _c_loop.loop()
+        if fast is not None and fast.checked:  # no Episode: the C loop applies its rules
+            with timers_off():
+                return _planned_c_loop(fast, model, data, targets, plan)
     episode = Episode(model, data, config)
     if root_x0 is not None and root_x0 != episode.root.x0:
         raise ValueError(f"simulate: root_x0 {root_x0!r} is not the model's root x {episode.root.x0!r}")
@@ -268,6 +334,33 @@ def _step_loop(
     return xs
 
 
+def _c_chunks(
+    fast: _c_loop.CLoop, model: mujoco.MjModel, data: mujoco.MjData, targets: TargetFn, plan: LoopPlan
+) -> tuple[_c_loop.LoopState, np.ndarray]:
+    """The C loop over chunks of targets from ``data``'s state (a fresh episode) to the episode's
+    end: its final state and the root's x after each control step."""
+    setup, max_steps = plan.setup, plan.config.max_steps
+    x0 = setup.x0 = model.body_pos.item(3 * plan.root_body)  # the root's build x
+    state = _c_loop.LoopState(step=0, x=x0 + data.qpos.item(setup.x_adr), wall_x=0.0, last_time=math.nan)
+    xs = np.empty(max_steps, dtype=np.float64)
+    while True:
+        step = state.step + 1
+        chunk = targets(step, min(TARGET_CHUNK, max_steps - step + 1))
+        chunk = np.ascontiguousarray(chunk, dtype=np.float64).reshape(len(chunk), setup.nu)
+        if fast.run_chunk(model, data, setup, state, chunk, xs):
+            return state, xs
+
+
+def _planned_c_loop(
+    fast: _c_loop.CLoop, model: mujoco.MjModel, data: mujoco.MjData, targets: TargetFn, plan: LoopPlan
+) -> Trajectory:
+    """:func:`_c_step_loop` without an :class:`Episode`: the trajectory from the C loop's state."""
+    state, xs = _c_chunks(fast, model, data, targets, plan)
+    flags = (_c_loop.FLAGS[state.flag],) if state.flag else ()
+    steps = state.step - 1 if flags else state.step
+    return Trajectory(xs[:steps].copy(), steps, bool(state.caught), flags)
+
+
 def _c_step_loop(
     fast: _c_loop.CLoop,
     model: mujoco.MjModel,
@@ -277,46 +370,15 @@ def _c_step_loop(
     episode: Episode,
 ) -> np.ndarray:
     """:func:`_step_loop` for an open-loop creature without a hook, in C (:mod:`rem2d_mj._c_loop`):
-    the same numbers, and ``episode`` left as the Python loop leaves it."""
-    setup, buffers = c_loop_setup(model, episode, config)
-    state = _c_loop.LoopState(step=episode.step, x=episode.x, wall_x=episode.wall_x, last_time=math.nan)
-    xs = np.empty(config.max_steps, dtype=np.float64)
-    while True:
-        step = state.step + 1
-        chunk = targets(step, min(TARGET_CHUNK, config.max_steps - step + 1))
-        chunk = np.ascontiguousarray(chunk, dtype=np.float64).reshape(len(chunk), setup.nu)
-        if fast.run_chunk(model, data, setup, state, chunk, xs):
-            break
-    del buffers  # (what setup points into, kept alive until here)
+    the same numbers, and ``episode`` (fresh) left as the Python loop leaves it."""
+    state, xs = _c_chunks(fast, model, data, targets, loop_plan(model, config))
     episode.step, episode.x, episode.wall_x = state.step, state.x, state.wall_x
     episode.flags = (_c_loop.FLAGS[state.flag],) if state.flag else ()
     episode.caught, episode.is_over, episode.is_truncated = bool(state.caught), bool(state.over), bool(
         state.truncated
     )
-    episode.finish()
+    episode.finish()  # (the C loop made this check too)
     return xs
-
-
-def c_loop_setup(
-    model: mujoco.MjModel, episode: Episode, config: SimConfig
-) -> tuple[_c_loop.LoopSetup, tuple[np.ndarray, ...]]:
-    """The C loop's settings for ``model`` under ``config``'s rules, and the arrays they point
-    into, which the caller keeps while the loop runs."""
-    servo = Servo.of(model)
-    rule_substeps, depth = impact_rule(model)
-    skip, euler = step_plan(model)
-    hinges = np.ascontiguousarray(servo.hinge_qpos, dtype=np.intc)
-    clocks = np.ascontiguousarray(servo.clock_dof, dtype=np.intc)
-    saved = np.empty(mujoco.mj_stateSize(model, _STATE))
-    setup = _c_loop.LoopSetup(
-        nu=servo.n, nstep=substeps_for(model), substeps=rule_substeps, skip=int(skip), euler=int(euler),
-        state_sig=int(_STATE), x_adr=episode.root.qpos[0], max_steps=config.max_steps,
-        check_every=CHECK_EVERY, nwarnings=len(_C_WARNINGS), warnings=_C_WARNINGS_ADDRESS,
-        hinge_qpos=hinges.ctypes.data, clock_dof=clocks.ctypes.data, state=saved.ctypes.data,
-        gain=SERVO_GAIN, depth=depth, x0=episode.root.x0, wall_speed=config.wall_speed,
-        bonus_x=config.bonus_x, max_speed=MAX_SPEED, max_root_jump=MAX_ROOT_JUMP,
-    )
-    return setup, (hinges, clocks, saved)
 
 
 def _checked_c_step_loop(

@@ -74,14 +74,13 @@ from rem2d_mj import Blueprint, EvalConfig, SimConfig, _c_loop, get_encoding
 from rem2d_mj._libmujoco import compile_into, timers_off
 from rem2d_mj._model_cache import ModelCache
 from rem2d_mj.encodings import ENCODING_NAMES, Encoding, MutationRates
-from rem2d_mj.episode import Episode
 from rem2d_mj.evaluation import DATA_POOL_SIZE, Evaluator, Prepared, prepare, run
 from rem2d_mj.evolution.presets import TABLE1
 from rem2d_mj.impacts import Stepper
 from rem2d_mj.mjcf import build_spec
 from rem2d_mj.morphology import place
 from rem2d_mj.servo import Servo
-from rem2d_mj.simulation import c_loop_setup, substeps_for
+from rem2d_mj.simulation import loop_plan, substeps_for
 
 Creature = tuple[Encoding, Any]  # an encoding and one of its genomes
 
@@ -165,7 +164,8 @@ def bare_c_seconds(models: list[mujoco.MjModel], targets: list[np.ndarray], step
     total = 0.0
     for model, target, n in zip(models, targets, steps, strict=True):
         data = mujoco.MjData(model)
-        setup, buffers = c_loop_setup(model, Episode(model, data, SimConfig()), SimConfig(max_steps=n))
+        plan = loop_plan(model, SimConfig(max_steps=n))
+        setup = plan.setup
         setup.x0, setup.wall_speed, setup.bonus_x = setup.x0 + 1e9, 0.0, 1e18
         x_adr = setup.x_adr
         state = _c_loop.LoopState(x=setup.x0 + data.qpos[x_adr], last_time=math.nan)
@@ -176,7 +176,7 @@ def bare_c_seconds(models: list[mujoco.MjModel], targets: list[np.ndarray], step
             fast.run_chunk(model, data, setup, state, chunk, xs)
             total += time.perf_counter() - started
         assert state.step == n and not state.flag, "bare C stepping ended early"
-        del buffers
+        del plan
     return total
 
 

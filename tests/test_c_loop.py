@@ -21,7 +21,7 @@ from rem2d_mj.impacts import IMPACTS_NUMERIC
 from rem2d_mj.mjcf import build_spec
 from rem2d_mj.modules import Rectangle
 from rem2d_mj.morphology import place
-from rem2d_mj.simulation import SimConfig
+from rem2d_mj.simulation import SimConfig, loop_plan
 from tests.strategies import blueprints, random_blueprint
 
 HAS_COMPILER = shutil.which(os.environ.get("CC", "cc")) is not None
@@ -217,3 +217,49 @@ def test_a_broken_build_falls_back(fresh_build: Path, monkeypatch: pytest.Monkey
     monkeypatch.setenv("CC", shutil.which("false") or "false")  # a "compiler" that fails
     assert _c_loop.loop() is None
     assert not list(fresh_build.iterdir())
+
+
+@needs_loop
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(bp=blueprints())
+def test_a_structures_plan_gives_the_same_results(bp: Blueprint) -> None:
+    Evaluator()(random_blueprint(np.random.default_rng(0)))  # the loop's first-episode check done
+    loop = _c_loop.loop()
+    assert loop is not None and loop.checked
+    config = EvalConfig()
+    a, b = prepare(bp, config), prepare(bp, config)
+    data_a, data_b = mujoco.MjData(a.model), mujoco.MjData(b.model)
+    planned = run(a, data_a, config, plan=loop_plan(a.model, config.simulation))
+    _assert_same((planned, run(b, data_b, config), data_a, data_b))
+
+
+@needs_loop
+def test_a_warning_raised_after_the_last_check_flags_the_episode_in_every_loop(c_loop: _c_loop.CLoop) -> None:
+    # an episode of 5 control steps ends before the first check of the warnings (every 10 steps):
+    # Episode.finish's last check, which the C loop makes too, flags it, and its last step no longer counts
+    Evaluator()(random_blueprint(np.random.default_rng(0)))
+    config = EvalConfig(simulation=SimConfig(max_steps=5))
+    bp = random_blueprint(np.random.default_rng(2))
+
+    def flagged(plan: bool) -> EvaluationResult:
+        prepared = prepare(bp, config)
+        data = mujoco.MjData(prepared.model)
+        data.warning[int(mujoco.mjtWarning.mjWARN_BADQACC)].number = 1
+        made = loop_plan(prepared.model, config.simulation) if plan else None
+        return run(prepared, data, config, plan=made)
+
+    in_c, planned = flagged(False), flagged(True)
+    with _c_loop.disabled():
+        in_python = flagged(False)
+    assert in_python.flags == ("bad_state",) and in_python.steps == 4
+    assert in_c == planned == in_python
+
+
+def test_a_plan_made_under_other_rules_or_for_another_structure_is_refused() -> None:
+    config = EvalConfig()
+    one = prepare(Blueprint((Node(Rectangle(0.76, 0.8)),)), config)
+    other = prepare(random_blueprint(np.random.default_rng(5)), config)
+    assert other.model.ntendon != one.model.ntendon
+    for plan in (loop_plan(one.model, SimConfig(max_steps=9)), loop_plan(other.model, config.simulation)):
+        with pytest.raises(ValueError, match="plan"):
+            run(one, mujoco.MjData(one.model), config, plan=plan)
