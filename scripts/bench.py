@@ -180,14 +180,19 @@ def bare_c_seconds(models: list[mujoco.MjModel], targets: list[np.ndarray], step
     return total
 
 
+def holding_all(config: EvalConfig, n: int) -> ModelCache:
+    """A model cache as an ``Evaluator`` makes it (its re-parametrisation in C where the library
+    builds), but holding ``n`` structures: a benchmark set's, so none is dropped between passes."""
+    return ModelCache(config.terrain, config.simulation.timestep, capacity=n, native=_c_loop.library)
+
+
 def measure(
     creatures: list[Creature], config: EvalConfig, repeats: int, original: tuple[str, str] | None = None
 ) -> dict[str, Any]:
     """Time the paths side by side on ``creatures`` (see the module docstring); medians of ``repeats``."""
     blueprints = developed(creatures)
     compiling, reusing = Evaluator(config, reuse_models=False), Evaluator(config)
-    cache = ModelCache(config.terrain, config.simulation.timestep, capacity=len(creatures))
-    reusing.model_cache = cache
+    cache = reusing.model_cache = holding_all(config, len(creatures))
 
     def whole(ev: Evaluator) -> list[Any]:
         return [ev(enc.develop(g)) for enc, g in creatures]
@@ -308,8 +313,7 @@ def measure(
 def pieces(creatures: list[Creature], config: EvalConfig) -> dict[str, float]:
     """Mean ms per evaluation of each piece of both paths, timed creature by creature in one pass."""
     compiling, reusing = Evaluator(config, reuse_models=False), Evaluator(config)
-    cache = ModelCache(config.terrain, config.simulation.timestep, capacity=len(creatures))
-    reusing.model_cache = cache
+    cache = reusing.model_cache = holding_all(config, len(creatures))
     timestep = config.simulation.timestep
     for bp in developed(creatures):  # warm the pools (MjData, model wrappers), as in a long run
         compiling(bp)
