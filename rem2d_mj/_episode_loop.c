@@ -193,6 +193,10 @@ int rem2d_loop_run(const mjModel* m_, mjData* d, const rem2d_loop_setup* s, rem2
                    const double* targets, int n, double* xs) {
   mjModel* m = (mjModel*)m_;  /* the impact rule's sub-steps change opt.timestep and restore it */
   double h = m->opt.timestep;
+  /* MuJoCo's profiling clock off for the call (rem2d_mj._libmujoco.timers_off): data.timer is
+     not needed here, and reading the clock costs ~2 us a physics step */
+  mjfTime clock = mjcb_time;
+  mjcb_time = 0;
   guard_saved saved = guard_install();
   /* what setjmp returns to must not live in registers it changed: volatile */
   volatile int k = 0;
@@ -232,5 +236,6 @@ int rem2d_loop_run(const mjModel* m_, mjData* d, const rem2d_loop_setup* s, rem2
     ended = 1;
   }
   guard_restore(saved);
+  mjcb_time = clock;
   return ended;
 }

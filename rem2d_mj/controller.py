@@ -153,9 +153,18 @@ def sine_parameters(controllers: Sequence[SineController]) -> np.ndarray:
 def sine_targets_of(
     params: np.ndarray, n_steps: int, *, start: int = 1, dt: float = CONTROL_DT
 ) -> np.ndarray:
-    """:func:`sine_targets` from :func:`sine_parameters` (at least one joint), shape (n_steps, n_joints)."""
-    t = (np.arange(start, start + n_steps, dtype=np.float64) * dt)[:, None]
-    return params[:, 0] * np.sin(t * params[:, 2] + params[:, 1]) + params[:, 3]
+    """:func:`sine_targets` from :func:`sine_parameters` (at least one joint), shape (n_steps, n_joints).
+
+    ``A sin(w t + phi) + D`` in place on one array, the parameters as contiguous rows (this runs at
+    every evaluation): the same operations on the same numbers as the expression.
+    """
+    amplitude, phase, frequency, offset = np.ascontiguousarray(params.T)
+    y = (np.arange(start, start + n_steps, dtype=np.float64) * dt)[:, None] * frequency
+    y += phase
+    np.sin(y, out=y)
+    y *= amplitude
+    y += offset
+    return y
 
 
 def feedback_targets(

@@ -270,8 +270,7 @@ def simulate(
     if on_step is None and gains is None and root_x0 is None and plan is not None:
         fast = _c_loop.loop()
         if fast is not None and fast.checked:  # no Episode: the C loop applies its rules
-            with timers_off():
-                return _planned_c_loop(fast, model, data, targets, plan)
+            return _planned_c_loop(fast, model, data, targets, plan)  # (its timers off in C)
     episode = Episode(model, data, config)
     if root_x0 is not None and root_x0 != episode.root.x0:
         raise ValueError(f"simulate: root_x0 {root_x0!r} is not the model's root x {episode.root.x0!r}")

@@ -16,6 +16,9 @@ within a repetition):
 * ``seen_blueprints``: the same from the developed blueprints (no develop in the loop): a
   blueprint in, a fitness out, timed as such (``over_bare_without_develop`` of the paths above
   subtracts develop timed on its own, whose caches are warmer than inside an evaluation's loop);
+  ``over_bare_interleaved`` is the same ratio taken creature by creature, each evaluation timed
+  next to its creature's bare stepping (``interleaved_over_bare``), which the machine's drift
+  between the paths does not move;
 * ``bare``: the world's physics step (``mj_step`` with the impact rule) over the same compiled
   models for the same control steps with the motors driven as in an evaluation, profiling timers
   off, in the loop evaluations use: the C loop (``rem2d_mj._c_loop``, with the episode's rules
@@ -180,6 +183,34 @@ def bare_c_seconds(models: list[mujoco.MjModel], targets: list[np.ndarray], step
     return total
 
 
+def interleaved_over_bare(
+    evaluator: Evaluator,
+    blueprints: list[Blueprint],
+    models: list[mujoco.MjModel],
+    targets: list[np.ndarray],
+    steps: list[int],
+    rounds: int,
+) -> float:
+    """Whole evaluation ÷ bare stepping, creature by creature: each creature's evaluation from its
+    blueprint (by ``evaluator``, whose cache holds its structure) timed next to the bare C stepping
+    of its model (:func:`bare_c_seconds`), the two in alternating order, summed over ``rounds``
+    passes. A drift of the machine's speed over seconds or minutes, which moves the ratios of the
+    paths timed one after another, moves both sides alike here. ``nan`` without the C loop."""
+    if _c_loop.loop() is None:
+        return math.nan
+    whole = bare = 0.0
+    for r in range(rounds):
+        for i, (bp, model, target, n) in enumerate(zip(blueprints, models, targets, steps, strict=True)):
+            for side in ((r + i) % 2, 1 - (r + i) % 2):
+                if side == 0:
+                    started = time.perf_counter()
+                    evaluator(bp)
+                    whole += time.perf_counter() - started
+                else:
+                    bare += bare_c_seconds([model], [target], [n])
+    return whole / bare
+
+
 def holding_all(config: EvalConfig, n: int) -> ModelCache:
     """A model cache as an ``Evaluator`` makes it (its re-parametrisation in C where the library
     builds), but holding ``n`` structures: a benchmark set's, so none is dropped between passes."""
@@ -290,6 +321,9 @@ def measure(
         ),
         "speedup_over_original_no_recolour": (
             ratio("original_no_recolour", "seen_blueprints") if original is not None else "not timed"
+        ),
+        "over_bare_interleaved": interleaved_over_bare(
+            reusing, blueprints, models, targets, steps, max(repeats, 3)
         ),
     }
     out["bare_is"] = "the C loop" if _c_loop.loop() is not None else "the Python loop"

@@ -263,3 +263,16 @@ def test_a_plan_made_under_other_rules_or_for_another_structure_is_refused() -> 
     for plan in (loop_plan(one.model, SimConfig(max_steps=9)), loop_plan(other.model, config.simulation)):
         with pytest.raises(ValueError, match="plan"):
             run(one, mujoco.MjData(one.model), config, plan=plan)
+
+
+@needs_loop
+def test_the_c_loop_steps_without_mujocos_clock_and_puts_it_back() -> None:
+    Evaluator()(random_blueprint(np.random.default_rng(0)))
+    config = EvalConfig()
+    prepared = prepare(random_blueprint(np.random.default_rng(8)), config)
+    data = mujoco.MjData(prepared.model)
+    run(prepared, data, config, plan=loop_plan(prepared.model, config.simulation))
+    step = data.timer[int(mujoco.mjtTimer.mjTIMER_STEP)]
+    assert step.number > 0 and step.duration == 0.0  # stepped, the clock never read
+    mujoco.mj_step(prepared.model, data)  # the bindings' clock is back
+    assert step.duration > 0.0

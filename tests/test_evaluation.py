@@ -7,9 +7,20 @@ import math
 import mujoco
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from rem2d_mj.blueprint import Blueprint, Node
-from rem2d_mj.controller import SineController, sine_targets
+from rem2d_mj.controller import (
+    AMPLITUDE_RANGE,
+    FREQUENCY_RANGE,
+    OFFSET_RANGE,
+    PHASE_RANGE,
+    SineController,
+    sine_parameters,
+    sine_targets,
+    sine_targets_of,
+)
 from rem2d_mj.evaluation import EvalConfig, Evaluator, evaluate, prepare
 from rem2d_mj.fitness import FAILURE_FITNESS, fitness
 from rem2d_mj.modules import Disc, Rectangle, Site
@@ -58,6 +69,28 @@ def test_sine_targets_are_the_originals_unclipped() -> None:
     expected = np.sin(k * 0.05 + 0.3) + 1.2
     assert np.allclose(t[:, 0], expected)
     assert t.max() > math.pi / 2
+
+
+def _within(bounds: tuple[float, float]) -> st.SearchStrategy[float]:
+    return st.floats(*bounds, allow_nan=False)
+
+
+@given(
+    st.lists(
+        st.builds(SineController, _within(AMPLITUDE_RANGE), _within(PHASE_RANGE), _within(FREQUENCY_RANGE),
+                  _within(OFFSET_RANGE)),
+        min_size=1, max_size=19,
+    ),
+    st.integers(1, 10_000),
+    st.integers(1, 200),
+)
+def test_the_targets_are_the_sine_expression_bit_for_bit(
+    controllers: list[SineController], start: int, n: int
+) -> None:
+    params = sine_parameters(controllers)
+    t = (np.arange(start, start + n, dtype=np.float64) * 0.02)[:, None]
+    expected = params[:, 0] * np.sin(t * params[:, 2] + params[:, 1]) + params[:, 3]
+    assert sine_targets_of(params, n, start=start).tobytes() == expected.tobytes()
 
 
 def test_servo_is_the_originals_velocity_motor() -> None:
