@@ -32,6 +32,9 @@ Directions:
 
 ``--save-elites FILE`` writes the creatures with every fitness found, in the ``--elites`` format.
 
+``--confidence B`` adds 95 % intervals of each encoding's rank correlation and keep, from B
+bootstrap draws of its runs (whole runs, since a run's generation bests are one lineage).
+
 ``--home`` scores the creatures again in the engine they come from instead of the other; with
 ``--nudge DX`` that is the engine's agreement with itself when the creature's start is moved DX m
 (the chance that the transfer figures carry, measured at home).
@@ -192,8 +195,7 @@ def table(creatures: list[Creature], source: str, target: str) -> tuple[str, dic
             continue
         a = np.array([c.source for c in group])
         b = np.array([c.target for c in group])
-        rho = float(spearmanr(a, b).statistic) if len(group) > 2 else float("nan")
-        keep = float(np.mean(b >= KEEP * a))
+        rho, keep = _transfer(a, b)
         entry = {"n": len(group), "source_mean": float(a.mean()), "source_median": float(np.median(a)),
                  "target_mean": float(b.mean()), "target_median": float(np.median(b)),
                  "rank_correlation": rho, "keep": keep}
@@ -228,6 +230,61 @@ def table(creatures: list[Creature], source: str, target: str) -> tuple[str, dic
     return "\n".join([head, *rows]), summary
 
 
+def _transfer(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
+    """Rank correlation and keep ≥ 80 % of creatures scored ``a`` in their engine and ``b`` in the other
+    (no correlation, NaN, for fewer than 3 creatures or a constant side)."""
+    defined = len(a) > 2 and np.ptp(a) > 0 and np.ptp(b) > 0
+    rho = float(spearmanr(a, b).statistic) if defined else float("nan")
+    return rho, float(np.mean(b >= KEEP * a))
+
+
+def _figures(group: list[Creature]) -> tuple[float, float]:
+    """:func:`_transfer` of a group of creatures."""
+    return _transfer(np.array([c.source for c in group]), np.array([c.target for c in group]))
+
+
+def confidence(creatures: list[Creature], resamples: int, seed: int = 0) -> tuple[str, dict]:
+    """95 % intervals of each encoding's rank correlation and keep, by resampling its runs.
+
+    The creatures of one run (one encoding and seed: the lineage bests of its generations) are not
+    independent, so the bootstrap draws whole runs: per encoding, as many runs as it has, with
+    replacement (``resamples`` times, from ``seed``), and the figures of the creatures drawn; "all"
+    draws each encoding's runs so, side by side. Percentile intervals (2.5 and 97.5 %). With a
+    single run an encoding's interval says nothing, and is not given.
+    """
+    rng = np.random.default_rng(seed)
+    runs: dict[str, dict[object, list[Creature]]] = {}
+    for c in creatures:
+        runs.setdefault(c.encoding, {}).setdefault(c.seed, []).append(c)
+    draws: dict[str, list[tuple[float, float]]] = {name: [] for name in [*runs, "all"]}
+    for _ in range(resamples):
+        everything: list[Creature] = []
+        for name, by_seed in runs.items():
+            groups = list(by_seed.values())
+            drawn = [c for i in rng.integers(len(groups), size=len(groups)) for c in groups[i]]
+            everything += drawn
+            draws[name].append(_figures(drawn))
+        draws["all"].append(_figures(everything))
+    head = f"{'encoding':9} {'runs':>4}  {'rank corr, 95 %':>16}  {'keep >= 80 %, 95 %':>18}"
+    lines, summary = [head], {}
+    for name in [*ENCODING_NAMES, "all"]:
+        if name not in draws:
+            continue
+        n_runs = sum(len(v) for v in runs.values()) if name == "all" else len(runs[name])
+        if n_runs < 2:
+            lines.append(f"{name:9} {n_runs:>4}  {'(one run)':>16}")
+            continue
+        rho = np.array([d[0] for d in draws[name]])
+        keep = np.array([d[1] for d in draws[name]])
+        r_lo, r_hi = np.nanpercentile(rho, [2.5, 97.5])
+        k_lo, k_hi = np.percentile(keep, [2.5, 97.5])
+        summary[name] = {"runs": n_runs, "rank_correlation_95": [float(r_lo), float(r_hi)],
+                         "keep_95": [float(k_lo), float(k_hi)]}
+        lines.append(f"{name:9} {n_runs:>4}  {f'[{r_lo:.2f}, {r_hi:.2f}]':>16}  "
+                     f"{f'[{100 * k_lo:.0f} %, {100 * k_hi:.0f} %]':>18}")
+    return "\n".join(lines), summary
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--from", dest="source", choices=("original", "rem2d"), required=True)
@@ -249,7 +306,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--original-python", default=os.environ.get("REM2D_ORIGINAL_PYTHON"))
     ap.add_argument("--out", default="runs/transfer", help="run directories and summary.json go here")
     ap.add_argument("--save-elites", help="write the creatures and their fitness here (JSON Lines)")
+    ap.add_argument("--confidence", type=int, default=0, metavar="B",
+                    help="also print 95 %% intervals of each encoding's figures, from B bootstrap draws "
+                         "of its runs (the creatures' seeds)")
     args = ap.parse_args(argv)
+    if args.confidence < 0:
+        print(f"transfer_check: --confidence takes a number of draws >= 0, got {args.confidence}",
+              file=sys.stderr)
+        return 2
 
     scores_in = {"original": "rem2d", "rem2d": "original"}[args.source] if not args.home else args.source
     target = "rem2d-mj" if scores_in == "rem2d" else "original"
@@ -337,7 +401,11 @@ def main(argv: list[str] | None = None) -> int:
 
     text, summary = table(creatures, "original" if args.source == "original" else "rem2d-mj", target)
     print(text)
-    record = {"from": args.source, "summary": summary, "creatures": [
+    intervals: dict = {}
+    if args.confidence:
+        text, intervals = confidence(creatures, args.confidence)
+        print(f"\n{args.confidence} bootstrap draws of the runs:\n{text}")
+    record = {"from": args.source, "summary": summary, "confidence": intervals, "creatures": [
         {"encoding": c.encoding, "seed": c.seed, "generation": c.generation, "source": c.source,
          "target": c.target, "finer": None if np.isnan(c.finer) else c.finer,
          "target_finer": None if np.isnan(c.target_finer) else c.target_finer} for c in creatures]}

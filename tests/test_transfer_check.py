@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from tests._scripts import load_script
@@ -121,3 +122,36 @@ def test_home_scores_the_creatures_again_where_they_come_from(
     home = ["--from", "original", "--elites", str(ELITES), "--home", "--out", str(tmp_path)]
     assert _script().main(home) == 2
     assert "not installed" in capsys.readouterr().err
+
+
+def test_the_intervals_draw_whole_runs_and_are_reproducible() -> None:
+    tc = _script()
+    rng = np.random.default_rng(0)
+    creatures = []
+    for seed in range(1, 6):
+        fitness = rng.uniform(5.0, 20.0, size=21)
+        # direct creatures keep their fitness exactly; CE creatures lose half of it in odd seeds
+        creatures += [tc.Creature("direct", seed, g, {}, f, f) for g, f in enumerate(fitness)]
+        kept = 0.5 if seed % 2 else 1.0
+        creatures += [tc.Creature("ce", seed, g, {}, f, f * kept) for g, f in enumerate(fitness)]
+    creatures.append(tc.Creature("cppn", 1, 0, {}, 7.0, 7.0))  # a single run: no interval
+    text, intervals = tc.confidence(creatures, 300)
+    assert intervals["direct"]["runs"] == 5 and intervals["direct"]["keep_95"] == [1.0, 1.0]
+    assert intervals["direct"]["rank_correlation_95"] == pytest.approx([1.0, 1.0])
+    low, high = intervals["ce"]["keep_95"]
+    assert 0.0 <= low < 0.6 < high <= 1.0  # 2 or 3 of 5 runs keep all, the others none
+    assert "cppn" not in intervals and "(one run)" in text
+    assert intervals["all"]["runs"] == 11
+    assert tc.confidence(creatures, 300) == (text, intervals)  # the draws come from a fixed seed
+
+
+def test_the_stored_elites_get_intervals(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch
+) -> None:
+    monkeypatch.delenv("REM2D_ORIGINAL", raising=False)
+    _, table, _ = _run_stored(ELITES, 15, "original", tmp_path, capsys, "--confidence", "100")
+    assert any("bootstrap draws of the runs" in line for line in table)
+    stored = json.loads((tmp_path / "summary_from_original.json").read_text())["confidence"]
+    for name in ("direct", "lsystem", "cppn", "ce", "all"):
+        low, high = stored[name]["rank_correlation_95"]
+        assert -1.0 <= low <= high <= 1.0
