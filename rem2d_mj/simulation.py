@@ -267,19 +267,15 @@ def simulate(
         plan.ntendon != model.ntendon or not (plan.config is config or plan.config == config)
     ):
         raise ValueError("simulate: the plan was made for another structure or under other rules")
-    if on_step is None and gains is None and root_x0 is None and plan is not None:
-        fast = _c_loop.loop()
-        if fast is not None and fast.checked:  # no Episode: the C loop applies its rules
-            return _planned_c_loop(fast, model, data, targets, plan)  # (its timers off in C)
-    episode = Episode(model, data, config)
-    if root_x0 is not None and root_x0 != episode.root.x0:
-        raise ValueError(f"simulate: root_x0 {root_x0!r} is not the model's root x {episode.root.x0!r}")
+    if root_x0 is not None and root_x0 != (x0 := root_joints(model)[3]):
+        raise ValueError(f"simulate: root_x0 {root_x0!r} is not the model's root x {x0!r}")
     fast = _c_loop.loop() if on_step is None and (gains is None or not Servo.of(model).n) else None
+    if fast is not None and fast.checked:  # no Episode: the C loop applies its rules (its timers off in C)
+        return _c_loop_trajectory(fast, model, data, targets, plan or loop_plan(model, config))
+    episode = Episode(model, data, config)
     with timers_off():  # data.timer is not needed here, and reading the clock costs ~2 us a step
         if fast is None:
             xs = _step_loop(model, data, targets, config.max_steps, episode, on_step, gains)
-        elif fast.checked:
-            xs = _c_step_loop(fast, model, data, targets, config, episode)
         else:
             xs = _checked_c_step_loop(fast, model, data, targets, config, episode)
     return Trajectory(xs[: episode.steps].copy(), episode.steps, episode.caught, episode.flags)
@@ -350,10 +346,11 @@ def _c_chunks(
             return state, xs
 
 
-def _planned_c_loop(
+def _c_loop_trajectory(
     fast: _c_loop.CLoop, model: mujoco.MjModel, data: mujoco.MjData, targets: TargetFn, plan: LoopPlan
 ) -> Trajectory:
-    """:func:`_c_step_loop` without an :class:`Episode`: the trajectory from the C loop's state."""
+    """The episode in C (:mod:`rem2d_mj._c_loop`) from ``data``'s state, its trajectory read from
+    the loop's final state: the Python loop's numbers, without an :class:`Episode`."""
     state, xs = _c_chunks(fast, model, data, targets, plan)
     flags = (_c_loop.FLAGS[state.flag],) if state.flag else ()
     steps = state.step - 1 if flags else state.step
@@ -369,14 +366,14 @@ def _c_step_loop(
     episode: Episode,
 ) -> np.ndarray:
     """:func:`_step_loop` for an open-loop creature without a hook, in C (:mod:`rem2d_mj._c_loop`):
-    the same numbers, and ``episode`` (fresh) left as the Python loop leaves it."""
+    the same numbers, and ``episode`` (fresh) left as the Python loop leaves it (for the C loop's
+    first-episode check, which compares the two)."""
     state, xs = _c_chunks(fast, model, data, targets, loop_plan(model, config))
     episode.step, episode.x, episode.wall_x = state.step, state.x, state.wall_x
     episode.flags = (_c_loop.FLAGS[state.flag],) if state.flag else ()
     episode.caught, episode.is_over, episode.is_truncated = bool(state.caught), bool(state.over), bool(
         state.truncated
-    )
-    episode.finish()  # (the C loop made this check too)
+    )  # (the C loop has made Episode.finish's last check of the warnings)
     return xs
 
 

@@ -179,7 +179,6 @@ def bare_c_seconds(models: list[mujoco.MjModel], targets: list[np.ndarray], step
             fast.run_chunk(model, data, setup, state, chunk, xs)
             total += time.perf_counter() - started
         assert state.step == n and not state.flag, "bare C stepping ended early"
-        del plan
     return total
 
 
