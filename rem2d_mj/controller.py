@@ -52,6 +52,13 @@ OFFSET_RANGE = (-math.pi, math.pi)  # rad (the original's MAX_OFFSET; encodings 
 MAX_TARGET = AMPLITUDE_RANGE[1] + OFFSET_RANGE[1]  # rad: the largest |target| of a sine controller
 GAIN_RANGE = (-1.0, 1.0)  # closed-loop gains: rad/rad (angle, orientation) and rad (contact)
 FEEDBACK_GAINS = ("angle_gain", "contact_gain", "orientation_gain")  # in the order of the law
+_RANGES = (
+    ("amplitude", AMPLITUDE_RANGE),
+    ("phase", PHASE_RANGE),
+    ("frequency", FREQUENCY_RANGE),
+    ("offset", OFFSET_RANGE),
+    *((gain, GAIN_RANGE) for gain in FEEDBACK_GAINS),
+)  # SineController's fields and their ranges, for validate
 
 
 @dataclass(frozen=True, slots=True)
@@ -86,14 +93,13 @@ class SineController:
 
     def validate(self) -> list[tuple[str, str]]:
         """The problems with these parameters as (parameter, problem) pairs (empty if valid)."""
+        for name, (low, high) in _RANGES:  # the common case first: floats in range (so finite)
+            if type(getattr(self, name)) is not float or not low <= getattr(self, name) <= high:
+                break
+        else:
+            return []
         problems = []
-        for name, bounds in (
-            ("amplitude", AMPLITUDE_RANGE),
-            ("phase", PHASE_RANGE),
-            ("frequency", FREQUENCY_RANGE),
-            ("offset", OFFSET_RANGE),
-            *((gain, GAIN_RANGE) for gain in FEEDBACK_GAINS),
-        ):
+        for name, bounds in _RANGES:
             value = getattr(self, name)
             if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
                 problems.append((name, f"expected a finite number, got {value!r}"))

@@ -36,6 +36,7 @@ from xml.etree import ElementTree
 import mujoco
 import numpy as np
 
+from rem2d_mj.blueprint import N_TEMPLATES
 from rem2d_mj.episode import ROOT_JOINTS
 from rem2d_mj.modules import Disc, ModuleType, Rectangle
 from rem2d_mj.morphology import Morphology
@@ -170,6 +171,7 @@ def _add_surface(spec: mujoco.MjSpec, terrain: Terrain) -> None:
     geom.pos = [terrain.x[0] + half_length, 0.0, zmin]
 
 
+_TEMPLATE_MATERIALS = tuple(f"template{t}" for t in range(N_TEMPLATES))  # a template's material
 # the columns of CreatureParameters.table: body pos, body quat, joint pos, mass, inertia, geom size
 _POS, _QUAT, _JOINT, _MASS, _INERTIA, _SIZE, _COLUMNS = 0, 3, 7, 10, 11, 14, 17
 
@@ -209,33 +211,37 @@ class CreatureParameters(NamedTuple):
 
 def creature_parameters(morphology: Morphology) -> CreatureParameters:
     """The blueprint-dependent values of the creature of ``morphology`` (see :class:`CreatureParameters`)."""
+    # this runs at every evaluation: one flat list, the arithmetic written out (the same
+    # operations as _quat and the frames' rotation)
     frames: dict[int, tuple[float, float, float]] = {}
-    rows: list[list[float]] = []
+    flat: list[float] = []
+    extend = flat.extend
     is_disc, material = [], []
     for placed in morphology.modules:
         module = placed.node.module
-        if placed.parent is None:
-            row = [placed.x, 0.0, placed.z, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+        parent = placed.parent
+        if parent is None:
+            extend((placed.x, 0.0, placed.z, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
         else:
-            px, pz, pangle = frames[placed.parent]
+            px, pz, pangle = frames[parent]
             dx, dz = placed.x - px, placed.z - pz
             c, s = math.cos(-pangle), math.sin(-pangle)
-            row = [c * dx - s * dz, 0.0, s * dx + c * dz, *_quat(placed.angle - pangle)]
-            row += (0.0, 0.0, -module.half_height)
-        row.append(module.mass)
-        row += (module.inertia,) * 3
+            half = (placed.angle - pangle) / 2
+            extend((c * dx - s * dz, 0.0, s * dx + c * dz, math.cos(half), 0.0, -math.sin(half), 0.0,
+                    0.0, 0.0, -module.half_height))
+        inertia = module.inertia
         if isinstance(module, Rectangle):
-            row += (module.width / 2, MODULE_THICKNESS, module.height / 2)
+            size = (module.width / 2, MODULE_THICKNESS, module.height / 2)
+            extend((module.mass, inertia, inertia, inertia, *size))
             is_disc.append(False)
         else:
             assert isinstance(module, Disc)
-            row += (module.radius, MODULE_THICKNESS, 0.0)
+            extend((module.mass, inertia, inertia, inertia, module.radius, MODULE_THICKNESS, 0.0))
             is_disc.append(True)
-        rows.append(row)
         template = placed.node.template
-        material.append(f"template{template}" if template is not None else module.type.value)
+        material.append(_TEMPLATE_MATERIALS[template] if template is not None else module.type.value)
         frames[placed.index] = (placed.x, placed.z, placed.angle)
-    table = np.array(rows, dtype=np.float64).reshape(len(rows), _COLUMNS)
+    table = np.array(flat, dtype=np.float64).reshape(len(is_disc), _COLUMNS)
     return CreatureParameters(
         table[:, _POS:_QUAT], table[:, _QUAT:_JOINT], table[:, _JOINT:_MASS], table[:, _MASS],
         table[:, _INERTIA:_SIZE], table[:, _SIZE:_COLUMNS], np.array(is_disc, dtype=bool), tuple(material),

@@ -76,6 +76,12 @@ def _check(value: float, bounds: tuple[float, float]) -> str | None:
 
 
 def _problems(obj: object, ranges: Sequence[tuple[str, tuple[float, float]]]) -> list[tuple[str, str]]:
+    for name, (low, high) in ranges:  # the common case first: floats in range (so finite)
+        value = getattr(obj, name)
+        if type(value) is not float or not low <= value <= high:
+            break
+    else:
+        return []
     found = ((name, _check(getattr(obj, name), bounds)) for name, bounds in ranges)
     return [(name, problem) for name, problem in found if problem is not None]
 

@@ -11,7 +11,8 @@ CULL_HEIGHT``, with the fixed start height 5.0 (the ground is flat at 5.0 for x 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, fields
 
 from rem2d_mj.blueprint import Blueprint, Node
 from rem2d_mj.terrain import HEIGHT
@@ -51,6 +52,35 @@ class Morphology:
         return tuple(m.index for m in self.modules)
 
 
+def _placed_maker() -> Callable[[int, Node, int | None, float, float, float, float, float], PlacedModule]:
+    """A positional maker of :class:`PlacedModule` for :func:`place` (a frozen dataclass's
+    ``__init__`` sets each field through ``object.__setattr__``: ~4 us a module, ~1.5 us here,
+    writing the slots through their descriptors); the instance is the dataclass's own."""
+    setters = tuple(getattr(PlacedModule, f.name).__set__ for f in fields(PlacedModule))
+    set_index, set_node, set_parent, set_x, set_z, set_angle, set_joint_x, set_joint_z = setters
+    new = object.__new__
+
+    def make(
+        index: int, node: Node, parent: int | None, x: float, z: float, angle: float,
+        joint_x: float, joint_z: float,
+    ) -> PlacedModule:
+        placed = new(PlacedModule)
+        set_index(placed, index)
+        set_node(placed, node)
+        set_parent(placed, parent)
+        set_x(placed, x)
+        set_z(placed, z)
+        set_angle(placed, angle)
+        set_joint_x(placed, joint_x)
+        set_joint_z(placed, joint_z)
+        return placed
+
+    return make
+
+
+_placed = _placed_maker()
+
+
 def _rotate(x: float, z: float, angle: float) -> tuple[float, float]:
     c, s = math.cos(angle), math.sin(angle)
     return c * x - s * z, s * x + c * z
@@ -61,10 +91,7 @@ def place(blueprint: Blueprint) -> Morphology:
     placed: dict[int, PlacedModule] = {}
     culled: list[int] = []
     root = blueprint.nodes[0]
-    placed[0] = PlacedModule(
-        index=0, node=root, parent=None, x=ROOT_X, z=ROOT_Z, angle=0.0,
-        joint_x=ROOT_X, joint_z=ROOT_Z - root.module.half_height,
-    )
+    placed[0] = _placed(0, root, None, ROOT_X, ROOT_Z, 0.0, ROOT_X, ROOT_Z - root.module.half_height)
     for i in range(1, len(blueprint)):
         node = blueprint.nodes[i]
         parent = placed.get(node.parent)  # type: ignore[arg-type]
@@ -81,7 +108,5 @@ def place(blueprint: Blueprint) -> Morphology:
         if cz - node.module.cull_margin < CULL_HEIGHT:
             culled.append(i)
             continue
-        placed[i] = PlacedModule(
-            index=i, node=node, parent=node.parent, x=cx, z=cz, angle=angle, joint_x=jx, joint_z=jz
-        )
+        placed[i] = _placed(i, node, node.parent, cx, cz, angle, jx, jz)
     return Morphology(blueprint, tuple(placed[k] for k in sorted(placed)), tuple(culled))

@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
+import pytest
 from hypothesis import given, settings
 
 from rem2d_mj.blueprint import Blueprint, Limits, Node
 from rem2d_mj.modules import Disc, Rectangle, Site
-from rem2d_mj.morphology import CULL_HEIGHT, place
+from rem2d_mj.morphology import CULL_HEIGHT, PlacedModule, place
 from tests.strategies import blueprints
 
 
@@ -44,3 +46,16 @@ def test_culling_removes_whole_subtrees(bp: Blueprint) -> None:
         assert p.z - p.node.module.cull_margin >= CULL_HEIGHT
         if p.parent is not None:
             assert p.parent in m.expressed
+
+
+@settings(max_examples=60, deadline=None)
+@given(blueprints())
+def test_placed_modules_are_the_dataclass_own(bp: Blueprint) -> None:
+    # place builds PlacedModule through its slots (faster than the frozen __init__): the same
+    # instances, still frozen
+    for p in place(bp).modules:
+        fields = {f.name: getattr(p, f.name) for f in dataclasses.fields(PlacedModule)}
+        again = PlacedModule(**fields)
+        assert type(p) is PlacedModule and p == again and repr(p) == repr(again) and hash(p) == hash(again)
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            p.x = 0.0  # type: ignore[misc]

@@ -191,6 +191,14 @@ class _OriginalChoices(_Choices):
         return set_morph(template.module, self.size[d][t][s], self.angle[d][t][s])
 
 
+def _clip(value: float, bounds: tuple[float, float]) -> float:
+    """``float(np.clip(value, *bounds))`` for a float, without numpy's per-call cost: NaN stays NaN
+    (``max`` and ``min`` keep their first argument when a comparison is false), and the one zero
+    bound (a rectangle's angle, 0) meets ``(v3 + 1) / 2 pi``, which is never -0.0, so the two never
+    differ in the sign of a zero."""
+    return float(min(max(value, bounds[0]), bounds[1]))
+
+
 def set_morph(module: Module, v1: float, v3: float) -> Module:
     """The original's ``setMorph(v1, v2, v3)`` (v2 is ignored): see the module docstring.
 
@@ -199,15 +207,14 @@ def set_morph(module: Module, v1: float, v3: float) -> Module:
         v1: the size output (raw; infinite values are clamped like any other).
         v3: the side-site angle output (raw).
     """
-    with np.errstate(invalid="ignore"):
-        if isinstance(module, Rectangle):
-            side = float(np.clip(0.25 * v1 + 0.25, *RECT_SIZE_RANGE))
-            angle = float(np.clip((v3 + 1.0) / 2.0 * math.pi, *RECT_ANGLE_RANGE))
-            return replace(module, width=side, height=side, angle=angle)
-        low = DISC_ANGLE_RANGE[0]
-        radius = float(np.clip(v1 + 1.5, *DISC_RADIUS_RANGE))
-        angle = float(np.clip(low + (v3 + 1.0) / 2.0 * (2.0 * math.pi - low), *DISC_ANGLE_RANGE))
-        return replace(module, radius=radius, angle=angle)
+    if isinstance(module, Rectangle):
+        side = _clip(0.25 * v1 + 0.25, RECT_SIZE_RANGE)
+        angle = _clip((v3 + 1.0) / 2.0 * math.pi, RECT_ANGLE_RANGE)
+        return replace(module, width=side, height=side, angle=angle)
+    low = DISC_ANGLE_RANGE[0]
+    radius = _clip(v1 + 1.5, DISC_RADIUS_RANGE)
+    angle = _clip(low + (v3 + 1.0) / 2.0 * (2.0 * math.pi - low), DISC_ANGLE_RANGE)
+    return replace(module, radius=radius, angle=angle)
 
 
 def develop_tree(

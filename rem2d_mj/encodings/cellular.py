@@ -288,17 +288,29 @@ class _CellNetwork:
         x = inputs.T
         shape = (self.n_passes, len(inputs))
         activity: list[NDArray[np.float64]] = []
+        # what a link carries depends only on its source and weight, and a cell's outgoing links
+        # share one weight: each signal is computed once (a third of the links' count); the key
+        # tells 0.0 from -0.0, which compare equal
+        signals: dict[tuple[int, float, float], NDArray[np.float64]] = {}
+
+        def signal(source: int, weight: float) -> NDArray[np.float64]:
+            key = (source, weight, math.copysign(1.0, weight))
+            carried = signals.get(key)
+            if carried is None:
+                carried = signals[key] = self._signal(activity, source, weight)
+            return carried
+
         with np.errstate(all="ignore"):
             for channels, links in zip(self.inputs, self.links, strict=True):
-                net = np.zeros(shape)
+                net = np.zeros(shape)  # summed in place: the same additions in the same order
                 for ch in channels:
-                    net = net + x[ch]
+                    net += x[ch]
                 for source, weight in links:
-                    net = net + self._signal(activity, source, weight)
+                    net += signal(source, weight)
                 # the activity integrates the net input over the passes (no leak, no clamp)
                 activity.append(np.cumsum(net, axis=0) if self.n_passes > 1 else net)
             arriving = [
-                self._signal(activity, source, weight)[p]
+                signal(source, weight)[p]
                 for p in range(self.n_passes)
                 for source, weight in self.outputs
             ]

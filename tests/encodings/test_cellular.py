@@ -15,7 +15,8 @@ from hypothesis import strategies as st
 
 from rem2d_mj.blueprint import DEFAULT_LIMITS, Blueprint, Limits
 from rem2d_mj.encodings import get_encoding
-from rem2d_mj.encodings._activations import ACTIVATIONS
+from rem2d_mj.encodings._activations import ACTIVATIONS, activate
+from rem2d_mj.encodings._network import query_grid
 from rem2d_mj.encodings.cellular import (
     MAX_CELLS,
     N_SCHEMES,
@@ -24,6 +25,7 @@ from rem2d_mj.encodings.cellular import (
     Division,
     Product,
     Scheme,
+    _CellNetwork,
     _Growth,
     _topological_order,
     network_outputs,
@@ -90,6 +92,57 @@ def test_developed_nodes_copy_their_templates_and_networks_stay_well_formed(
         genome = encoding.mutate(genome, MutationRates(0.3, 0.3, 0.3), rng)
     _check_network(genome)
     _check_blueprint(CellularEncoding(limits).develop(genome), genome, limits)
+
+
+def _per_link_outputs(network: _CellNetwork, inputs: np.ndarray) -> np.ndarray:
+    # the network evaluated link by link, every link's signal computed on its own
+    x = inputs.T
+    activity: list[np.ndarray] = []
+    with np.errstate(all="ignore"):
+        for channels, links in zip(network.inputs, network.links, strict=True):
+            net = np.zeros((network.n_passes, len(inputs)))
+            for ch in channels:
+                net = net + x[ch]
+            for source, weight in links:
+                net = net + activate(network.activations[source], activity[source] * weight)
+            activity.append(np.cumsum(net, axis=0) if network.n_passes > 1 else net)
+        arriving = [
+            activate(network.activations[source], activity[source] * weight)[p]
+            for p in range(network.n_passes)
+            for source, weight in network.outputs
+        ]
+        out = np.zeros((len(inputs), network.n_out))
+        for i, value in enumerate(arriving[: max(network.n_out, len(network.outputs))]):
+            out[:, i % network.n_out] += value
+    return out
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=seeds, n=st.integers(0, 30))
+def test_network_computes_each_signal_once_with_the_per_link_result(seed: int, n: int) -> None:
+    # the network evaluates a (source, weight) signal once however many links carry it
+    encoding = CellularEncoding()
+    rng = np.random.default_rng(seed)
+    genome = encoding.random_genome(rng)
+    for _ in range(n):
+        genome = encoding.mutate(genome, MutationRates(0.3, 0.3, 0.3), rng)
+    network = _CellNetwork(genome)
+    inputs = np.concatenate([query_grid(8).reshape(-1, 3), rng.uniform(-3.0, 3.0, (20, 3))])
+    assert network(inputs).tobytes() == _per_link_outputs(network, inputs).tobytes()
+    # growth gives all of a cell's outgoing links one weight; links of one source that differ in
+    # weight (or only in the sign of a zero weight) carry different signals
+    seen: set[int] = set()
+    links = []
+    for cell in network.links:
+        doctored = []
+        for source, weight in cell:
+            if source in seen:  # a later link of this source: another weight
+                weight = -0.0 if weight == 0.0 else weight * 1.25
+            seen.add(source)
+            doctored.append((source, weight))
+        links.append(tuple(doctored))
+    network.links = tuple(links)
+    assert network(inputs).tobytes() == _per_link_outputs(network, inputs).tobytes()
 
 
 def test_the_registry_builds_this_class() -> None:

@@ -32,7 +32,14 @@ from rem2d_mj.encodings.cellular import network_outputs as ce_outputs
 from rem2d_mj.encodings.cppn import CppnConnection, CppnGenome, CppnNode
 from rem2d_mj.encodings.cppn import network_outputs as cppn_outputs
 from rem2d_mj.encodings.templates import Template, random_templates
-from rem2d_mj.modules import DISC_RADIUS_RANGE, RECT_SIZE_RANGE, Disc, Rectangle
+from rem2d_mj.modules import (
+    DISC_ANGLE_RANGE,
+    DISC_RADIUS_RANGE,
+    RECT_ANGLE_RANGE,
+    RECT_SIZE_RANGE,
+    Disc,
+    Rectangle,
+)
 
 NEW_SWITCHES = ("network_outputs", "network_growth", "cppn_evaluation", "ce_network", "ce_mutation")
 OUTPUTS = Compat(network_outputs=True)
@@ -118,6 +125,27 @@ def test_set_morph_keeps_modules_in_range_and_boxes_square(v1: float, v3: float,
         assert DISC_RADIUS_RANGE[0] <= morphed.radius <= DISC_RADIUS_RANGE[1]
         if v1 >= -1.0:
             assert morphed.radius == 0.5  # "every non-root disc r = 0.5"
+
+
+@settings(max_examples=300, deadline=None)
+@given(v1=st.floats(), v3=st.floats(), disc=st.booleans())
+def test_set_morph_clips_as_numpy_does_infinities_and_nan_included(v1: float, v3: float, disc: bool) -> None:
+    # set_morph clips with min/max (numpy's per-call cost is most of it): numpy's values, bit for bit
+    module = TEMPLATES[5 if disc else 1].module
+    morphed = set_morph(module, v1, v3)
+    with np.errstate(invalid="ignore"):
+        if isinstance(module, Rectangle):
+            size = float(np.clip(0.25 * v1 + 0.25, *RECT_SIZE_RANGE))
+            angle = float(np.clip((v3 + 1.0) / 2.0 * math.pi, *RECT_ANGLE_RANGE))
+            got = (morphed.width, morphed.height, morphed.angle)  # type: ignore[union-attr]
+            expected = (size, size, angle)
+        else:
+            low = DISC_ANGLE_RANGE[0]
+            radius = float(np.clip(v1 + 1.5, *DISC_RADIUS_RANGE))
+            angle = float(np.clip(low + (v3 + 1.0) / 2.0 * (2.0 * math.pi - low), *DISC_ANGLE_RANGE))
+            got = (morphed.radius, morphed.angle)  # type: ignore[union-attr]
+            expected = (radius, angle)
+    assert np.array(got).tobytes() == np.array(expected).tobytes()
 
 
 # --- network_growth (G1, G7, G10) ---------------------------------------------------------------------
