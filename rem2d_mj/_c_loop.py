@@ -43,6 +43,14 @@ import mujoco
 import numpy as np
 
 from rem2d_mj import _libmujoco
+from rem2d_mj.controller import (
+    AMPLITUDE_RANGE,
+    CONTROL_DT,
+    FREQUENCY_RANGE,
+    OFFSET_RANGE,
+    PHASE_RANGE,
+    sine_targets_of,
+)
 
 __all__ = ["CLoop", "disabled", "library", "loop"]
 
@@ -96,8 +104,41 @@ class CLoop:
         run.argtypes = [_P, _P, ctypes.POINTER(LoopSetup), ctypes.POINTER(LoopState), _P, ctypes.c_int, _P]
         run.restype = ctypes.c_int
         self._run = run
+        sine = lib.rem2d_sine_targets
+        sine.argtypes = [_P, ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_double, _P]
+        sine.restype = None
+        self._sine = sine
         self.library = lib
         self.checked = False
+        self.sine_in_c = self._sine_agrees()
+
+    def sine_targets(self, params: np.ndarray, n_steps: int, *, start: int = 1) -> np.ndarray:
+        """:func:`rem2d_mj.controller.sine_targets_of` (``params``: C-contiguous doubles, one
+        ``(amplitude, phase, frequency, offset)`` row per joint) in C: the same bytes where
+        ``sine_in_c`` (numpy's and the C library's sine agree here), else numpy's."""
+        if not self.sine_in_c:
+            return sine_targets_of(params, n_steps, start=start)
+        out = np.empty((n_steps, len(params)))
+        self._sine(params.ctypes.data, len(params), start, n_steps, CONTROL_DT, out.ctypes.data)
+        return out
+
+    def _sine_agrees(self) -> bool:
+        """Whether the C targets are numpy's, byte for byte, on 19 joints' worth of parameters
+        across their ranges and a whole episode's steps (numpy may have a sine of its own)."""
+        rng = np.random.default_rng(0)
+        params = np.column_stack([
+            rng.uniform(*AMPLITUDE_RANGE, 19), rng.uniform(*PHASE_RANGE, 19), rng.uniform(*FREQUENCY_RANGE, 19),
+            rng.uniform(*OFFSET_RANGE, 19),
+        ])
+        params[0] = (AMPLITUDE_RANGE[1], PHASE_RANGE[1], FREQUENCY_RANGE[1], OFFSET_RANGE[1])
+        params[1] = (AMPLITUDE_RANGE[1], PHASE_RANGE[0], FREQUENCY_RANGE[0], OFFSET_RANGE[0])
+        for start, n in ((1, 1_000), (9_001, 1_000)):
+            out = np.empty((n, len(params)))
+            self._sine(params.ctypes.data, len(params), start, n, CONTROL_DT, out.ctypes.data)
+            if out.tobytes() != sine_targets_of(params, n, start=start).tobytes():
+                log.debug("C sine targets off: the C library's sine differs from numpy's")
+                return False
+        return True
 
     def run_chunk(
         self,

@@ -239,3 +239,24 @@ int rem2d_loop_run(const mjModel* m_, mjData* d, const rem2d_loop_setup* s, rem2
   mjcb_time = clock;
   return ended;
 }
+
+/* The open-loop sine targets of control steps start ... start + n - 1 (row k: step start + k, n * nu
+   doubles): rem2d_mj.controller.sine_targets_of element by element, in its order of operations
+   (t = step dt; y = t w; y += phi; y = sin(y); y *= A; y += D), with the C library's sin. params:
+   nu rows of (amplitude, phase, frequency, offset). rem2d_mj/_c_loop.py uses it only where its
+   results equal numpy's, byte for byte (numpy's sin for doubles may be its own). */
+void rem2d_sine_targets(const double* params, int nu, int start, int n, double dt, double* out) {
+  for (int k = 0; k < n; k++) {
+    double t = (double)(start + k) * dt;
+    double* row = out + (size_t)k * nu;
+    for (int j = 0; j < nu; j++) {
+      const double* p = params + 4 * (size_t)j;
+      double y = t * p[2];
+      y += p[1];
+      y = sin(y);
+      y *= p[0];
+      y += p[3];
+      row[j] = y;
+    }
+  }
+}

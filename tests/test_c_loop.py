@@ -12,9 +12,11 @@ import mujoco
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from rem2d_mj import _c_loop
 from rem2d_mj.blueprint import Blueprint, Node
+from rem2d_mj.controller import sine_targets_of
 from rem2d_mj.encodings import ENCODING_NAMES, get_encoding
 from rem2d_mj.evaluation import EvalConfig, EvaluationResult, Evaluator, Prepared, prepare, run
 from rem2d_mj.impacts import IMPACTS_NUMERIC
@@ -276,3 +278,28 @@ def test_the_c_loop_steps_without_mujocos_clock_and_puts_it_back() -> None:
     assert step.number > 0 and step.duration == 0.0  # stepped, the clock never read
     mujoco.mj_step(prepared.model, data)  # the bindings' clock is back
     assert step.duration > 0.0
+
+
+@needs_loop
+@settings(max_examples=200, deadline=None)
+@given(
+    st.lists(st.tuples(*[st.floats(-1e3, 1e3, allow_nan=False)] * 4), min_size=1, max_size=19),
+    st.integers(1, 10_000),
+    st.integers(1, 200),
+)
+def test_the_c_targets_are_numpys_byte_for_byte(rows: list[tuple[float, ...]], start: int, n: int) -> None:
+    fast = _c_loop.loop()
+    assert fast is not None  # (in C where the sines agree, as they do on Linux with glibc; else numpy's)
+    params = np.array(rows, dtype=np.float64)
+    assert fast.sine_targets(params, n, start=start).tobytes() == sine_targets_of(params, n, start=start).tobytes()
+
+
+@needs_loop
+def test_targets_are_numpys_where_the_sines_differ(monkeypatch: pytest.MonkeyPatch) -> None:
+    fast = _c_loop.loop()
+    assert fast is not None
+    monkeypatch.setattr(fast, "_sine", lambda *args: None)  # a C sine that would write nothing
+    assert not fast._sine_agrees()
+    monkeypatch.setattr(fast, "sine_in_c", False)
+    params = np.array([[1.0, 0.5, 5.0, 0.2], [0.3, -1.0, -2.0, -3.0]])
+    assert fast.sine_targets(params, 50, start=7).tobytes() == sine_targets_of(params, 50, start=7).tobytes()
