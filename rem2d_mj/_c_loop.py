@@ -127,8 +127,8 @@ class CLoop:
         across their ranges and a whole episode's steps (numpy may have a sine of its own)."""
         rng = np.random.default_rng(0)
         params = np.column_stack([
-            rng.uniform(*AMPLITUDE_RANGE, 19), rng.uniform(*PHASE_RANGE, 19), rng.uniform(*FREQUENCY_RANGE, 19),
-            rng.uniform(*OFFSET_RANGE, 19),
+            rng.uniform(*AMPLITUDE_RANGE, 19), rng.uniform(*PHASE_RANGE, 19),
+            rng.uniform(*FREQUENCY_RANGE, 19), rng.uniform(*OFFSET_RANGE, 19),
         ])
         params[0] = (AMPLITUDE_RANGE[1], PHASE_RANGE[1], FREQUENCY_RANGE[1], OFFSET_RANGE[1])
         params[1] = (AMPLITUDE_RANGE[1], PHASE_RANGE[0], FREQUENCY_RANGE[0], OFFSET_RANGE[0])

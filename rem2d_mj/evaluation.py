@@ -116,7 +116,9 @@ class Prepared:
         if params is None:
             return np.zeros((n, 0))
         fast = _c_loop.loop()  # the same bytes in C (checked when the library is loaded)
-        return sine_targets_of(params, n, start=start) if fast is None else fast.sine_targets(params, n, start=start)
+        if fast is None:
+            return sine_targets_of(params, n, start=start)
+        return fast.sine_targets(params, n, start=start)
 
     @cached_property
     def _sine_parameters(self) -> np.ndarray | None:

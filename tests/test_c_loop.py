@@ -291,7 +291,8 @@ def test_the_c_targets_are_numpys_byte_for_byte(rows: list[tuple[float, ...]], s
     fast = _c_loop.loop()
     assert fast is not None  # (in C where the sines agree, as they do on Linux with glibc; else numpy's)
     params = np.array(rows, dtype=np.float64)
-    assert fast.sine_targets(params, n, start=start).tobytes() == sine_targets_of(params, n, start=start).tobytes()
+    expected = sine_targets_of(params, n, start=start)
+    assert fast.sine_targets(params, n, start=start).tobytes() == expected.tobytes()
 
 
 @needs_loop
