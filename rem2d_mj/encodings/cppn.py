@@ -46,15 +46,14 @@ import random
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
-from types import SimpleNamespace
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
 from neat.genes import DefaultConnectionGene, DefaultNodeGene
 from neat.genome import DefaultGenome, DefaultGenomeConfig
-from neat.graphs import creates_cycle
+from neat.graphs import creates_cycle, feed_forward_layers
 from neat.innovation import InnovationTracker
-from neat.nn import FeedForwardNetwork
 from numpy.typing import NDArray
 
 from rem2d_mj.blueprint import DEFAULT_LIMITS, Blueprint, Limits
@@ -268,6 +267,25 @@ def _from_neat(neat_genome: DefaultGenome, templates: tuple[Template, ...]) -> C
     return CppnGenome(nodes, connections, templates)
 
 
+@lru_cache(maxsize=4096)
+def _evaluation_order(
+    connections: tuple[tuple[int, int], ...], input_keys: tuple[int, ...], output_keys: tuple[int, ...]
+) -> tuple[tuple[int, tuple[int, ...]], ...]:
+    """neat's ``FeedForwardNetwork.create`` for the enabled ``connections`` (in the genome's order):
+    the nodes it evaluates, in its order, each with its input links as indices into
+    ``connections``. It depends on the topology alone, which most children share with their parent
+    (weights, biases and responses mutate far more often), so it is kept per topology; the values
+    are the genome's (``tests/encodings/test_cppn.py`` compares the result with neat's ``create``)."""
+    layers, required = feed_forward_layers(list(input_keys), list(output_keys), list(connections))
+    feeding = required | set(input_keys)
+    # create's loops: every layer's nodes in its order, every node's links in the genome's
+    return tuple(
+        (node, tuple(i for i, (src, dst) in enumerate(connections) if dst == node and src in feeding))
+        for layer in layers
+        for node in layer
+    )
+
+
 class _Network:
     """The genome's feed-forward network, evaluated like neat's ``FeedForwardNetwork`` on arrays.
 
@@ -282,12 +300,16 @@ class _Network:
     """
 
     def __init__(self, genome: CppnGenome, config: DefaultGenomeConfig, *, neat_092: bool = False) -> None:
-        network = FeedForwardNetwork.create(_to_neat(genome), SimpleNamespace(genome_config=config))
-        activation = {node.key: node.activation for node in genome.nodes}
+        connections = [conn for conn in genome.connections if conn.enabled]
+        keys = tuple(conn.key for conn in connections)
+        nodes = {node.key: node for node in genome.nodes}
         self.output_keys = tuple(config.output_keys)
         self.evals = [
-            (node, activation[node], bias, response, tuple(links))
-            for node, _, _, bias, response, links in network.node_evals
+            (
+                node, nodes[node].activation, nodes[node].bias, nodes[node].response,
+                tuple((keys[i][0], connections[i].weight) for i in links),
+            )
+            for node, links in _evaluation_order(keys, tuple(config.input_keys), self.output_keys)
         ]
         if neat_092:  # neat's node list is in topological order, so one pass finds them
             computed = set(INPUT_KEYS)

@@ -24,6 +24,7 @@ from rem2d_mj.encodings.cppn import (
     CppnEncoding,
     CppnGenome,
     _from_neat,
+    _Network,
     _neat_params,
     _to_neat,
     network_outputs,
@@ -174,6 +175,22 @@ def test_network_outputs_match_neats_feed_forward_network(seed: int) -> None:
     inputs = np.random.default_rng(seed).uniform(-1.0, 1.0, (50, 3))
     expected = np.array([network.activate(list(row)) for row in inputs])
     assert network_outputs(genome, inputs) == pytest.approx(expected, rel=1e-12, abs=1e-12)
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=seeds, n=st.integers(0, 40))
+def test_the_evaluation_order_is_neats_create(seed: int, n: int) -> None:
+    # _Network keeps neat's create per topology: its nodes, order, values and links are create's
+    genome = _evolved(seed, n=n, rates=MutationRates(0.5, 0.5, 0.5))
+    config = DefaultGenome.parse_config(_neat_params(ZERO))
+    created = FeedForwardNetwork.create(_to_neat(genome), SimpleNamespace(genome_config=config))
+    activation = {node.key: node.activation for node in genome.nodes}
+    expected = [
+        (node, activation[node], bias, response, tuple(links))
+        for node, _, _, bias, response, links in created.node_evals
+    ]
+    assert _Network(genome, config).evals == expected
+    assert _Network(genome, config).evals == expected  # from the kept order
 
 
 def test_network_outputs_checks_the_input_shape() -> None:
