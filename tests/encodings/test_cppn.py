@@ -24,8 +24,8 @@ from rem2d_mj.encodings.cppn import (
     CppnEncoding,
     CppnGenome,
     _from_neat,
-    _Network,
     _neat_params,
+    _Network,
     _to_neat,
     network_outputs,
 )
