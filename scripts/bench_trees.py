@@ -10,8 +10,7 @@ each creature's evaluation from its blueprint timed next to the bare C stepping 
 order alternated, over ``--passes`` passes. Both trees must give the same fitness for every
 creature (asserted), and both need ``bench.holding_all`` and ``bench.interleaved_over_bare``.
 
-Prints one JSON line per run (the tree, whole and bare ms per evaluation, their ratio), then the
-median ratio of each tree.
+Prints one JSON line per run (the tree and its ratio), then the median ratio of each tree.
 
     python scripts/bench_trees.py /work/before /work/after --rounds 3
 """
@@ -28,7 +27,7 @@ from pathlib import Path
 
 # what each run does, in the tree's own code (its path is argv[1])
 CHILD = r"""
-import json, sys, time
+import json, sys
 tree, per_encoding, passes = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
 sys.path[:0] = [tree, tree + "/scripts"]
 import bench
@@ -45,19 +44,8 @@ assert [evaluator(bp) for bp in blueprints] == results
 steps = [r.steps for r in results]
 models = [prepare(bp, config).model for bp in blueprints]
 targets = [prepare(bp, config).targets(1, n) for bp, n in zip(blueprints, steps)]
-whole = bare = 0.0
-for r in range(passes):
-    for i, (bp, model, target, n) in enumerate(zip(blueprints, models, targets, steps)):
-        for side in ((r + i) % 2, 1 - (r + i) % 2):
-            if side == 0:
-                started = time.perf_counter()
-                evaluator(bp)
-                whole += time.perf_counter() - started
-            else:
-                bare += bench.bare_c_seconds([model], [target], [n])
-count = passes * len(blueprints)
-print(json.dumps({"tree": tree, "whole_ms": 1e3 * whole / count, "bare_ms": 1e3 * bare / count,
-                  "ratio": whole / bare, "fitness": [r.fitness for r in results]}))
+ratio = bench.interleaved_over_bare(evaluator, blueprints, models, targets, steps, passes)
+print(json.dumps({"tree": tree, "ratio": ratio, "fitness": [r.fitness for r in results]}))
 """
 
 

@@ -17,7 +17,7 @@ def test_a_tree_against_itself_gives_a_ratio_per_run(capsys: pytest.CaptureFixtu
     assert bench_trees.main(argv) == 0
     lines = [json.loads(line) for line in capsys.readouterr().out.strip().splitlines()]
     assert [line["tree"] for line in lines[:2]] == [str(ROOT)] * 2
-    assert all(line["whole_ms"] > 0 and line["bare_ms"] > 0 and line["ratio"] > 0 for line in lines[:2])
+    assert all(line["ratio"] > 0 for line in lines[:2])
     assert list(lines[2]["median_ratio"]) == [str(ROOT)]
 
 
