@@ -211,8 +211,7 @@ class CreatureParameters(NamedTuple):
 
 def creature_parameters(morphology: Morphology) -> CreatureParameters:
     """The blueprint-dependent values of the creature of ``morphology`` (see :class:`CreatureParameters`)."""
-    # this runs at every evaluation: one flat list, the arithmetic written out (the same
-    # operations as _quat and the frames' rotation)
+    # this runs at every evaluation: one flat list of the rows
     frames: dict[int, tuple[float, float, float]] = {}
     flat: list[float] = []
     extend = flat.extend
@@ -226,13 +225,12 @@ def creature_parameters(morphology: Morphology) -> CreatureParameters:
             px, pz, pangle = frames[parent]
             dx, dz = placed.x - px, placed.z - pz
             c, s = math.cos(-pangle), math.sin(-pangle)
-            half = (placed.angle - pangle) / 2
-            extend((c * dx - s * dz, 0.0, s * dx + c * dz, math.cos(half), 0.0, -math.sin(half), 0.0,
+            extend((c * dx - s * dz, 0.0, s * dx + c * dz, *_quat(placed.angle - pangle),
                     0.0, 0.0, -module.half_height))
         inertia = module.inertia
         if isinstance(module, Rectangle):
-            size = (module.width / 2, MODULE_THICKNESS, module.height / 2)
-            extend((module.mass, inertia, inertia, inertia, *size))
+            extend((module.mass, inertia, inertia, inertia, module.width / 2, MODULE_THICKNESS,
+                    module.height / 2))
             is_disc.append(False)
         else:
             assert isinstance(module, Disc)
