@@ -10,7 +10,10 @@ change between two faithful simulations. Creatures whose fitness survives the fi
 engine they were evolved in (within 0.8-1.25x) are *step-robust*: their gait is a property of the
 physics rather than of that engine's 0.02 s discretisation. Those that survive it in both engines
 are *robust in both*: on them the two engines are compared on gaits each computes robustly, so
-what differs there is the world, not a discretisation's luck.
+what differs there is the world, not a discretisation's luck. The column *from its 1/K step*
+compares the source engine's finer-step fitness with the other engine's: an elite's fitness where
+it was evolved is the best of many draws (evolution picks the lucky ones, and so overrates them),
+while its finer-step fitness is a fresh measurement of the same gait that nothing selected.
 
 Directions:
 
@@ -186,7 +189,8 @@ def table(creatures: list[Creature], source: str, target: str) -> tuple[str, dic
     finer = not all(np.isnan(c.finer) for c in creatures)
     both = finer and not all(np.isnan(c.target_finer) for c in creatures)
     if finer:
-        head += f"  {source + ' at 1/K step: corr, keep':>33}  {'step-robust: n, keep':>20}"
+        head += (f"  {source + ' at 1/K step: corr, keep':>33}  {'step-robust: n, keep':>20}"
+                 f"  {'from its 1/K step: corr, keep':>29}")
     if both:
         head += f"  {'robust in both: n, corr, keep':>29}"
     for name in [*ENCODING_NAMES, "all"]:
@@ -208,10 +212,15 @@ def table(creatures: list[Creature], source: str, target: str) -> tuple[str, dic
             # creatures whose fitness survives their own engine's finer step
             robust = _robust(a, f)
             rkeep = float(np.mean(b[robust] >= KEEP * a[robust])) if robust.any() else float("nan")
+            # the same gaits measured without the selection: an elite's fitness where it was evolved
+            # is the best of a population's draws, its finer-step fitness a fresh measurement
+            urho, ukeep = _transfer(f, b)
             entry.update(
-                finer_rank_correlation=frho, finer_keep=fkeep, robust_n=int(robust.sum()), robust_keep=rkeep
+                finer_rank_correlation=frho, finer_keep=fkeep, robust_n=int(robust.sum()), robust_keep=rkeep,
+                unselected_rank_correlation=urho, unselected_keep=ukeep,
             )
-            line += f"  {frho:>23.2f}, {fkeep:>6.0%}  {int(robust.sum()):>13}, {rkeep:>4.0%}"
+            line += (f"  {frho:>23.2f}, {fkeep:>6.0%}  {int(robust.sum()):>13}, {rkeep:>4.0%}"
+                     f"  {urho:>22.2f}, {ukeep:>4.0%}")
             if both:
                 # ... and in the other engine too: gaits both engines compute robustly
                 tf = np.array([c.target_finer for c in group])
@@ -238,9 +247,10 @@ def _transfer(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
     return rho, float(np.mean(b >= KEEP * a))
 
 
-def _figures(group: list[Creature]) -> tuple[float, float]:
-    """:func:`_transfer` of a group of creatures."""
-    return _transfer(np.array([c.source for c in group]), np.array([c.target for c in group]))
+def _figures(group: list[Creature], unselected: bool = False) -> tuple[float, float]:
+    """:func:`_transfer` of a group of creatures (``unselected``: from their finer-step fitness)."""
+    source = [c.finer if unselected else c.source for c in group]
+    return _transfer(np.array(source), np.array([c.target for c in group]))
 
 
 def confidence(creatures: list[Creature], resamples: int, seed: int = 0) -> tuple[str, dict]:
@@ -250,22 +260,26 @@ def confidence(creatures: list[Creature], resamples: int, seed: int = 0) -> tupl
     independent, so the bootstrap draws whole runs: per encoding, as many runs as it has, with
     replacement (``resamples`` times, from ``seed``), and the figures of the creatures drawn; "all"
     draws each encoding's runs so, side by side. Percentile intervals (2.5 and 97.5 %). With a
-    single run an encoding's interval says nothing, and is not given.
+    single run an encoding's interval says nothing, and is not given. Where every creature has its
+    finer-step fitness, the same draws also give the intervals of the *from its 1/K step* figures.
     """
     rng = np.random.default_rng(seed)
     runs: dict[str, dict[object, list[Creature]]] = {}
     for c in creatures:
         runs.setdefault(c.encoding, {}).setdefault(c.seed, []).append(c)
-    draws: dict[str, list[tuple[float, float]]] = {name: [] for name in [*runs, "all"]}
+    unselected = not any(np.isnan(c.finer) for c in creatures)
+    draws: dict[str, list[tuple[float, ...]]] = {name: [] for name in [*runs, "all"]}
     for _ in range(resamples):
         everything: list[Creature] = []
         for name, by_seed in runs.items():
             groups = list(by_seed.values())
             drawn = [c for i in rng.integers(len(groups), size=len(groups)) for c in groups[i]]
             everything += drawn
-            draws[name].append(_figures(drawn))
-        draws["all"].append(_figures(everything))
+            draws[name].append(_figures(drawn) + (_figures(drawn, True) if unselected else ()))
+        draws["all"].append(_figures(everything) + (_figures(everything, True) if unselected else ()))
     head = f"{'encoding':9} {'runs':>4}  {'rank corr, 95 %':>16}  {'keep >= 80 %, 95 %':>18}"
+    if unselected:
+        head += f"  {'from its 1/K step: rank corr, 95 %':>34}  {'keep, 95 %':>14}"
     lines, summary = [head], {}
     for name in [*ENCODING_NAMES, "all"]:
         if name not in draws:
@@ -280,8 +294,16 @@ def confidence(creatures: list[Creature], resamples: int, seed: int = 0) -> tupl
         k_lo, k_hi = np.percentile(keep, [2.5, 97.5])
         summary[name] = {"runs": n_runs, "rank_correlation_95": [float(r_lo), float(r_hi)],
                          "keep_95": [float(k_lo), float(k_hi)]}
-        lines.append(f"{name:9} {n_runs:>4}  {f'[{r_lo:.2f}, {r_hi:.2f}]':>16}  "
-                     f"{f'[{100 * k_lo:.0f} %, {100 * k_hi:.0f} %]':>18}")
+        line = (f"{name:9} {n_runs:>4}  {f'[{r_lo:.2f}, {r_hi:.2f}]':>16}  "
+                f"{f'[{100 * k_lo:.0f} %, {100 * k_hi:.0f} %]':>18}")
+        if unselected:
+            u_lo, u_hi = np.nanpercentile([d[2] for d in draws[name]], [2.5, 97.5])
+            v_lo, v_hi = np.percentile([d[3] for d in draws[name]], [2.5, 97.5])
+            summary[name].update(unselected_rank_correlation_95=[float(u_lo), float(u_hi)],
+                                 unselected_keep_95=[float(v_lo), float(v_hi)])
+            line += (f"  {f'[{u_lo:.2f}, {u_hi:.2f}]':>34}  "
+                     f"{f'[{100 * v_lo:.0f} %, {100 * v_hi:.0f} %]':>14}")
+        lines.append(line)
     return "\n".join(lines), summary
 
 

@@ -47,6 +47,16 @@ def test_stored_elites_need_no_original(
     assert [s["rem2d_mj"] for s in scored] == [json.loads(r)["rem2d_mj"] for r in rows]  # as recorded
     assert "step-robust" in table[0]  # the stored finer-step fitness is used
     assert "robust in both" in table[0]  # rem2d-mj's too
+    # the elites' finer-step fitness (not the one they were selected by) against rem2d-mj's
+    assert "from its 1/K step" in table[0]
+    summary = json.loads((tmp_path / "summary_from_original.json").read_text())["summary"]
+    for name in ("direct", "all"):
+        group = [s for s in scored if name in ("all", s["encoding"])]
+        finer = np.array([s["original_finer"] for s in group])
+        there = np.array([s["rem2d_mj"] for s in group])
+        rho, keep = _script()._transfer(finer, there)
+        assert summary[name]["unselected_rank_correlation"] == pytest.approx(rho)
+        assert summary[name]["unselected_keep"] == keep
 
 
 def test_a_nudged_start_moves_the_fitness_by_its_size_and_the_chaos(
@@ -143,6 +153,25 @@ def test_the_intervals_draw_whole_runs_and_are_reproducible() -> None:
     assert "cppn" not in intervals and "(one run)" in text
     assert intervals["all"]["runs"] == 11
     assert tc.confidence(creatures, 300) == (text, intervals)  # the draws come from a fixed seed
+
+
+def test_the_intervals_of_the_unselected_figures_come_from_the_finer_step() -> None:
+    tc = _script()
+    rng = np.random.default_rng(1)
+    creatures = []
+    for seed in range(1, 5):
+        gait = rng.uniform(5.0, 20.0, size=21)
+        # lucky elites: evolution saw twice what the gait gives; the finer step and the other engine
+        # both measure the gait itself
+        creatures += [tc.Creature("ce", seed, g, {}, 2 * f, f, f) for g, f in enumerate(gait)]
+    text, intervals = tc.confidence(creatures, 200)
+    assert intervals["ce"]["keep_95"] == [0.0, 0.0]  # none keeps 80 % of its lucky fitness
+    assert intervals["ce"]["unselected_keep_95"] == [1.0, 1.0]  # every one keeps its gait's
+    assert intervals["ce"]["unselected_rank_correlation_95"] == pytest.approx([1.0, 1.0])
+    assert "from its 1/K step" in text
+    # without the finer step for every creature there is no such interval
+    creatures[0] = tc.Creature("ce", 1, 0, {}, 10.0, 5.0)
+    assert "unselected_keep_95" not in tc.confidence(creatures, 50)[1]["ce"]
 
 
 def test_the_stored_elites_get_intervals(
