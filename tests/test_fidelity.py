@@ -53,6 +53,10 @@ MIN_REVERSE_KEEP_STEP_ROBUST_PER_ENCODING = {"direct": 0.93, "lsystem": 0.80, "c
 # reached 100, 78, 98, 100 % forward and 100, 91, 94, 94 % on the reverse set
 MIN_KEEP_ROBUST_IN_BOTH = {"direct": 0.95, "lsystem": 0.72, "cppn": 0.93, "ce": 0.95}
 MIN_REVERSE_KEEP_ROBUST_IN_BOTH = {"direct": 0.95, "lsystem": 0.85, "cppn": 0.88, "ce": 0.88}
+# every elite, its fitness at its own engine's 4x finer step (a measurement that did not select it)
+# against the other engine's: reached 96, 83, 95, 86 % forward and 98, 90, 82, 94 % in reverse
+MIN_UNSELECTED_KEEP = {"direct": 0.92, "lsystem": 0.78, "cppn": 0.90, "ce": 0.82}
+MIN_REVERSE_UNSELECTED_KEEP = {"direct": 0.93, "lsystem": 0.85, "cppn": 0.78, "ce": 0.88}
 
 
 @lru_cache(maxsize=2)
@@ -192,3 +196,19 @@ def test_gaits_both_engines_compute_robustly_transfer_back(encoding: str) -> Non
     sure = mine & _survives(fits, here_finer) & _survives(original, original_finer)
     assert sure.sum() >= mine.sum() // 3
     assert np.mean(original[sure] >= KEEP * fits[sure]) >= MIN_REVERSE_KEEP_ROBUST_IN_BOTH[encoding]
+
+
+@pytest.mark.parametrize("encoding", ENCODING_NAMES)
+def test_the_gaits_measured_without_their_selection_transfer_both_ways(encoding: str) -> None:
+    # an elite's fitness where it was evolved is the best of many draws; its fitness at that
+    # engine's finer step is a fresh measurement of the same gait (transfer_check's "from its 1/K
+    # step" column)
+    rows, fits = _scored()
+    mine = np.array([r["encoding"] == encoding for r in rows])
+    original_finer = np.array([r["original_finer"] for r in rows])[mine]
+    assert np.mean(fits[mine] >= KEEP * original_finer) >= MIN_UNSELECTED_KEEP[encoding]
+    rows, _ = _reverse()
+    mine = np.array([r["encoding"] == encoding for r in rows])
+    here_finer = np.array([r["rem2d_mj_finer"] for r in rows])[mine]
+    original = np.array([r["original"] for r in rows])[mine]
+    assert np.mean(original >= KEEP * here_finer) >= MIN_REVERSE_UNSELECTED_KEEP[encoding]
