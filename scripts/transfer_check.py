@@ -247,10 +247,16 @@ def _transfer(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
     return rho, float(np.mean(b >= KEEP * a))
 
 
-def _figures(group: list[Creature], unselected: bool = False) -> tuple[float, float]:
-    """:func:`_transfer` of a group of creatures (``unselected``: from their finer-step fitness)."""
-    source = [c.finer if unselected else c.source for c in group]
-    return _transfer(np.array(source), np.array([c.target for c in group]))
+def _figures(group: list[Creature], unselected: bool = False) -> tuple[float, ...]:
+    """:func:`_transfer` of a group of creatures; ``unselected``: from their finer-step fitness,
+    followed by the difference of that rank correlation from the source engine's own 0.02 s step's
+    (its fitness against the same finer step)."""
+    if not unselected:
+        return _transfer(np.array([c.source for c in group]), np.array([c.target for c in group]))
+    finer = np.array([c.finer for c in group])
+    rho, keep = _transfer(finer, np.array([c.target for c in group]))
+    own, _ = _transfer(finer, np.array([c.source for c in group]))
+    return rho, keep, rho - own
 
 
 def confidence(creatures: list[Creature], resamples: int, seed: int = 0) -> tuple[str, dict]:
@@ -261,7 +267,9 @@ def confidence(creatures: list[Creature], resamples: int, seed: int = 0) -> tupl
     replacement (``resamples`` times, from ``seed``), and the figures of the creatures drawn; "all"
     draws each encoding's runs so, side by side. Percentile intervals (2.5 and 97.5 %). With a
     single run an encoding's interval says nothing, and is not given. Where every creature has its
-    finer-step fitness, the same draws also give the intervals of the *from its 1/K step* figures.
+    finer-step fitness, the same draws also give the intervals of the *from its 1/K step* figures
+    and of their rank correlation's difference from the source engine's own step (a paired
+    comparison: both against the same finer step, in the same draw).
     """
     rng = np.random.default_rng(seed)
     runs: dict[str, dict[object, list[Creature]]] = {}
@@ -279,7 +287,8 @@ def confidence(creatures: list[Creature], resamples: int, seed: int = 0) -> tupl
         draws["all"].append(_figures(everything) + (_figures(everything, True) if unselected else ()))
     head = f"{'encoding':9} {'runs':>4}  {'rank corr, 95 %':>16}  {'keep >= 80 %, 95 %':>18}"
     if unselected:
-        head += f"  {'from its 1/K step: rank corr, 95 %':>34}  {'keep, 95 %':>14}"
+        head += (f"  {'from its 1/K step: rank corr, 95 %':>34}  {'keep, 95 %':>14}"
+                 f"  {'less its own step, 95 %':>24}")
     lines, summary = [head], {}
     for name in [*ENCODING_NAMES, "all"]:
         if name not in draws:
@@ -299,10 +308,13 @@ def confidence(creatures: list[Creature], resamples: int, seed: int = 0) -> tupl
         if unselected:
             u_lo, u_hi = np.nanpercentile([d[2] for d in draws[name]], [2.5, 97.5])
             v_lo, v_hi = np.percentile([d[3] for d in draws[name]], [2.5, 97.5])
+            w_lo, w_hi = np.nanpercentile([d[4] for d in draws[name]], [2.5, 97.5])
             summary[name].update(unselected_rank_correlation_95=[float(u_lo), float(u_hi)],
-                                 unselected_keep_95=[float(v_lo), float(v_hi)])
+                                 unselected_keep_95=[float(v_lo), float(v_hi)],
+                                 unselected_less_own_step_95=[float(w_lo), float(w_hi)])
             line += (f"  {f'[{u_lo:.2f}, {u_hi:.2f}]':>34}  "
-                     f"{f'[{100 * v_lo:.0f} %, {100 * v_hi:.0f} %]':>14}")
+                     f"{f'[{100 * v_lo:.0f} %, {100 * v_hi:.0f} %]':>14}  "
+                     f"{f'[{w_lo:+.2f}, {w_hi:+.2f}]':>24}")
         lines.append(line)
     return "\n".join(lines), summary
 

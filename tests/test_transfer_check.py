@@ -168,6 +168,8 @@ def test_the_intervals_of_the_unselected_figures_come_from_the_finer_step() -> N
     assert intervals["ce"]["keep_95"] == [0.0, 0.0]  # none keeps 80 % of its lucky fitness
     assert intervals["ce"]["unselected_keep_95"] == [1.0, 1.0]  # every one keeps its gait's
     assert intervals["ce"]["unselected_rank_correlation_95"] == pytest.approx([1.0, 1.0])
+    # the source's own step ranks them as the finer step does too: no difference
+    assert intervals["ce"]["unselected_less_own_step_95"] == pytest.approx([0.0, 0.0])
     assert "from its 1/K step" in text
     # without the finer step for every creature there is no such interval
     creatures[0] = tc.Creature("ce", 1, 0, {}, 10.0, 5.0)
