@@ -31,8 +31,13 @@
   <!-- Impacts as Box2D resolves them (rem2d_mj/impacts.py): a physics step after which a module is
        more than 0.01 m below its resting distance from the ground (Box2D's time-of-impact trigger)
        is taken again as 4 sub-steps. [substeps, depth (m)]; substeps 1 switches it off. -->
+  <!-- Contacts with Box2D's skin (rem2d_mj/impacts.py, contact_skin): within its top 0.005 m a
+       contact (made at the geom margin, the skins' distance) stops the approach and has no
+       position feedback; below that, its resting distance, it pushes back as a hard constraint.
+       [skin (m)]; 0 (or no such numeric) makes the margin the resting distance. -->
   <custom>
     <numeric name="rem2d_impacts" data="4 0.01"/>
+    <numeric name="rem2d_skin" data="0.005"/>
   </custom>
   <visual>
     <global offwidth="1280" offheight="720" azimuth="90" elevation="0"/>
@@ -56,14 +61,17 @@
       <!-- Joint limits +-pi/2 about the build pose, as the original's revolute joints. -->
       <joint type="hinge" axis="0 -1 0" limited="true" range="-1.5707963267948966 1.5707963267948966"
              armature="0" damping="0" solreflimit="1e-6 1" solimplimit="0.99 0.999 0.001 0.5 2"/>
-      <!-- Contact distance as Box2D's: its polygons and edges carry a 0.01 m skin each and its
-           solver lets contacts sink 0.005 m into it (linear slop), so a box rests 0.015 m above
-           the ground and a circle (no skin) 0.005 m. A contact is made within this margin. -->
+      <!-- Contact distance as Box2D's: its polygons and edges carry a 0.01 m skin each, so it
+           makes a box's contact with the ground 0.02 m away and a circle's (no skin) 0.01 m away,
+           and its solver lets a contact sink 0.005 m (linear slop) before it pushes back: a box
+           rests 0.015 m above the ground and a circle 0.005 m. A contact is made within this
+           margin; rem2d_skin (below) makes its top 0.005 m the part where it only stops the
+           approach. -->
       <default class="rectangle">
-        <geom type="box" margin="0.015"/>
+        <geom type="box" margin="0.02"/>
       </default>
       <default class="disc">
-        <geom type="cylinder" margin="0.005"/>
+        <geom type="cylinder" margin="0.01"/>
       </default>
     </default>
     <!-- The joint motor, as the original's Box2D revolute motor: a velocity constraint that applies

@@ -71,7 +71,7 @@ class LoopSetup(ctypes.Structure):
         ("skip", ctypes.c_int), ("euler", ctypes.c_int), ("state_sig", ctypes.c_int),
         ("x_adr", ctypes.c_int), ("max_steps", ctypes.c_int), ("check_every", ctypes.c_int),
         ("nwarnings", ctypes.c_int), ("warnings", _P), ("hinge_qpos", _P), ("clock_dof", _P),
-        ("state", _P), ("gain", ctypes.c_double), ("depth", ctypes.c_double),
+        ("state", _P), ("gain", ctypes.c_double), ("depth", ctypes.c_double), ("skin", ctypes.c_double),
         ("x0", ctypes.c_double), ("wall_speed", ctypes.c_double), ("bonus_x", ctypes.c_double),
         ("max_speed", ctypes.c_double), ("max_root_jump", ctypes.c_double),
     ]

@@ -39,6 +39,7 @@ typedef struct {
   double* state;        /* mj_stateSize(m, state_sig) doubles */
   double gain;          /* commanded speed per radian of target error */
   double depth;         /* the impact rule's depth (m) */
+  double skin;          /* the contacts' skin (m; 0: none), rem2d_mj.impacts.contact_skin */
   double x0;            /* the root's x where its slide is 0 */
   double wall_speed, bonus_x, max_speed, max_root_jump;
 } rem2d_loop_setup;
@@ -135,6 +136,59 @@ static void rule_step(mjModel* m, mjData* d, const rem2d_loop_setup* s, rem2d_lo
   e->last_time = d->time;
 }
 
+/* -- with a contact skin: rem2d_mj.impacts.Stepper's _position, _step_with_skin, _call_with_skin */
+
+/* rem2d_mj.impacts.apply_skin: a contact row's margin, its contact's less the skin, or its distance */
+static void apply_skin(mjData* d, const rem2d_loop_setup* s) {
+  for (int i = d->ne + d->nf + d->nl; i < d->nefc; i++) {
+    double lowered = d->contact[d->efc_id[i]].includemargin - s->skin;
+    d->efc_margin[i] = (isnan(lowered) || lowered >= d->efc_pos[i]) ? lowered : d->efc_pos[i];  /* np.maximum */
+  }
+}
+
+static void skin_position(const mjModel* m, mjData* d, const rem2d_loop_setup* s, rem2d_loop_state* e) {
+  mj_fwdPosition(m, d);
+  apply_skin(d, s);
+  e->last_time = d->time;
+}
+
+static void skin_step(mjModel* m, mjData* d, const rem2d_loop_setup* s, rem2d_loop_state* e) {
+  double start = d->time;
+  mj_checkPos(m, d);
+  mj_checkVel(m, d);
+  if (d->time != start || d->time != e->last_time) {
+    skin_position(m, d, s, e);
+  } else {
+    apply_skin(d, s);  /* as the Python stepper does (there a hook may have recomputed the stage) */
+  }
+  mj_forwardSkip(m, d, mjSTAGE_POS, 0);
+  mj_checkAcc(m, d);
+  if (s->euler) {
+    mj_Euler(m, d);
+  } else {
+    mj_implicit(m, d);
+  }
+}
+
+static void skin_rule_step(mjModel* m, mjData* d, const rem2d_loop_setup* s, rem2d_loop_state* e) {
+  if (s->substeps <= 1) {
+    skin_step(m, d, s, e);
+    return;
+  }
+  mj_getState(m, d, s->state, s->state_sig);
+  skin_step(m, d, s, e);
+  skin_position(m, d, s, e);
+  if (d->ncon && too_deep(d, s->depth)) {
+    e->impacts++;
+    mj_setState(m, d, s->state, s->state_sig);
+    double h = m->opt.timestep;
+    m->opt.timestep = h / s->substeps;
+    for (int k = 0; k < s->substeps; k++) skin_step(m, d, s, e);  /* an error restores h in the caller */
+    m->opt.timestep = h;
+    skin_position(m, d, s, e);
+  }
+}
+
 static int has_reset_warning(const mjData* d, const rem2d_loop_setup* s) {
   for (int i = 0; i < s->nwarnings; i++) {
     if (d->warning[s->warnings[i]].number) return 1;
@@ -209,7 +263,9 @@ int rem2d_loop_run(const mjModel* m_, mjData* d, const rem2d_loop_setup* s, rem2
         double error = row[j] - d->qpos[s->hinge_qpos[j]];
         d->qvel[s->clock_dof[j]] = s->gain * error;
       }
-      if (s->substeps <= 1) {
+      if (s->skin > 0.0) {
+        for (int i = 0; i < s->nstep; i++) skin_rule_step(m, d, s, e);
+      } else if (s->substeps <= 1) {
         for (int i = 0; i < s->nstep; i++) mj_step(m, d);
       } else {
         for (int i = 0; i < s->nstep; i++) rule_step(m, d, s, e);

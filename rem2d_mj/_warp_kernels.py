@@ -10,8 +10,14 @@ from typing import Any
 
 
 def make_kernels() -> SimpleNamespace:
-    """Compile-on-first-launch Warp kernels: the servo, the episode's end of step and the impact rule."""
+    """Compile-on-first-launch Warp kernels: the servo, the episode's end of step, the impact rule
+    and the contact skin."""
     import warp as wp
+
+    # MuJoCo Warp's own impedance of a contact row (what make_constraint's _efc_contact_update calls),
+    # so that the skin changes a row's reference acceleration by exactly its position term
+    from mujoco_warp._src.constraint import _contact_kbimp
+    from mujoco_warp._src.types import vec5
 
     @wp.kernel
     def drive(
@@ -102,20 +108,63 @@ def make_kernels() -> SimpleNamespace:
         worldid: wp.array(dtype=int),
         kind: wp.array(dtype=int),
         done: wp.array(dtype=int),
+        skin: float,
         depth: float,
         redo: wp.array(dtype=int),
         any_redo: wp.array(dtype=int),
     ):
-        # rem2d_mj.impacts.Stepper's test, per contact: more than depth below its resting distance
+        # rem2d_mj.impacts.Stepper's test, per contact: more than depth below its resting distance,
+        # the contact's margin less the skin (0 without one: the margin itself)
         i = wp.tid()
         if i >= nacon[0]:
             return
         world = worldid[i]
         if done[world] != 0 or (kind[i] & 1) == 0:  # an ended world, or not a constraint contact
             return
-        if dist[i] < includemargin[i] - depth:
+        if dist[i] < includemargin[i] - skin - depth:
             redo[world] = 1
             any_redo[0] = 1
+
+    @wp.kernel
+    def skin(
+        timestep: wp.array(dtype=float),
+        disableflags: int,
+        elliptic: int,
+        njmax: int,
+        ne: wp.array(dtype=int),
+        nf: wp.array(dtype=int),
+        nl: wp.array(dtype=int),
+        nefc: wp.array(dtype=int),
+        efc_id: wp.array2d(dtype=int),
+        efc_address: wp.array2d(dtype=int),
+        dist: wp.array(dtype=float),
+        includemargin: wp.array(dtype=float),
+        solref: wp.array(dtype=wp.vec2),
+        solimp: wp.array(dtype=vec5),
+        skin: float,
+        efc_margin: wp.array2d(dtype=float),
+        efc_aref: wp.array2d(dtype=float),
+    ):
+        # rem2d_mj.impacts.apply_skin, per contact row: its margin lowered by skin, or to the
+        # contact's distance where that is higher, and its reference acceleration
+        # -k imp (pos - margin) - b vel made again with that margin (the impedance stays the one
+        # make_constraint computed from the contact's own distance, as on the CPU path). Contact
+        # rows follow the equality, friction and limit rows; an elliptic contact's friction rows
+        # have no position term.
+        world, row = wp.tid()
+        if row < ne[world] + nf[world] + nl[world] or row >= wp.min(nefc[world], njmax):
+            return
+        conid = efc_id[world, row]
+        if conid < 0:  # a contact rejected for want of room
+            return
+        if elliptic != 0 and row != efc_address[conid, 0]:
+            return
+        margin = includemargin[conid]
+        lowered = wp.max(margin - skin, dist[conid])
+        h = timestep[world % timestep.shape[0]]
+        kbimp = _contact_kbimp(disableflags, h, solref[conid], solimp[conid], dist[conid] - margin, False)
+        efc_aref[world, row] = efc_aref[world, row] + kbimp[0] * kbimp[2] * (lowered - margin)
+        efc_margin[world, row] = lowered
 
     @wp.kernel
     def select_rows(
@@ -146,6 +195,7 @@ def make_kernels() -> SimpleNamespace:
         record=record,
         advance=advance,
         impacts=impacts,
+        skin=skin,
         select_rows=select_rows,
         select_values=select_values,
         tally=tally,

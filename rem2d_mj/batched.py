@@ -22,16 +22,27 @@ The episode is the default path's (:mod:`rem2d_mj.episode`, :mod:`rem2d_mj.simul
 world in Warp kernels:
 each control step the clocks' speeds are set by the servo law ``SERVO_GAIN * (target - angle)``
 from the open-loop sine targets, the model takes its substeps (each with the model's impact rule,
-:mod:`rem2d_mj.impacts`: a world whose step left a module too deep in the ground takes it again
-in sub-steps; see :meth:`_Group._physics_step`), then the root's x is recorded, the
-wall of death (a float64 running sum of ``wall_speed``) moves, and the world ends when the wall
-has passed the root (or the root is behind the start), past ``bonus_x``, or after ``max_steps``;
-fitness is :func:`rem2d_mj.fitness.fitness` of that trajectory. Numerical trouble, as far as it
-applies: ``exploded`` for a root jump above ``MAX_ROOT_JUMP`` (every step) or a speed above
-``MAX_SPEED`` (every ``CHECK_EVERY`` steps), as there; ``bad_state`` for a non-finite or huge
-(> 1e10, MuJoCo's ``mjMAXVAL``) position or speed, a Warp buffer overflow or a bad acceleration
-(Warp's counterparts of MuJoCo's reset warnings, which it does not have), checked every step;
-MuJoCo's ``FatalError`` has no counterpart. Closed-loop creatures (feedback gains) are not supported.
+:mod:`rem2d_mj.impacts`: a world whose step left a module too deep in the ground takes it again in
+sub-steps; see :meth:`_Group._physics_step`) and the model's contact skin (below), then the root's
+x is recorded, the wall of death (a float64 running sum of ``wall_speed``) moves, and the world
+ends when the wall has passed the root (or the root is behind the start), past ``bonus_x``, or
+after ``max_steps``; fitness is :func:`rem2d_mj.fitness.fitness` of that trajectory. Numerical
+trouble, as far as it applies: ``exploded`` for a root jump above ``MAX_ROOT_JUMP`` (every step)
+or a speed above ``MAX_SPEED`` (every ``CHECK_EVERY`` steps), as there; ``bad_state`` for a
+non-finite or huge (> 1e10, MuJoCo's ``mjMAXVAL``) position or speed, a Warp buffer overflow or a
+bad acceleration (Warp's counterparts of MuJoCo's reset warnings, which it does not have), checked
+every step; MuJoCo's ``FatalError`` has no counterpart. Closed-loop creatures (feedback gains) are
+not supported.
+
+The contact skin (:func:`rem2d_mj.impacts.contact_skin`: within the top ``skin`` of its geom
+margin a contact only stops the approach, below it it pushes towards ``margin - skin``) acts, as
+on the CPU path, on the constraint rows alone: after Warp's ``make_constraint`` every contact row's
+margin is lowered to ``max(margin - skin, dist)`` and its reference acceleration's position term is
+made again with it, its impedance left as the unadjusted distance gave it
+(:func:`rem2d_mj.impacts.apply_skin`'s effect; a kernel run as the model's ``control`` callback,
+so a step is still ``mjw.step``: :meth:`_Group._setup_skin` says why not otherwise). The impact
+rule measures depth from the same resting distance (``dist < margin - skin - depth``). A model
+without ``rem2d_skin`` steps exactly as before.
 
 Warp's model of a group collides the disc modules as spheres of their radius (the same circle in
 this planar world; Warp's cylinder-box contact is off-centre, see :func:`_warp_model`).
@@ -58,7 +69,7 @@ from rem2d_mj.blueprint import Blueprint
 from rem2d_mj.episode import CHECK_EVERY, MAX_ROOT_JUMP, MAX_SPEED, root_joints
 from rem2d_mj.evaluation import EvalConfig, EvaluationResult, Evaluator, Prepared
 from rem2d_mj.fitness import fitness
-from rem2d_mj.impacts import impact_rule
+from rem2d_mj.impacts import impact_rule, stepped_skin
 from rem2d_mj.mjcf import build_model
 from rem2d_mj.morphology import Morphology, place
 from rem2d_mj.servo import SERVO_GAIN, Servo
@@ -203,6 +214,7 @@ class _Group:
             self.wall = wp.zeros(n, dtype=wp.float64)
             self.xs = wp.zeros((n, sim.max_steps), dtype=wp.float64)
             self._setup_impact_rule(base)
+            self._setup_skin(base)
         self.device = self.data.qpos.device
         # the same results either way: worlds that keep their step get it back after the sub-steps
         self.unconditional_redo = self.device.is_cuda
@@ -231,11 +243,75 @@ class _Group:
         self._timestep = wp.clone(timestep)
         self._sub_timestep = wp.array(timestep.numpy() / self.rule_substeps, dtype=float)
 
+    def _setup_skin(self, base: mujoco.MjModel) -> None:
+        """Model the contact skin (:func:`rem2d_mj.impacts.contact_skin`; ``skin`` 0: none).
+
+        Warp computes a contact row's reference acceleration in ``make_constraint``, i.e. in the
+        position stage (MuJoCo's C code in the velocity stage), from the contact's ``includemargin``;
+        the skin replaces that margin by ``max(includemargin - skin, dist)``. Writing the lowered
+        margin into the contacts and making the constraints again would not do: Warp makes a row
+        only for ``dist < includemargin``, so every contact within its skin would lose its row (no
+        force at all, where the CPU path keeps it and stops the approach), and the impedance would
+        come from the lowered margin. So the rows are corrected instead, after ``make_constraint``
+        and before the solver: :func:`~rem2d_mj._warp_kernels.make_kernels`' ``skin`` lowers each
+        contact row's ``efc.margin`` and takes the difference out of its ``efc.aref``
+        (``k imp (new margin - margin)``, with Warp's own impedance function: the impedance stays
+        the one of the unadjusted distance, as on the CPU path), which is
+        :func:`rem2d_mj.impacts.apply_skin`'s effect on MuJoCo's rows. The correction runs as the
+        model's ``control`` callback, the hook that Warp's forward (``mjw.step``'s, sub-steps
+        included) calls after the position and velocity stages and before actuation, so a step
+        stays ``mjw.step`` itself: nothing of forward is re-implemented here, and the launch is
+        captured in a CUDA graph with the rest.
+
+        Raises:
+            ValueError: a skin with an integrator or sensors the CPU path refuses it for
+                (:func:`rem2d_mj.impacts.stepped_skin`).
+            NotImplementedError: a skin with actuation disabled (Warp then skips the callback) or
+                with another control callback.
+        """
+        self.skin = stepped_skin(base)
+        if not self.skin:
+            return
+        mjw, m = self._mjw, self.model
+        if m.opt.disableflags & int(mjw.DisableBit.ACTUATION) or m.callback.control is not None:
+            raise NotImplementedError("a contact skin needs actuation on and no control callback of its own")
+        self._elliptic = int(m.opt.cone == mjw.ConeType.ELLIPTIC)
+        m.callback.control = self._apply_skin
+
+    def _apply_skin(self, m: Any, d: Any) -> None:
+        """The contact skin on the rows ``make_constraint`` made (Warp's ``control`` callback)."""
+        contact = d.contact
+        self._wp.launch(
+            self._kernels.skin,
+            dim=(d.nworld, d.njmax),
+            inputs=[
+                m.opt.timestep,
+                int(m.opt.disableflags),
+                self._elliptic,
+                d.njmax,
+                d.ne,
+                d.nf,
+                d.nl,
+                d.nefc,
+                d.efc.id,
+                contact.efc_address,
+                contact.dist,
+                contact.includemargin,
+                contact.solref,
+                contact.solimp,
+                float(self.skin),
+                d.efc.margin,
+                d.efc.aref,
+            ],
+        )
+
     def _physics_step(self) -> None:
         """One physics step of every world, with the model's impact rule (``Stepper``'s, per world).
 
         After the step every running world's contacts are found at its new state; a world with one
-        more than ``rule_depth`` below its resting distance takes the step again from its start as
+        more than ``rule_depth`` below its resting distance (the contact's margin less the skin:
+        the check reads the contacts collision made, which the skin leaves alone) takes the step
+        again from its start as
         ``rule_substeps`` sub-steps. Batched stepping cannot step some worlds only, so all worlds
         take the sub-steps and those that keep their step get its result back.
         """
@@ -261,6 +337,7 @@ class _Group:
                 contact.worldid,
                 contact.type,
                 self.done,
+                float(self.skin),
                 float(self.rule_depth),
                 self.redo,
                 self.any_redo,

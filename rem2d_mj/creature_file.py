@@ -10,6 +10,8 @@ a plain MuJoCo program needs to replay the evaluation, as ``<custom>`` numeric d
   step cap, the x past which a run ends with a time bonus, and the root's x in the build pose;
 * ``rem2d_impacts`` (from the scene template): ``[substeps, depth]``, the impact rule of
   :mod:`rem2d_mj.impacts`;
+* ``rem2d_skin`` (from the scene template): ``[skin]``, the contacts' skin in m
+  (:func:`rem2d_mj.impacts.contact_skin`);
 * ``m{i}_controller`` for each motor (the tendon ``m{i}_servo``): ``[amplitude, phase,
   frequency, offset]`` of its sine (rad, rad, rad/s, rad), and ``m{i}_feedback``
   ``[k_angle, k_contact, k_orientation]`` for a closed-loop joint.

@@ -31,9 +31,13 @@ import math
 import mujoco
 import numpy as np
 
-__all__ = ["IMPACTS_NUMERIC", "Stepper", "impact_rule", "step_plan"]
+__all__ = [
+    "IMPACTS_NUMERIC", "SKIN_NUMERIC", "Stepper", "apply_skin", "contact_skin", "impact_rule", "step_plan",
+    "stepped_skin",
+]
 
 IMPACTS_NUMERIC = "rem2d_impacts"
+SKIN_NUMERIC = "rem2d_skin"
 
 # what a step changes, to take it again from its start: the state less the user's inputs (controls,
 # applied forces, mocap poses, equality switches, user data), which no step changes
@@ -61,6 +65,63 @@ def impact_rule(model: mujoco.MjModel) -> tuple[int, float]:
             f"model numeric {IMPACTS_NUMERIC}: expected [substeps >= 1, depth >= 0], got {values.tolist()}"
         )
     return int(values[0]), float(values[1])
+
+
+def contact_skin(model: mujoco.MjModel) -> float:
+    """The model's contact skin in m: 0 (none) without ``rem2d_skin``.
+
+    Box2D makes a contact as soon as two shapes are within their skins (0.02 m for a box on the
+    ground, 0.01 m for a disc) and lets it sink 0.005 m (its linear slop) before its position step
+    pushes back: within that top 0.005 m a contact stops the approach and nothing else. Here the
+    modules' geom margins are the skins (contacts are made there), and after every position stage
+    each contact row's margin is lowered by ``skin`` to its resting distance, or to the contact's
+    own distance where that is higher, so a contact in its skin has no position feedback: the
+    solver only takes away its approach speed (:func:`apply_skin`).
+
+    Raises:
+        ValueError: the numeric is not ``[skin >= 0 (m)]``.
+    """
+    index = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, SKIN_NUMERIC)
+    if index < 0:
+        return 0.0
+    adr, size = int(model.numeric_adr[index]), int(model.numeric_size[index])
+    value = float(model.numeric_data[adr]) if size == 1 else math.nan
+    if not (math.isfinite(value) and value >= 0):
+        raise ValueError(
+            f"model numeric {SKIN_NUMERIC}: expected [skin >= 0 (m)], "
+            f"got {model.numeric_data[adr : adr + size].tolist()}"
+        )
+    return value
+
+
+def stepped_skin(model: mujoco.MjModel) -> float:
+    """:func:`contact_skin`, for a model that :class:`Stepper` (or the C loop) is to step.
+
+    Raises:
+        ValueError: the model has a skin but an integrator (RK4) or sensors whose stages the skin
+            cannot be put between (it needs ``mj_forwardSkip`` past the position stage).
+    """
+    skin = contact_skin(model)
+    if skin and not step_plan(model)[0]:
+        raise ValueError(
+            f"model numeric {SKIN_NUMERIC}: a contact skin needs the Euler, implicit or implicitfast "
+            "integrator and no sensors"
+        )
+    return skin
+
+
+def apply_skin(data: mujoco.MjData, skin: float) -> None:
+    """Set every contact row's margin (the distance its position feedback pushes towards) to its
+    contact's margin less ``skin``, or to the row's own distance where that is higher: the
+    contact stops its approach speed and has no position feedback while it is within ``skin`` of
+    its margin. Call it after ``mj_fwdPosition`` and before the velocity stage
+    (``mj_forwardSkip(..., mjSTAGE_POS, ...)``), which computes the rows' reference accelerations
+    from these margins. It reads the contacts' own margins, so applying it twice changes nothing
+    (code that recomputed the position stage in between, a hook's ``mj_forward``, is undone)."""
+    first, n = data.ne + data.nf + data.nl, data.nefc  # MuJoCo puts the contacts' rows last
+    if n > first:
+        lowered = data.contact.includemargin[data.efc_id[first:n]] - skin
+        np.maximum(lowered, data.efc_pos[first:n], out=data.efc_margin[first:n])
 
 
 def step_plan(model: mujoco.MjModel) -> tuple[bool, bool]:
@@ -96,7 +157,7 @@ class Stepper:
         impacts: how many physics steps were taken again in sub-steps so far.
     """
 
-    __slots__ = ("_data", "_depth", "_integrate", "_model", "_nstep", "_skip", "_state", "_substeps",
+    __slots__ = ("_data", "_depth", "_integrate", "_model", "_nstep", "_skin", "_skip", "_state", "_substeps",
                  "_time", "impacts")
 
     def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, nstep: int = 1) -> None:
@@ -106,6 +167,7 @@ class Stepper:
         self._time = math.nan  # data.time where this stepper last computed the position stage
         self._skip, euler = step_plan(model)
         self._integrate = mujoco.mj_Euler if euler else mujoco.mj_implicit
+        self._skin = stepped_skin(model)
         self.impacts = 0
 
     @property
@@ -116,6 +178,9 @@ class Stepper:
     def __call__(self) -> None:
         """Take the physics steps of one call; raises ``mujoco.FatalError`` as ``mj_step`` does."""
         m, d = self._model, self._data
+        if self._skin:
+            self._call_with_skin()
+            return
         if self._substeps <= 1:
             mujoco.mj_step(m, d, self._nstep)
             return
@@ -148,3 +213,51 @@ class Stepper:
                     m.opt.timestep = h
                 mujoco.mj_fwdPosition(m, d)
             self._time = d.time
+
+    # -- with a contact skin (contact_skin): every position stage is followed by apply_skin, so a
+    # step is mj_step's parts, in its order, with the skin applied between the position stage and
+    # the velocity stage
+
+    def _position(self) -> None:
+        """The position stage at the current state, with the skin; remembered for its time."""
+        mujoco.mj_fwdPosition(self._model, self._data)
+        apply_skin(self._data, self._skin)
+        self._time = self._data.time
+
+    def _step_with_skin(self) -> None:
+        """``mj_step`` at the model's current timestep, its contacts with the skin."""
+        m, d = self._model, self._data
+        start = d.time
+        mujoco.mj_checkPos(m, d)
+        mujoco.mj_checkVel(m, d)
+        if d.time != start or d.time != self._time:  # reset by the checks, or not computed here
+            self._position()
+        else:  # computed here after the last step; other code may have recomputed it since
+            apply_skin(d, self._skin)
+        mujoco.mj_forwardSkip(m, d, _POSITION_STAGE, 0)
+        mujoco.mj_checkAcc(m, d)
+        self._integrate(m, d)
+
+    def _call_with_skin(self) -> None:
+        m, d = self._model, self._data
+        state, depth, rule = self._state, self._depth, self._substeps > 1
+        for _ in range(self._nstep):
+            if not rule:
+                self._step_with_skin()
+                continue
+            mujoco.mj_getState(m, d, state, _STATE)
+            self._step_with_skin()
+            self._position()
+            # a contact more than depth below its resting distance (the row's margin, as the skin
+            # left it: a row within its skin has its own distance as its margin)
+            if d.ncon and _too_deep(d.efc_pos.tolist(), d.efc_margin.tolist(), d.ne + d.nf + d.nl, depth):
+                self.impacts += 1
+                mujoco.mj_setState(m, d, state, _STATE)
+                h = m.opt.timestep
+                m.opt.timestep = h / self._substeps
+                try:
+                    for _ in range(self._substeps):
+                        self._step_with_skin()
+                finally:
+                    m.opt.timestep = h
+                self._position()

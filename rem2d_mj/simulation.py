@@ -44,7 +44,7 @@ from rem2d_mj.episode import (
     root_joints,
 )
 from rem2d_mj.errors import ConfigError
-from rem2d_mj.impacts import _STATE, Stepper, impact_rule, step_plan
+from rem2d_mj.impacts import _STATE, Stepper, impact_rule, step_plan, stepped_skin
 from rem2d_mj.servo import SERVO_GAIN, Servo
 
 __all__ = [
@@ -163,7 +163,7 @@ def loop_plan(model: mujoco.MjModel, config: SimConfig = SimConfig()) -> LoopPla
         state_sig=int(_STATE), x_adr=qpos[0], max_steps=config.max_steps,
         check_every=CHECK_EVERY, nwarnings=len(_C_WARNINGS), warnings=_C_WARNINGS_ADDRESS,
         hinge_qpos=hinges.ctypes.data, clock_dof=clocks.ctypes.data, state=saved.ctypes.data,
-        gain=SERVO_GAIN, depth=depth, x0=x0, wall_speed=config.wall_speed,
+        gain=SERVO_GAIN, depth=depth, skin=stepped_skin(model), x0=x0, wall_speed=config.wall_speed,
         bonus_x=config.bonus_x, max_speed=MAX_SPEED, max_root_jump=MAX_ROOT_JUMP,
     )
     return LoopPlan(config, setup, (hinges, clocks, saved), body, model.ntendon)

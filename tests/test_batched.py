@@ -126,3 +126,73 @@ def test_the_impact_rule_takes_the_same_landing_steps_again_as_the_default_path(
     assert batched_evaluator.last_impacts == expected, (batched_evaluator.last_impacts, expected)
     for result in results:
         assert abs(result.fitness - 5.0) < 1e-3 and result.flags == ()
+
+
+def _contact_rows(pos: np.ndarray, margin: np.ndarray, delta: np.ndarray) -> np.ndarray:
+    """The distinct contact rows (distance, margin, change of reference acceleration), rounded: the
+    engines make different numbers of contact points for one contact (C's cylinder-box two, Warp's
+    sphere-box one) in their own order."""
+    return np.unique(np.c_[pos, margin, delta].round(4), axis=0)
+
+
+@needs_warp
+def test_the_skin_lowers_the_contact_rows_as_the_default_path(batched_evaluator) -> None:
+    # a lone module at rest (its contacts within the skin: no position feedback) and pushed deeper
+    # than its resting distance with a speed (a position term towards margin - skin): Warp's rows
+    # after its forward (with the skin's callback) are MuJoCo's after apply_skin. The change of the
+    # reference acceleration is compared (with less without the skin), which the skin alone makes.
+    from rem2d_mj.batched import _Group, _warp
+    from rem2d_mj.episode import root_joints
+    from rem2d_mj.evaluation import EvalConfig
+    from rem2d_mj.impacts import apply_skin, contact_skin
+
+    wp, mjw, _ = _warp()
+    pos_stage = int(mujoco.mjtStage.mjSTAGE_POS)
+    for shape in (Rectangle(1.0, 0.76), Disc(0.5)):
+        blueprint = Blueprint((Node(shape),))
+        model = prepare(blueprint).model
+        skin = contact_skin(model)
+        assert skin > 0
+        data = mujoco.MjData(model)
+        stepper = Stepper(model, data, substeps_for(model))
+        for _ in range(60):  # landed and at rest
+            stepper()
+        qpos, qvel, *_ = root_joints(model)
+        group = _Group([model.__copy__()], [place(blueprint)], EvalConfig(), "cpu", None, None)
+        for deeper in (0.0, 0.008):
+            if deeper:  # into the ground, moving down and forward
+                data.qpos[qpos[1]] -= deeper
+                data.qvel[qvel[0]], data.qvel[qvel[1]] = 0.2, -0.3
+            expected = []
+            for s in (skin, 0.0):
+                mujoco.mj_fwdPosition(model, data)
+                apply_skin(data, s)
+                mujoco.mj_forwardSkip(model, data, pos_stage, 0)
+                first = data.ne + data.nf + data.nl
+                expected.append((data.efc_pos[first:].copy(), data.efc_margin[first:].copy(),
+                                 data.efc_aref[first:].copy()))
+            got = []
+            with wp.ScopedDevice("cpu"):
+                group.data.qpos.assign(data.qpos[None].astype(np.float32))
+                group.data.qvel.assign(data.qvel[None].astype(np.float32))
+                for control in (group.model.callback.control, None):
+                    group.model.callback.control = control
+                    mjw.forward(group.model, group.data)
+                    d = group.data
+                    first = int(d.ne.numpy()[0] + d.nf.numpy()[0] + d.nl.numpy()[0])
+                    rows = slice(first, int(d.nefc.numpy()[0]))
+                    efc = d.efc
+                    got.append(tuple(x.numpy()[0, rows].copy() for x in (efc.pos, efc.margin, efc.aref)))
+                group.model.callback.control = group._apply_skin
+            (pos, margin, aref), (_, margin0, aref0) = expected
+            (wpos, wmargin, waref), (_, _, waref0) = got
+            assert len(pos) and len(wpos)
+            if deeper:  # below the resting distance: that is the margin
+                assert np.all(pos < margin0 - skin)
+                np.testing.assert_allclose(margin, margin0 - skin)
+            else:  # within the skin: the margin is the distance (no position feedback)
+                assert np.all(pos > margin0 - skin)
+                np.testing.assert_array_equal(margin, pos)
+            cpu = _contact_rows(pos, margin, aref - aref0)
+            warp = _contact_rows(wpos, wmargin, waref - waref0)
+            np.testing.assert_allclose(warp, cpu, atol=2e-4)

@@ -19,7 +19,7 @@ from rem2d_mj.blueprint import Blueprint, Node
 from rem2d_mj.controller import sine_targets_of
 from rem2d_mj.encodings import ENCODING_NAMES, get_encoding
 from rem2d_mj.evaluation import EvalConfig, EvaluationResult, Evaluator, Prepared, prepare, run
-from rem2d_mj.impacts import IMPACTS_NUMERIC
+from rem2d_mj.impacts import IMPACTS_NUMERIC, SKIN_NUMERIC
 from rem2d_mj.mjcf import build_spec
 from rem2d_mj.modules import Rectangle
 from rem2d_mj.morphology import place
@@ -132,9 +132,13 @@ def _with_model(bp: Blueprint, change: Callable[[mujoco.MjSpec], None]) -> Calla
     [
         lambda spec: setattr(spec.numeric(IMPACTS_NUMERIC), "data", [1.0, 0.01]),  # no impact rule
         lambda spec: setattr(spec.option, "integrator", mujoco.mjtIntegrator.mjINT_EULER),
-        lambda spec: setattr(spec.option, "integrator", mujoco.mjtIntegrator.mjINT_RK4),  # never skips
+        lambda spec: setattr(spec.numeric(SKIN_NUMERIC), "data", [0.0]),  # no skin
+        lambda spec: (  # never skips (so it has no skin, which needs to)
+            setattr(spec.option, "integrator", mujoco.mjtIntegrator.mjINT_RK4),
+            setattr(spec.numeric(SKIN_NUMERIC), "data", [0.0]),
+        ),
     ],
-    ids=["no-rule", "euler", "rk4"],
+    ids=["no-rule", "euler", "no-skin", "rk4"],
 )
 def test_other_models_score_the_same(change: Callable[[mujoco.MjSpec], None]) -> None:
     rng = np.random.default_rng(6)
@@ -274,10 +278,11 @@ def test_the_c_loop_steps_without_mujocos_clock_and_puts_it_back() -> None:
     prepared = prepare(random_blueprint(np.random.default_rng(8)), config)
     data = mujoco.MjData(prepared.model)
     run(prepared, data, config, plan=loop_plan(prepared.model, config.simulation))
-    step = data.timer[int(mujoco.mjtTimer.mjTIMER_STEP)]
-    assert step.number > 0 and step.duration == 0.0  # stepped, the clock never read
+    # (with the contacts' skin a step is mj_step's parts, so the forward pass's timer counts it)
+    forward = data.timer[int(mujoco.mjtTimer.mjTIMER_FORWARD)]
+    assert forward.number > 0 and forward.duration == 0.0  # stepped, the clock never read
     mujoco.mj_step(prepared.model, data)  # the bindings' clock is back
-    assert step.duration > 0.0
+    assert forward.duration > 0.0
 
 
 @needs_loop

@@ -15,8 +15,8 @@ from hypothesis import given, settings
 
 from rem2d_mj.blueprint import Blueprint, Node
 from rem2d_mj.evaluation import prepare
-from rem2d_mj.impacts import IMPACTS_NUMERIC, Stepper, impact_rule
-from rem2d_mj.modules import Disc, Rectangle
+from rem2d_mj.impacts import IMPACTS_NUMERIC, SKIN_NUMERIC, Stepper, apply_skin, contact_skin, impact_rule
+from rem2d_mj.modules import Disc, Rectangle, Site
 from tests.strategies import blueprints
 
 ELITES = Path(__file__).with_name("data") / "original_elites.jsonl"
@@ -38,7 +38,7 @@ def _replay_example() -> ModuleType:
 def reference_step(model: mujoco.MjModel, data: mujoco.MjData, state: np.ndarray) -> bool:
     """One physics step of the model's rule as the replay example takes it; whether it was redone."""
     substeps, depth = impact_rule(model)
-    return bool(_replay_example().physics_step(model, data, substeps, depth, state))
+    return bool(_replay_example().physics_step(model, data, substeps, depth, contact_skin(model), state))
 
 
 def _drive(model: mujoco.MjModel, data: mujoco.MjData, k: int) -> None:
@@ -54,6 +54,82 @@ def _elite(index: int) -> Blueprint:
 def test_the_scene_carries_the_rule() -> None:
     model = prepare(Blueprint((Node(Rectangle(1.0, 0.8)),))).model
     assert impact_rule(model) == (4, 0.01)
+
+
+def test_the_scene_carries_box2ds_skins() -> None:
+    # contacts are made at Box2D's skins (0.02 m for a box, 0.01 m for a disc) and rest 0.005 m lower
+    model = prepare(Blueprint((Node(Rectangle(1.0, 0.8)), Node(Disc(0.3), parent=0, site=Site.TOP)))).model
+    modules = model.geom_contype == 2
+    box, disc = modules & (model.geom_type == mujoco.mjtGeom.mjGEOM_BOX), modules & (
+        model.geom_type == mujoco.mjtGeom.mjGEOM_CYLINDER
+    )
+    assert (model.geom_margin[box] == 0.02).all() and (model.geom_margin[disc] == 0.01).all()
+    assert contact_skin(model) == 0.005
+
+
+def _no_skin(model: mujoco.MjModel) -> None:
+    """Set the model's contact skin to 0 (the margin is then the resting distance)."""
+    index = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, SKIN_NUMERIC)
+    model.numeric_data[model.numeric_adr[index]] = 0
+
+
+def _module_above_ground(shape: Rectangle | Disc, height: float) -> tuple[mujoco.MjModel, mujoco.MjData, int]:
+    """A lone module at rest with its lowest point ``height`` above the flat start (at z 5)."""
+    model = prepare(Blueprint((Node(shape),))).model
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    root = int(model.jnt_bodyid[0])
+    half = shape.height / 2 if isinstance(shape, Rectangle) else shape.radius
+    data.qpos[1] += 5.0 + height - (data.xpos[root][2] - half)
+    return model, data, root
+
+
+def _height(model: mujoco.MjModel, data: mujoco.MjData, root: int, half: float) -> float:
+    mujoco.mj_kinematics(model, data)
+    return float(data.xpos[root][2] - half - 5.0)
+
+
+@pytest.mark.parametrize("shape", [Rectangle(1.0, 0.8), Disc(0.4)], ids=["box", "disc"])
+def test_a_module_within_its_skin_stays_and_one_below_it_is_pushed_to_rest(shape: Rectangle | Disc) -> None:
+    # as Box2D's contacts: within the skin a contact only stops the approach (no push up, no sinking
+    # to rest), below the resting distance it pushes back to it
+    half = shape.height / 2 if isinstance(shape, Rectangle) else shape.radius
+    rest = 0.015 if isinstance(shape, Rectangle) else 0.005
+    for start, end in ((rest + 0.003, rest + 0.003), (rest - 0.004, rest)):
+        model, data, root = _module_above_ground(shape, start)
+        stepper = Stepper(model, data)
+        for _ in range(100):
+            stepper()
+        assert data.ncon > 0 and abs(_height(model, data, root, half) - end) < 1e-4, (start, end)
+    # without the skin the first one sinks to its (then) resting distance, the margin
+    model, data, root = _module_above_ground(shape, rest + 0.003)
+    _no_skin(model)
+    model.geom_margin[model.geom_contype == 2] = rest
+    model.body_margin[model.body_margin > 0] = rest  # the compiler's per-body copy of the margin
+    stepper = Stepper(model, data)
+    for _ in range(100):
+        stepper()
+    assert abs(_height(model, data, root, half) - rest) < 1e-4
+
+
+def test_the_skin_leaves_a_row_within_it_no_position_feedback() -> None:
+    model, data, _ = _module_above_ground(Rectangle(1.0, 0.8), 0.017)
+    mujoco.mj_fwdPosition(model, data)
+    rows = slice(data.ne + data.nf + data.nl, data.nefc)
+    pos, margin = data.efc_pos[rows].copy(), data.efc_margin[rows].copy()
+    assert len(pos) and (margin == 0.02).all()
+    apply_skin(data, 0.005)
+    assert np.array_equal(data.efc_margin[rows], np.maximum(margin - 0.005, pos))
+    assert np.array_equal(data.efc_margin[rows], pos)  # all within the skin: their own distance
+
+
+@pytest.mark.parametrize("values", [[-0.001], [float("nan")], [0.005, 0.0]])
+def test_a_malformed_skin_is_refused(values: list[float]) -> None:
+    spec = prepare(Blueprint((Node(Disc(0.3)),))).spec
+    assert spec is not None
+    spec.numeric(SKIN_NUMERIC).data = values
+    with pytest.raises(ValueError, match=SKIN_NUMERIC):
+        contact_skin(spec.compile())
 
 
 @settings(max_examples=15, deadline=None)
@@ -90,10 +166,11 @@ def test_a_landing_is_taken_in_sub_steps_and_changes_the_trajectory() -> None:
     assert not np.array_equal(a.qpos, b.qpos)
 
 
-def test_without_the_rule_the_stepper_is_mj_step() -> None:
+def test_without_the_rule_and_the_skin_the_stepper_is_mj_step() -> None:
     model = prepare(_elite(3)).model
     adr = model.numeric_adr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, IMPACTS_NUMERIC)]
     model.numeric_data[adr] = 1.0  # substeps 1: off
+    _no_skin(model)
     a, b = mujoco.MjData(model), mujoco.MjData(model)
     stepper = Stepper(model, a, nstep=2)
     assert not stepper.active
@@ -144,3 +221,13 @@ def test_the_depth_check_on_plain_floats_is_numpys() -> None:
             pos[-1] = margin[-1] - 0.01
         expected = bool((pos[first:] < margin[first:] - 0.01).any())
         assert _too_deep(pos.tolist(), margin.tolist(), first, 0.01) == expected
+
+
+def test_a_skin_on_a_model_whose_stages_it_cannot_enter_is_refused() -> None:
+    # RK4 recomputes the position stage inside its integration, where the skin cannot be applied
+    spec = prepare(Blueprint((Node(Disc(0.3)),))).spec
+    assert spec is not None
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_RK4
+    model = spec.compile()
+    with pytest.raises(ValueError, match=SKIN_NUMERIC):
+        Stepper(model, mujoco.MjData(model))

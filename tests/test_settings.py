@@ -14,7 +14,8 @@ CHOSEN_TIMESTEP = 0.02  # s: the original's Box2D step (docs/fidelity.md)
 CHOSEN_SUBSTEPS = 1
 MOTOR_TORQUE = 50.0  # N m
 # m: Box2D's skin less its slop
-CONTACT_MARGIN = {int(mujoco.mjtGeom.mjGEOM_BOX): 0.015, int(mujoco.mjtGeom.mjGEOM_CYLINDER): 0.005}
+# Box2D's skins: contacts are made there (and rest rem2d_skin, 0.005 m, lower)
+CONTACT_MARGIN = {int(mujoco.mjtGeom.mjGEOM_BOX): 0.02, int(mujoco.mjtGeom.mjGEOM_CYLINDER): 0.01}
 
 
 def test_the_scene_uses_the_chosen_settings() -> None:

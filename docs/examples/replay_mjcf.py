@@ -1,7 +1,7 @@
 """Replay rem2d-mj creature files with plain MuJoCo and print their fitness, one line per file.
 
 Needs only ``mujoco`` and ``numpy``: a creature file holds the model as it was simulated and, as
-custom numeric data, the episode's rules, the impact rule and each joint's sine controller
+custom numeric data, the episode's rules, the impact rule, the contacts' skin and each joint's sine controller
 (``rem2d_mj/creature_file.py`` describes them). Open-loop controllers only (the paper's).
 
     python replay_mjcf.py best.xml [more.xml ...]
@@ -15,22 +15,44 @@ import numpy as np
 STATE = mujoco.mjtState.mjSTATE_INTEGRATION
 
 
-def physics_step(model, data, substeps, depth, state):
+def position_stage(model, data, skin):
+    """MuJoCo's position stage, then the contacts' skin (rem2d_mj/impacts.py, ``apply_skin``): each
+    contact row's margin is lowered by ``skin`` to its resting distance, or to the row's own
+    distance where that is higher, so a contact within its skin only stops the approach."""
+    mujoco.mj_fwdPosition(model, data)
+    rows = slice(data.ne + data.nf + data.nl, data.nefc)  # the contacts' rows come last
+    data.efc_margin[rows] = np.maximum(data.efc_margin[rows] - skin, data.efc_pos[rows])
+
+
+def step(model, data, skin):
+    """``mj_step`` (this scene's implicitfast integrator), the contacts with their skin."""
+    if not skin:
+        mujoco.mj_step(model, data)
+        return
+    mujoco.mj_checkPos(model, data)
+    mujoco.mj_checkVel(model, data)
+    position_stage(model, data, skin)
+    mujoco.mj_forwardSkip(model, data, mujoco.mjtStage.mjSTAGE_POS, 0)
+    mujoco.mj_checkAcc(model, data)
+    mujoco.mj_implicit(model, data)
+
+
+def physics_step(model, data, substeps, depth, skin, state):
     """One physics step with the impact rule (rem2d_mj/impacts.py): a step after which a contact is
-    more than ``depth`` below its margin is taken again from its start as ``substeps`` sub-steps.
-    Returns whether it was."""
+    more than ``depth`` below its resting distance is taken again from its start as ``substeps``
+    sub-steps. Returns whether it was."""
     mujoco.mj_getState(model, data, state, STATE)
-    mujoco.mj_step(model, data)
+    step(model, data, skin)
     if substeps <= 1:
         return False
-    mujoco.mj_kinematics(model, data)
-    mujoco.mj_collision(model, data)  # the contacts at the new positions
-    n = data.ncon
-    if n and np.any(data.contact.dist[:n] < data.contact.includemargin[:n] - depth):
+    position_stage(model, data, skin)  # the contacts at the new positions
+    rows = slice(data.ne + data.nf + data.nl, data.nefc)
+    if data.ncon and np.any(data.efc_pos[rows] < data.efc_margin[rows] - depth):
         mujoco.mj_setState(model, data, state, STATE)
         h = model.opt.timestep
         model.opt.timestep = h / substeps
-        mujoco.mj_step(model, data, substeps)
+        for _ in range(substeps):
+            step(model, data, skin)
         model.opt.timestep = h
         return True
     return False
@@ -53,6 +75,7 @@ def replay(path: str) -> float:
     amplitude, phase, frequency, offset = np.array(sine, dtype=np.float64).reshape(-1, 4).T
     steps = round(control_dt / model.opt.timestep)  # physics steps per control step
     impact_substeps, impact_depth = model.numeric("rem2d_impacts").data  # [substeps, depth (m)]
+    (skin,) = model.numeric("rem2d_skin").data  # the contacts' skin (m)
     state = np.empty(mujoco.mj_stateSize(model, STATE))
     root_x = model.jnt_qposadr[model.joint("root_x").id]  # the root's x slide, found by its name
 
@@ -62,7 +85,7 @@ def replay(path: str) -> float:
         # the motor: turn each joint at gain * (target - angle) rad/s, with at most 50 N m
         data.qvel[clock_dof] = gain * (target - data.qpos[hinge_qpos])
         for _ in range(steps):
-            physics_step(model, data, int(impact_substeps), impact_depth, state)
+            physics_step(model, data, int(impact_substeps), impact_depth, skin, state)
         x = root_x0 + data.qpos[root_x]  # the root's x
         wall += wall_speed
         if wall > x or x < 0.0:  # the wall of death passed the root: the previous x counts
