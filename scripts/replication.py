@@ -24,6 +24,18 @@ ones are named profiles, e.g. ``--rem2d compat-original=DIR``; the original's ow
 and the figures into ``--out``. Every measure is computed the same way for both engines, from the
 runs' blueprints with rem2d-mj's simplified TED.
 
+``summarize --original-summary FILE`` (instead of ``--original DIR``) takes the original's column from
+a previous ``summary.json`` rather than from its runs: the original's runs (about 2 core-hours) do
+not depend on rem2d-mj's simulated world, so when that world changes only rem2d-mj's columns have to
+be recomputed, and the original's run directories need not be kept. What the claims, the pairwise
+p-values and the faithfulness use is all in the stored column (``columns["gym_rem2D"]``: per-run
+``best``, ``ted_runs``, ...), and C1/C2 come from its stored sweep effects (``sweep["gym_rem2D"]``),
+so these are recomputed exactly as from the runs. The figures get what the summary allows: the
+original's per-run best in ``best_boxplot.png`` and its mean TED per generation in ``ted.png``, but
+no curves in ``fitness.png`` (a note in its legends says so); its sweep figure
+(``sweep_gym_rem2D.png``) cannot be redrawn without the sweep's cells, so one already in ``--out`` is
+kept and listed.
+
 Usage::
 
     python scripts/replication.py original --original-dir ORIG --original-python ORIG_VENV/bin/python \
@@ -31,6 +43,9 @@ Usage::
     python scripts/replication.py original-sweep --original-dir ORIG --original-python ORIG_VENV/bin/python \
         --out results/original --worker 1/2    # and --worker 2/2 in a second process
     python scripts/replication.py summarize --original results/original \
+        --rem2d rem2d-mj=results/default --rem2d compat-original=results/original-profile \
+        --out docs/replication
+    python scripts/replication.py summarize --original-summary docs/replication/summary.json \
         --rem2d rem2d-mj=results/default --rem2d compat-original=results/original-profile \
         --out docs/replication
 """
@@ -93,6 +108,8 @@ class Column:
 
     name: str
     runs: dict[str, list[RunData]] = field(default_factory=dict)
+    # instead of runs: the column's ``column_summary`` read from a previous summary.json
+    stored: dict[str, Any] | None = None
 
 
 # ---------------------------------------------------------------- reading runs
@@ -143,6 +160,56 @@ def read_original(root: Path) -> Column:
         dirs = sorted(root.glob(f"{encoding}_s*/done"), key=lambda p: int(p.parent.name.split("_s")[1]))
         column.runs[encoding] = [read_original_run(d.parent) for d in dirs]
     return column
+
+
+# what claims_for, pairwise, faithfulness and tables_markdown read of a column's encoding
+STORED_KEYS = ("runs", "best", "best_median", "best_iqr", "best_outliers", "ted", "ted_runs",
+               "elite_turnover", "map_jump", "unique_shapes")
+# what sweep_claims_from_effects reads of an encoding's sweep effects
+EFFECT_KEYS = ("fitness_range_over_morphology_rate", "fitness_p_morphology_rate", "ted_p_controller_rate",
+               "ted_p_morphology_rate")
+
+
+def _generation_keys(values: dict[str, Any]) -> dict[int, Any]:
+    """JSON's string keys of a per-generation dict back to the ints ``column_summary`` writes."""
+    return {int(g): v for g, v in values.items()}
+
+
+def read_original_summary(file: Path) -> tuple[Column, dict[str, Any] | None]:
+    """The original's column summary and sweep effects (None: none stored) from a previous summary.json.
+
+    A ``ValueError`` with a one-line reason if the file cannot be read or lacks the original's column.
+    """
+    try:
+        data = json.loads(file.read_text())
+    except (OSError, ValueError) as error:  # JSONDecodeError and UnicodeDecodeError are ValueErrors
+        raise ValueError(f"cannot read it ({error})") from None
+    columns = data.get("columns") if isinstance(data, dict) else None
+    stored = columns.get(ENGINE) if isinstance(columns, dict) else None
+    if not isinstance(stored, dict) or not stored:
+        raise ValueError(f"it has no column of the original (columns[{ENGINE!r}])")
+    summary: dict[str, Any] = {}
+    for encoding, values in stored.items():
+        if encoding not in ENCODING_NAMES or not isinstance(values, dict):
+            raise ValueError(f"columns[{ENGINE!r}][{encoding!r}] is not an encoding's summary")
+        missing = [k for k in STORED_KEYS if k not in values]
+        if missing:
+            raise ValueError(f"columns[{ENGINE!r}][{encoding!r}] lacks {', '.join(missing)}")
+        try:
+            ted, ted_runs = _generation_keys(values["ted"]), _generation_keys(values["ted_runs"])
+        except (AttributeError, TypeError, ValueError):
+            raise ValueError(
+                f"columns[{ENGINE!r}][{encoding!r}]: ted/ted_runs are not per generation"
+            ) from None
+        summary[encoding] = {**values, "ted": ted, "ted_runs": ted_runs}
+    sweeps = data.get("sweep")
+    effects = sweeps.get(ENGINE) if isinstance(sweeps, dict) else None
+    if effects is not None:
+        if not isinstance(effects, dict) or not all(
+            isinstance(e, dict) and all(k in e for k in EFFECT_KEYS) for e in effects.values()
+        ):
+            raise ValueError(f"sweep[{ENGINE!r}] is not the sweep's effects per encoding")
+    return Column(ENGINE, stored=summary), effects
 
 
 def read_rem2d(name: str, root: Path) -> Column:
@@ -308,8 +375,15 @@ def _trees_over_networks(values: dict[str, float]) -> float:
 Agreement = float | None  # share of the claim's parts that hold; None: not testable
 
 
-def claims_for(summary: dict[str, Any], sweep: dict[str, Any] | None) -> dict[str, tuple[str, Agreement]]:
-    """Per claim: the measured numbers as text, and the share of its parts that hold (None: not testable)."""
+def claims_for(
+    summary: dict[str, Any], sweep: dict[str, Any] | None, effects: dict[str, Any] | None = None
+) -> dict[str, tuple[str, Agreement]]:
+    """Per claim: the measured numbers as text, and the share of its parts that hold (None: not testable).
+
+    C1 and C2 come from the sweep's cells (``sweep``) or, where the cells are not at hand (the
+    original read from a stored summary), from their stored ``sweep_effects`` (``effects``): the
+    claims need only the effects, so both give the same.
+    """
     out: dict[str, tuple[str, Agreement]] = {}
     if len(summary) < len(ENCODING_NAMES):
         return {c: ("not run", None) for c in PAPER}
@@ -350,7 +424,10 @@ def claims_for(summary: dict[str, Any], sweep: dict[str, Any] | None) -> dict[st
              max(uniq["cppn"], uniq["ce"]) < min(uniq["direct"], uniq["lsystem"])]
         ),
     )
-    out.update(sweep_claims(sweep) if sweep else {c: ("not run", None) for c in ("C1", "C2")})
+    if effects is None and sweep:
+        effects = sweep_effects(sweep)
+    not_run: dict[str, tuple[str, Agreement]] = {c: ("not run", None) for c in ("C1", "C2")}
+    out.update(sweep_claims_from_effects(effects) if effects else not_run)
     return out
 
 
@@ -426,7 +503,11 @@ def sweep_effects(sweep: dict[str, Any]) -> dict[str, Any]:
 
 
 def sweep_claims(sweep: dict[str, Any]) -> dict[str, tuple[str, Agreement]]:
-    effects = sweep_effects(sweep)
+    return sweep_claims_from_effects(sweep_effects(sweep))
+
+
+def sweep_claims_from_effects(effects: dict[str, Any]) -> dict[str, tuple[str, Agreement]]:
+    """C1 and C2 from ``sweep_effects``' output (all they need of the sweep)."""
     if not {"direct", "lsystem"} <= set(effects):
         return {"C1": ("not run", None), "C2": ("not run", None)}
     d, ls = effects["direct"], effects["lsystem"]
@@ -461,6 +542,29 @@ def _column_runs(columns: list[Column], encoding: str) -> Iterator[tuple[Column,
             yield c, runs
 
 
+def _column_best(columns: list[Column], encoding: str) -> Iterator[tuple[Column, list[float]]]:
+    """Each column's accumulated best per run of ``encoding``, from its runs or its stored summary."""
+    for c in columns:
+        runs = c.runs.get(encoding) or []
+        if runs:
+            yield c, [r.accumulated_best for r in runs]
+        elif c.stored and encoding in c.stored:
+            yield c, c.stored[encoding]["best"]
+
+
+def _column_ted(columns: list[Column], encoding: str) -> Iterator[tuple[Column, list[int], list[float]]]:
+    """Each column's mean population TED per stored generation of ``encoding`` (runs or stored summary)."""
+    for c in columns:
+        runs = c.runs.get(encoding) or []
+        if runs:
+            gens = sorted(set.intersection(*(set(r.ted) for r in runs)))
+            yield c, gens, [np.mean([r.ted[g] for r in runs]) for g in gens]
+        elif c.stored and encoding in c.stored:
+            ted = c.stored[encoding]["ted"]
+            gens = sorted(ted)
+            yield c, gens, [ted[g] for g in gens]
+
+
 def _save(fig: Any, out: Path, file: str) -> str:
     """Lay out, write and close a figure; its file name."""
     import matplotlib.pyplot as plt
@@ -491,6 +595,8 @@ def plot(columns: list[Column], out: Path) -> list[str]:
             gens = np.arange(len(q50))
             ax.plot(gens, q50, color=colours[c.name], label=f"{c.name} (n={len(runs)})")
             ax.fill_between(gens, q25, q75, color=colours[c.name], alpha=0.15)
+        if any(c.stored and encoding in c.stored for c in columns):  # no per-generation best stored
+            ax.plot([], [], linestyle="none", label="the original: from the stored summary, no curves")
         ax.set_title(LABELS[encoding])
         ax.set_xlabel("generation")
     axes[0].set_ylabel("best so far (m), median and IQR")
@@ -501,8 +607,8 @@ def plot(columns: list[Column], out: Path) -> list[str]:
     fig, axes = plt.subplots(1, 4, figsize=(13, 3.2))
     for ax, encoding in zip(axes, ENCODING_NAMES, strict=True):
         data, names = [], []
-        for c, runs in _column_runs(columns, encoding):
-            data.append([r.accumulated_best for r in runs])
+        for c, best in _column_best(columns, encoding):
+            data.append(best)
             names.append(c.name)
         ax.boxplot(data)
         ax.set_xticks(range(1, len(names) + 1), names, fontsize=7)
@@ -512,9 +618,7 @@ def plot(columns: list[Column], out: Path) -> list[str]:
 
     fig, axes = plt.subplots(1, 4, figsize=(13, 3.2))
     for ax, encoding in zip(axes, ENCODING_NAMES, strict=True):
-        for c, runs in _column_runs(columns, encoding):
-            gens = sorted(set.intersection(*(set(r.ted) for r in runs)))
-            mean = [np.mean([r.ted[g] for r in runs]) for g in gens]
+        for c, gens, mean in _column_ted(columns, encoding):
             ax.plot(gens, mean, "o-", color=colours[c.name], label=c.name)
         ax.set_title(LABELS[encoding])
         ax.set_xlabel("generation")
@@ -625,8 +729,17 @@ def cmd_original_sweep(args: argparse.Namespace) -> int:
 
 
 def cmd_summarize(args: argparse.Namespace) -> int:
+    original: Column | None = None
+    stored_effects: dict[str, Any] | None = None  # the original's sweep effects, from --original-summary
+    if args.original_summary is not None:
+        try:
+            original, stored_effects = read_original_summary(args.original_summary)
+        except ValueError as error:
+            print(f"replication: --original-summary {args.original_summary}: {error}", file=sys.stderr)
+            return 2
     args.out.mkdir(parents=True, exist_ok=True)
-    original = read_original(args.original)
+    if original is None:
+        original = read_original(args.original)
     columns = [original]
     sweeps: dict[str, Any] = {}
     for item in args.rem2d:
@@ -639,17 +752,23 @@ def cmd_summarize(args: argparse.Namespace) -> int:
             return 2
         columns.append(read_rem2d(name, Path(folder)))
         sweeps[name] = read_sweep(Path(folder))
-    original_sweep = read_original_sweep(args.original)
-    if original_sweep:
-        sweeps[ENGINE] = original_sweep
-    summaries = {c.name: column_summary(c) for c in columns}
-    claims = {c.name: claims_for(summaries[c.name], sweeps.get(c.name)) for c in columns}
+    # the original's sweep: its cells from its runs, or (--original-summary) only its stored effects,
+    # which are all that C1, C2 and summary.json's "sweep" need; its figure needs the cells
+    effects: dict[str, Any] = {}
+    if args.original_summary is None:
+        original_sweep = read_original_sweep(args.original)
+        if original_sweep:
+            sweeps[ENGINE] = original_sweep
+    elif stored_effects is not None:
+        effects[ENGINE] = stored_effects
+    summaries = {c.name: c.stored if c.stored is not None else column_summary(c) for c in columns}
+    claims = {c.name: claims_for(summaries[c.name], sweeps.get(c.name), effects.get(c.name)) for c in columns}
     result = {
         "protocol": {"population": 100, "rates": "Table 1", "ted_every": TED_EVERY},
         "columns": summaries,
         "pairwise_p": {name: pairwise(s) for name, s in summaries.items() if len(s) == len(ENCODING_NAMES)},
         "faithfulness": {c.name: faithfulness(summaries[c.name], summaries[ENGINE]) for c in columns[1:]},
-        "sweep": {name: sweep_effects(s) for name, s in sweeps.items() if s},
+        "sweep": {**{name: sweep_effects(s) for name, s in sweeps.items() if s}, **effects},
         "claims": {
             name: {k: {"value": v, "agrees": a} for k, (v, a) in c.items()} for name, c in claims.items()
         },
@@ -659,6 +778,9 @@ def cmd_summarize(args: argparse.Namespace) -> int:
         file = plot_sweep(sweep, args.out, name)
         if file:
             result["figures"].append(file)
+    kept = f"sweep_{ENGINE}.png"  # drawn from the original's sweep cells, which a summary does not hold
+    if ENGINE in effects and (args.out / kept).exists():
+        result["figures"].append(kept)
     (args.out / "summary.json").write_text(json.dumps(result, indent=1) + "\n")
     (args.out / "tables.md").write_text(tables_markdown(result))
     default = columns[1].name if len(columns) > 1 else None
@@ -749,7 +871,13 @@ def main(argv: list[str] | None = None) -> int:
     w.add_argument("--worker", type=_parse_worker, default=(1, 1), metavar="K/N",
                    help="run every N-th cell from the K-th (default 1/1: all)")
     s = sub.add_parser("summarize", help="three columns per claim, figures, claims.csv")
-    s.add_argument("--original", type=Path, required=True, help="the folder of `replication.py original`")
+    source = s.add_mutually_exclusive_group(required=True)
+    source.add_argument("--original", type=Path, help="the folder of `replication.py original`")
+    source.add_argument(
+        "--original-summary", type=Path, metavar="FILE",
+        help=f"instead of --original: the original's column ({ENGINE}) and sweep effects from a previous "
+             "summary.json (the original's runs do not depend on rem2d-mj's world)",
+    )
     s.add_argument("--rem2d", action="append", default=[], metavar="NAME=DIR",
                    help="a reproduce_paper.py --scale replication folder (first: the default profile)")
     s.add_argument("--out", type=Path, required=True)

@@ -119,3 +119,75 @@ def test_sweep_workers_share_every_cell_once() -> None:
     assert sorted(c for share in shares for c in share) == sorted(cells)
     with pytest.raises(argparse.ArgumentTypeError):
         script._parse_worker("3/2")
+
+
+def _as_json(value: object) -> str:
+    """A value as canonical JSON text (NaN == NaN, unlike the floats themselves)."""
+    return json.dumps(value, sort_keys=True)
+
+
+def test_the_original_from_its_stored_summary_gives_the_same_claims(protocol: Path, tmp_path: Path) -> None:
+    # the original's runs with a small sweep (two rates per axis, so the Kruskal-Wallis tests run)
+    script = _script()
+    original = tmp_path / "original"
+    shutil.copytree(protocol / "original", original)
+    for encoding in ENCODING_NAMES:
+        for cell, seed in (("c0.02_m0.02", 1), ("c0.02_m1", 2), ("c1_m0.02", 3), ("c1_m1", 1)):
+            run = protocol / "original" / f"{encoding}_s{seed}"
+            shutil.copytree(run, original / "sweeps" / encoding / cell)
+    rem2d = ["--rem2d", f"rem2d-mj={protocol / 'rem2d'}"]
+    runs_out = tmp_path / "from_runs"
+    assert script.main(["summarize", "--original", str(original), *rem2d, "--out", str(runs_out)]) == 0
+    from_runs = json.loads((runs_out / "summary.json").read_text())
+    assert from_runs["claims"]["gym_rem2D"]["C2"]["agrees"] is not None  # the sweep's claims were tested
+
+    def from_summary(out: Path) -> dict:
+        status = script.main(
+            ["summarize", "--original-summary", str(runs_out / "summary.json"), *rem2d, "--out", str(out)]
+        )
+        assert status == 0
+        return json.loads((out / "summary.json").read_text())
+
+    elsewhere = from_summary(tmp_path / "from_summary")
+    for key in ("claims", "pairwise_p", "faithfulness", "sweep", "columns", "protocol"):
+        assert _as_json(elsewhere[key]) == _as_json(from_runs[key]), key
+    for file in ("tables.md", "claims.csv"):
+        assert (tmp_path / "from_summary" / file).read_text() == (runs_out / file).read_text()
+    # the original's sweep figure needs its cells: not drawn, and not listed where there is none
+    assert "sweep_gym_rem2D.png" in from_runs["figures"]
+    assert "sweep_gym_rem2D.png" not in elsewhere["figures"]
+    for figure in elsewhere["figures"]:
+        assert (tmp_path / "from_summary" / figure).stat().st_size > 0
+
+    # in place (the summary.json read is the one rewritten): the same again, and the sweep figure kept
+    sweep_figure = (runs_out / "sweep_gym_rem2D.png").read_bytes()
+    in_place = from_summary(runs_out)
+    assert _as_json(in_place) == _as_json(from_runs)
+    assert (runs_out / "sweep_gym_rem2D.png").read_bytes() == sweep_figure
+
+
+@pytest.mark.parametrize(
+    "content", [None, "{not json", json.dumps({"columns": {"rem2d-mj": {}}}),
+                json.dumps({"columns": {"gym_rem2D": {"direct": {"best": [1.0]}}}})],
+    ids=["missing", "not-json", "no-original-column", "incomplete-column"],
+)
+def test_an_unusable_original_summary_is_a_one_line_error(
+    content: str | None, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    file = tmp_path / "summary.json"
+    if content is not None:
+        file.write_text(content)
+    out = tmp_path / "out"
+    status = _script().main(["summarize", "--original-summary", str(file), "--out", str(out)])
+    error = capsys.readouterr().err
+    assert status == 2 and not out.exists()
+    assert error.startswith("replication: --original-summary ") and error.count("\n") == 1
+
+
+@pytest.mark.parametrize(
+    "sources", [[], ["--original", "a", "--original-summary", "b"]], ids=["none", "both"]
+)
+def test_summarize_takes_exactly_one_source_of_the_original(sources: list[str], tmp_path: Path) -> None:
+    with pytest.raises(SystemExit) as exit_:
+        _script().main(["summarize", *sources, "--out", str(tmp_path)])
+    assert exit_.value.code == 2
