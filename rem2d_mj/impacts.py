@@ -18,6 +18,15 @@ numeric ``rem2d_impacts`` is ``[substeps, depth]`` (4, 0.01 m); a model without 
 ``substeps`` 1) steps exactly as ``mj_step``. A creature file therefore replays with its rule
 (``docs/examples/replay_mjcf.py`` implements it with plain MuJoCo).
 
+The module also holds the contacts' skin (:func:`contact_skin`, :func:`apply_skin`): Box2D makes
+a contact as soon as two shapes are within their skins and lets it sink 0.005 m before pushing
+back, so in that top 0.005 m a contact only stops the approach. The scene makes contacts at the
+skins (the module geoms' margins) and carries ``rem2d_skin = [0.005]``; the :class:`Stepper`
+lowers each contact row's margin to its resting distance (or to the row's own distance within
+the skin) after every position stage, and the impact rule measures its depth from that resting
+distance. With a skin a physics step is ``mj_step``'s parts in its order, the skin applied
+between the position and the velocity stage.
+
 The check costs no extra collision detection: after a step the :class:`Stepper` computes the
 position stage at the new state (collisions and constraint rows, which it reads), and the next
 step reuses it (``mj_forwardSkip`` past the position stage), which gives the same numbers as
