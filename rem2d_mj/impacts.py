@@ -36,6 +36,7 @@ step reuses it (``mj_forwardSkip`` past the position stage), which gives the sam
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import mujoco
 import numpy as np
@@ -212,16 +213,23 @@ class Stepper:
             # a contact row (its distance, less the contact's margin) too deep: again, in sub-steps;
             # MuJoCo orders the rows equality, friction, limit, contact, so the contacts' are last
             if d.ncon and _too_deep(d.efc_pos.tolist(), d.efc_margin.tolist(), d.ne + d.nf + d.nl, depth):
-                self.impacts += 1
-                mujoco.mj_setState(m, d, state, _STATE)
-                h = m.opt.timestep
-                m.opt.timestep = h / self._substeps
-                try:
-                    mujoco.mj_step(m, d, self._substeps)
-                finally:
-                    m.opt.timestep = h
+                self._again_in_substeps(lambda: mujoco.mj_step(m, d))
                 mujoco.mj_fwdPosition(m, d)
             self._time = d.time
+
+    def _again_in_substeps(self, substep: Callable[[], None]) -> None:
+        """The physics step taken again from its start (the saved state) as the rule's sub-steps,
+        each ``substep()`` at the sub-step's timestep."""
+        m, d = self._model, self._data
+        self.impacts += 1
+        mujoco.mj_setState(m, d, self._state, _STATE)
+        h = m.opt.timestep
+        m.opt.timestep = h / self._substeps
+        try:
+            for _ in range(self._substeps):
+                substep()
+        finally:
+            m.opt.timestep = h
 
     # -- with a contact skin (contact_skin): every position stage is followed by apply_skin, so a
     # step is mj_step's parts, in its order, with the skin applied between the position stage and
@@ -260,13 +268,5 @@ class Stepper:
             # a contact more than depth below its resting distance (the row's margin, as the skin
             # left it: a row within its skin has its own distance as its margin)
             if d.ncon and _too_deep(d.efc_pos.tolist(), d.efc_margin.tolist(), d.ne + d.nf + d.nl, depth):
-                self.impacts += 1
-                mujoco.mj_setState(m, d, state, _STATE)
-                h = m.opt.timestep
-                m.opt.timestep = h / self._substeps
-                try:
-                    for _ in range(self._substeps):
-                        self._step_with_skin()
-                finally:
-                    m.opt.timestep = h
+                self._again_in_substeps(self._step_with_skin)
                 self._position()
