@@ -103,6 +103,55 @@ static int too_deep(const mjData* d, double depth) {
   return 0;
 }
 
+/* -- with a contact skin: rem2d_mj.impacts.Stepper's _position, _step_with_skin, _call_with_skin */
+
+/* rem2d_mj.impacts.apply_skin: a contact row's margin, its contact's less the skin, or its distance */
+static void apply_skin(mjData* d, const rem2d_loop_setup* s) {
+  for (int i = d->ne + d->nf + d->nl; i < d->nefc; i++) {
+    double lowered = d->contact[d->efc_id[i]].includemargin - s->skin;
+    d->efc_margin[i] = (isnan(lowered) || lowered >= d->efc_pos[i]) ? lowered : d->efc_pos[i];  /* np.maximum */
+  }
+}
+
+static void skin_position(const mjModel* m, mjData* d, const rem2d_loop_setup* s, rem2d_loop_state* e) {
+  mj_fwdPosition(m, d);
+  apply_skin(d, s);
+  e->last_time = d->time;
+}
+
+static void skin_step(mjModel* m, mjData* d, const rem2d_loop_setup* s, rem2d_loop_state* e) {
+  double start = d->time;
+  mj_checkPos(m, d);
+  mj_checkVel(m, d);
+  /* (the Python stepper also applies the skin again to a stage it computed, which a hook may have
+     recomputed; no code runs between the steps here, and applying it again changes nothing) */
+  if (d->time != start || d->time != e->last_time) skin_position(m, d, s, e);
+  mj_forwardSkip(m, d, mjSTAGE_POS, 0);
+  mj_checkAcc(m, d);
+  if (s->euler) {
+    mj_Euler(m, d);
+  } else {
+    mj_implicit(m, d);
+  }
+}
+
+/* the physics step taken again from its start (the saved state) as the rule's sub-steps
+   (rem2d_mj.impacts.Stepper._again_in_substeps) */
+static void again_in_substeps(mjModel* m, mjData* d, const rem2d_loop_setup* s, rem2d_loop_state* e) {
+  e->impacts++;
+  mj_setState(m, d, s->state, s->state_sig);
+  double h = m->opt.timestep;
+  m->opt.timestep = h / s->substeps;
+  for (int k = 0; k < s->substeps; k++) {  /* an error restores h in the caller */
+    if (s->skin > 0.0) {
+      skin_step(m, d, s, e);
+    } else {
+      mj_step(m, d);
+    }
+  }
+  m->opt.timestep = h;
+}
+
 /* one physics step with the impact rule (rem2d_mj.impacts.Stepper, one of its nstep) */
 static void rule_step(mjModel* m, mjData* d, const rem2d_loop_setup* s, rem2d_loop_state* e) {
   mj_getState(m, d, s->state, s->state_sig);
@@ -125,49 +174,10 @@ static void rule_step(mjModel* m, mjData* d, const rem2d_loop_setup* s, rem2d_lo
   }
   mj_fwdPosition(m, d);
   if (d->ncon && too_deep(d, s->depth)) {
-    e->impacts++;
-    mj_setState(m, d, s->state, s->state_sig);
-    double h = m->opt.timestep;
-    m->opt.timestep = h / s->substeps;
-    for (int k = 0; k < s->substeps; k++) mj_step(m, d);  /* an error restores h in the caller */
-    m->opt.timestep = h;
+    again_in_substeps(m, d, s, e);
     mj_fwdPosition(m, d);
   }
   e->last_time = d->time;
-}
-
-/* -- with a contact skin: rem2d_mj.impacts.Stepper's _position, _step_with_skin, _call_with_skin */
-
-/* rem2d_mj.impacts.apply_skin: a contact row's margin, its contact's less the skin, or its distance */
-static void apply_skin(mjData* d, const rem2d_loop_setup* s) {
-  for (int i = d->ne + d->nf + d->nl; i < d->nefc; i++) {
-    double lowered = d->contact[d->efc_id[i]].includemargin - s->skin;
-    d->efc_margin[i] = (isnan(lowered) || lowered >= d->efc_pos[i]) ? lowered : d->efc_pos[i];  /* np.maximum */
-  }
-}
-
-static void skin_position(const mjModel* m, mjData* d, const rem2d_loop_setup* s, rem2d_loop_state* e) {
-  mj_fwdPosition(m, d);
-  apply_skin(d, s);
-  e->last_time = d->time;
-}
-
-static void skin_step(mjModel* m, mjData* d, const rem2d_loop_setup* s, rem2d_loop_state* e) {
-  double start = d->time;
-  mj_checkPos(m, d);
-  mj_checkVel(m, d);
-  if (d->time != start || d->time != e->last_time) {
-    skin_position(m, d, s, e);
-  } else {
-    apply_skin(d, s);  /* as the Python stepper does (there a hook may have recomputed the stage) */
-  }
-  mj_forwardSkip(m, d, mjSTAGE_POS, 0);
-  mj_checkAcc(m, d);
-  if (s->euler) {
-    mj_Euler(m, d);
-  } else {
-    mj_implicit(m, d);
-  }
 }
 
 static void skin_rule_step(mjModel* m, mjData* d, const rem2d_loop_setup* s, rem2d_loop_state* e) {
@@ -179,12 +189,7 @@ static void skin_rule_step(mjModel* m, mjData* d, const rem2d_loop_setup* s, rem
   skin_step(m, d, s, e);
   skin_position(m, d, s, e);
   if (d->ncon && too_deep(d, s->depth)) {
-    e->impacts++;
-    mj_setState(m, d, s->state, s->state_sig);
-    double h = m->opt.timestep;
-    m->opt.timestep = h / s->substeps;
-    for (int k = 0; k < s->substeps; k++) skin_step(m, d, s, e);  /* an error restores h in the caller */
-    m->opt.timestep = h;
+    again_in_substeps(m, d, s, e);
     skin_position(m, d, s, e);
   }
 }

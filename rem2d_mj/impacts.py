@@ -57,18 +57,25 @@ _SKIPPABLE = {int(mujoco.mjtIntegrator.mjINT_EULER), int(mujoco.mjtIntegrator.mj
               int(mujoco.mjtIntegrator.mjINT_IMPLICITFAST)}
 
 
+def _numeric(model: mujoco.MjModel, name: str) -> np.ndarray | None:
+    """The values of the model's custom numeric ``name``; ``None`` when it has none."""
+    index = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, name)
+    if index < 0:
+        return None
+    adr, size = int(model.numeric_adr[index]), int(model.numeric_size[index])
+    return model.numeric_data[adr : adr + size]
+
+
 def impact_rule(model: mujoco.MjModel) -> tuple[int, float]:
     """The model's impact rule ``(substeps, depth)``: ``(1, inf)`` (none) without ``rem2d_impacts``.
 
     Raises:
         ValueError: the numeric is not ``[substeps >= 1 (an integer), depth >= 0 (m)]``.
     """
-    index = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, IMPACTS_NUMERIC)
-    if index < 0:
+    values = _numeric(model, IMPACTS_NUMERIC)
+    if values is None:
         return 1, math.inf
-    adr, size = int(model.numeric_adr[index]), int(model.numeric_size[index])
-    values = model.numeric_data[adr : adr + size]
-    if size != 2 or not (values[0] >= 1 and float(values[0]).is_integer()) or not (
+    if len(values) != 2 or not (values[0] >= 1 and float(values[0]).is_integer()) or not (
         math.isfinite(values[1]) and values[1] >= 0
     ):
         raise ValueError(
@@ -91,16 +98,12 @@ def contact_skin(model: mujoco.MjModel) -> float:
     Raises:
         ValueError: the numeric is not ``[skin >= 0 (m)]``.
     """
-    index = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, SKIN_NUMERIC)
-    if index < 0:
+    values = _numeric(model, SKIN_NUMERIC)
+    if values is None:
         return 0.0
-    adr, size = int(model.numeric_adr[index]), int(model.numeric_size[index])
-    value = float(model.numeric_data[adr]) if size == 1 else math.nan
+    value = float(values[0]) if len(values) == 1 else math.nan
     if not (math.isfinite(value) and value >= 0):
-        raise ValueError(
-            f"model numeric {SKIN_NUMERIC}: expected [skin >= 0 (m)], "
-            f"got {model.numeric_data[adr : adr + size].tolist()}"
-        )
+        raise ValueError(f"model numeric {SKIN_NUMERIC}: expected [skin >= 0 (m)], got {values.tolist()}")
     return value
 
 

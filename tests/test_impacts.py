@@ -47,6 +47,14 @@ def _drive(model: mujoco.MjModel, data: mujoco.MjData, k: int) -> None:
     data.qvel[clocks] = 5.0 * np.sin(0.2 * k + np.arange(len(clocks)))
 
 
+def _lone_disc_with(numeric: str, values: list[float]) -> mujoco.MjModel:
+    """A lone disc's model with the scene's custom numeric ``numeric`` set to ``values``."""
+    spec = prepare(Blueprint((Node(Disc(0.3)),))).spec
+    assert spec is not None
+    spec.numeric(numeric).data = values
+    return spec.compile()
+
+
 def _elite(index: int) -> Blueprint:
     return Blueprint.from_dict(json.loads(ELITES.read_text().splitlines()[index])["blueprint"])
 
@@ -125,11 +133,8 @@ def test_the_skin_leaves_a_row_within_it_no_position_feedback() -> None:
 
 @pytest.mark.parametrize("values", [[-0.001], [float("nan")], [0.005, 0.0]])
 def test_a_malformed_skin_is_refused(values: list[float]) -> None:
-    spec = prepare(Blueprint((Node(Disc(0.3)),))).spec
-    assert spec is not None
-    spec.numeric(SKIN_NUMERIC).data = values
     with pytest.raises(ValueError, match=SKIN_NUMERIC):
-        contact_skin(spec.compile())
+        contact_skin(_lone_disc_with(SKIN_NUMERIC, values))
 
 
 @settings(max_examples=15, deadline=None)
@@ -201,11 +206,8 @@ def test_state_written_between_calls_is_stepped_from() -> None:
 
 @pytest.mark.parametrize("values", [[0.0, 0.01], [2.5, 0.01], [4.0, -0.1], [4.0, float("nan")]])
 def test_a_malformed_rule_is_refused(values: list[float]) -> None:
-    spec = prepare(Blueprint((Node(Disc(0.3)),))).spec
-    assert spec is not None
-    spec.numeric(IMPACTS_NUMERIC).data = values
     with pytest.raises(ValueError, match=IMPACTS_NUMERIC):
-        impact_rule(spec.compile())
+        impact_rule(_lone_disc_with(IMPACTS_NUMERIC, values))
 
 
 def test_the_depth_check_on_plain_floats_is_numpys() -> None:
