@@ -31,8 +31,10 @@ be recomputed, and the original's run directories need not be kept. What the cla
 p-values and the faithfulness use is all in the stored column (``columns["gym_rem2D"]``: per-run
 ``best``, ``ted_runs``, ...), and C1/C2 come from its stored sweep effects (``sweep["gym_rem2D"]``),
 so these are recomputed exactly as from the runs. The figures get what the summary allows: the
-original's per-run best in ``best_boxplot.png`` and its mean TED per generation in ``ted.png``, but
-no curves in ``fitness.png`` (a note in its legends says so); its sweep figure
+original's per-run best in ``best_boxplot.png``, its mean TED per generation in ``ted.png``, and its
+best-so-far curves in ``fitness.png`` where the summary holds each run's best per generation
+(``best_per_generation``, written by every summarize since it was added; an older summary has none,
+and a note in the figure's legends says so); its sweep figure
 (``sweep_gym_rem2D.png``) cannot be redrawn without the sweep's cells, so one already in ``--out`` is
 kept and listed.
 
@@ -68,6 +70,7 @@ from typing import Any
 import numpy as np
 from scipy import stats as scipy_stats
 
+from rem2d_mj.atomic import atomic_path, write_json_atomic, write_text_atomic
 from rem2d_mj.blueprint import Blueprint
 from rem2d_mj.diversity import morphological_coordinates, population_ted, sign_paths, tree_edit_distance
 from rem2d_mj.encodings import ENCODING_NAMES
@@ -96,10 +99,6 @@ class RunData:
     @property
     def accumulated_best(self) -> float:
         return max(self.best)
-
-    @property
-    def best_so_far(self) -> np.ndarray:
-        return np.maximum.accumulate(np.asarray(self.best))
 
 
 @dataclass
@@ -201,6 +200,14 @@ def read_original_summary(file: Path) -> tuple[Column, dict[str, Any] | None]:
             raise ValueError(
                 f"columns[{ENGINE!r}][{encoding!r}]: ted/ted_runs are not per generation"
             ) from None
+        curves = values.get("best_per_generation")  # optional: summaries before it was stored lack it
+        if curves is not None and not (
+            isinstance(curves, list) and len(curves) == values["runs"]
+            and all(isinstance(c, list) and c and all(isinstance(v, (int, float)) for v in c) for c in curves)
+        ):
+            raise ValueError(
+                f"columns[{ENGINE!r}][{encoding!r}]: best_per_generation is not one list per run"
+            )
         summary[encoding] = {**values, "ted": ted, "ted_runs": ted_runs}
     sweeps = data.get("sweep")
     effects = sweeps.get(ENGINE) if isinstance(sweeps, dict) else None
@@ -267,6 +274,7 @@ def column_summary(column: Column) -> dict[str, Any]:
             "best_median": _median(best),
             "best_iqr": float(np.subtract(*np.percentile(best, [75, 25]))),
             "best_outliers": _outliers(best),
+            "best_per_generation": [list(map(float, r.best)) for r in runs],
             "ted": {g: float(np.mean([r.ted[g] for r in runs])) for g in generations},
             "ted_runs": {g: [r.ted[g] for r in runs] for g in generations},
             "elite_turnover": float(np.mean([elite_turnover(r) for r in runs])),
@@ -534,12 +542,20 @@ def sweep_claims_from_effects(effects: dict[str, Any]) -> dict[str, tuple[str, A
 # ---------------------------------------------------------------- figures
 
 
-def _column_runs(columns: list[Column], encoding: str) -> Iterator[tuple[Column, list[RunData]]]:
-    """Each column that has runs of ``encoding``, with them."""
+def _column_curves(columns: list[Column], encoding: str) -> Iterator[tuple[Column, np.ndarray]]:
+    """Each column's best-so-far curve per run of ``encoding`` (rows: runs, cut to the shortest run),
+    from its runs or from a stored summary that holds each generation's best (``best_per_generation``;
+    summaries written before it was stored have none)."""
     for c in columns:
         runs = c.runs.get(encoding) or []
         if runs:
-            yield c, runs
+            bests = [r.best for r in runs]
+        elif c.stored and isinstance(c.stored.get(encoding, {}).get("best_per_generation"), list):
+            bests = c.stored[encoding]["best_per_generation"]
+        else:
+            continue
+        shortest = min(len(b) for b in bests)
+        yield c, np.array([np.maximum.accumulate(np.asarray(b[:shortest], dtype=float)) for b in bests])
 
 
 def _column_best(columns: list[Column], encoding: str) -> Iterator[tuple[Column, list[float]]]:
@@ -570,7 +586,8 @@ def _save(fig: Any, out: Path, file: str) -> str:
     import matplotlib.pyplot as plt
 
     fig.tight_layout()
-    fig.savefig(out / file, dpi=80)
+    with atomic_path(out / file, keep_suffix=True) as tmp:
+        fig.savefig(tmp, dpi=80)
     plt.close(fig)
     return file
 
@@ -589,13 +606,14 @@ def plot(columns: list[Column], out: Path) -> list[str]:
     written = []
     fig, axes = plt.subplots(1, 4, figsize=(13, 3.2), sharey=True)
     for ax, encoding in zip(axes, ENCODING_NAMES, strict=True):
-        for c, runs in _column_runs(columns, encoding):
-            curves = np.array([r.best_so_far[: min(len(x.best) for x in runs)] for r in runs])
+        drawn = set()
+        for c, curves in _column_curves(columns, encoding):
             q25, q50, q75 = np.percentile(curves, [25, 50, 75], axis=0)
             gens = np.arange(len(q50))
-            ax.plot(gens, q50, color=colours[c.name], label=f"{c.name} (n={len(runs)})")
+            ax.plot(gens, q50, color=colours[c.name], label=f"{c.name} (n={len(curves)})")
             ax.fill_between(gens, q25, q75, color=colours[c.name], alpha=0.15)
-        if any(c.stored and encoding in c.stored for c in columns):  # no per-generation best stored
+            drawn.add(c.name)
+        if any(c.stored and encoding in c.stored and c.name not in drawn for c in columns):
             ax.plot([], [], linestyle="none", label="the original: from the stored summary, no curves")
         ax.set_title(LABELS[encoding])
         ax.set_xlabel("generation")
@@ -781,10 +799,11 @@ def cmd_summarize(args: argparse.Namespace) -> int:
     kept = f"sweep_{ENGINE}.png"  # drawn from the original's sweep cells, which a summary does not hold
     if ENGINE in effects and (args.out / kept).exists():
         result["figures"].append(kept)
-    (args.out / "summary.json").write_text(json.dumps(result, indent=1) + "\n")
-    (args.out / "tables.md").write_text(tables_markdown(result))
+    # every file is replaced whole (the summary read by --original-summary may be the one rewritten)
+    write_json_atomic(args.out / "summary.json", result)
+    write_text_atomic(args.out / "tables.md", tables_markdown(result))
     default = columns[1].name if len(columns) > 1 else None
-    with open(args.out / "claims.csv", "w", newline="") as fh:
+    with atomic_path(args.out / "claims.csv") as tmp, open(tmp, "w", newline="") as fh:
         writer = csv.writer(fh)
         extra = [c.name for c in columns[2:]]  # further profiles get a column each, after the verdict
         writer.writerow(

@@ -9,6 +9,7 @@ import json
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from rem2d_mj.config import RunConfig
@@ -159,6 +160,15 @@ def test_the_original_from_its_stored_summary_gives_the_same_claims(protocol: Pa
     for figure in elsewhere["figures"]:
         assert (tmp_path / "from_summary" / figure).stat().st_size > 0
 
+    # the fitness figure's curves: the stored column gives each run's best-so-far as its runs do
+    stored, _ = script.read_original_summary(runs_out / "summary.json")
+    from_dirs = script.read_original(original)
+    for encoding in ENCODING_NAMES:
+        (_, a), = script._column_curves([from_dirs], encoding)
+        (_, b), = script._column_curves([stored], encoding)
+        assert a.shape[0] == len(from_dirs.runs[encoding]) and np.array_equal(a, b)
+        assert np.all(np.diff(a, axis=1) >= 0)  # best so far never falls
+
     # in place (the summary.json read is the one rewritten): the same again, and the sweep figure kept
     sweep_figure = (runs_out / "sweep_gym_rem2D.png").read_bytes()
     in_place = from_summary(runs_out)
@@ -168,13 +178,17 @@ def test_the_original_from_its_stored_summary_gives_the_same_claims(protocol: Pa
 
 @pytest.mark.parametrize(
     "content", [None, "{not json", json.dumps({"columns": {"rem2d-mj": {}}}),
-                json.dumps({"columns": {"gym_rem2D": {"direct": {"best": [1.0]}}}})],
-    ids=["missing", "not-json", "no-original-column", "incomplete-column"],
+                json.dumps({"columns": {"gym_rem2D": {"direct": {"best": [1.0]}}}}), "bad-curves"],
+    ids=["missing", "not-json", "no-original-column", "incomplete-column", "bad-curves"],
 )
 def test_an_unusable_original_summary_is_a_one_line_error(
     content: str | None, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     file = tmp_path / "summary.json"
+    if content == "bad-curves":  # a complete column whose per-generation bests are not one list per run
+        column = {k: [] for k in _script().STORED_KEYS} | {"runs": 2, "ted": {}, "ted_runs": {},
+                                                           "best_per_generation": [[1.0, 2.0]]}
+        content = json.dumps({"columns": {"gym_rem2D": {"direct": column}}})
     if content is not None:
         file.write_text(content)
     out = tmp_path / "out"
