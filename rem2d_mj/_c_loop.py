@@ -67,7 +67,7 @@ class LoopSetup(ctypes.Structure):
     """``rem2d_loop_setup`` of ``_episode_loop.c``."""
 
     _fields_ = [
-        ("nu", ctypes.c_int), ("nstep", ctypes.c_int), ("substeps", ctypes.c_int),
+        ("nu", ctypes.c_int), ("nstep", ctypes.c_int), ("substeps", ctypes.c_int), ("flight", ctypes.c_int),
         ("skip", ctypes.c_int), ("euler", ctypes.c_int), ("state_sig", ctypes.c_int),
         ("x_adr", ctypes.c_int), ("max_steps", ctypes.c_int), ("check_every", ctypes.c_int),
         ("nwarnings", ctypes.c_int), ("warnings", _P), ("hinge_qpos", _P), ("clock_dof", _P),
@@ -83,7 +83,8 @@ class LoopState(ctypes.Structure):
     _fields_ = [
         ("step", ctypes.c_int), ("flag", ctypes.c_int), ("caught", ctypes.c_int),
         ("over", ctypes.c_int), ("truncated", ctypes.c_int), ("impacts", ctypes.c_int),
-        ("x", ctypes.c_double), ("wall_x", ctypes.c_double), ("last_time", ctypes.c_double),
+        ("flights", ctypes.c_int), ("x", ctypes.c_double), ("wall_x", ctypes.c_double),
+        ("last_time", ctypes.c_double),
     ]
 
 

@@ -26,6 +26,7 @@ typedef struct {
   int nu;               /* motors */
   int nstep;            /* physics steps per control step */
   int substeps;         /* the impact rule's sub-steps (1: no rule, plain mj_step) */
+  int flight;           /* the flight rule's sub-steps (1: none), rem2d_mj.impacts.flight_rule */
   int skip;             /* whether a step may reuse the position stage computed after the last */
   int euler;            /* the integrator: 1 Euler, 0 implicit / implicitfast */
   int state_sig;        /* the state saved before each step */
@@ -48,7 +49,8 @@ typedef struct {
   int step;             /* control steps ended (the flagged one included) */
   int flag;             /* FLAG_* */
   int caught, over, truncated;
-  int impacts;          /* physics steps taken again */
+  int impacts;          /* physics steps taken again (the impact rule) */
+  int flights;          /* physics steps taken in sub-steps in flight (the flight rule) */
   double x, wall_x;
   double last_time;     /* data time where the position stage was last computed (NaN: none) */
 } rem2d_loop_state;
@@ -103,7 +105,8 @@ static int too_deep(const mjData* d, double depth) {
   return 0;
 }
 
-/* -- with a contact skin: rem2d_mj.impacts.Stepper's _position, _step_with_skin, _call_with_skin */
+/* -- with a contact skin or the flight rule (stepped: mj_step's parts; a skin of 0 changes no row):
+   rem2d_mj.impacts.Stepper's _position, _step_with_skin, _in_flight_at_a_limit, _call_with_skin */
 
 /* rem2d_mj.impacts.apply_skin: a contact row's margin, its contact's less the skin, or its distance */
 static void apply_skin(mjData* d, const rem2d_loop_setup* s) {
@@ -135,15 +138,15 @@ static void skin_step(mjModel* m, mjData* d, const rem2d_loop_setup* s, rem2d_lo
   }
 }
 
-/* the physics step taken again from its start (the saved state) as the rule's sub-steps
-   (rem2d_mj.impacts.Stepper._again_in_substeps) */
-static void again_in_substeps(mjModel* m, mjData* d, const rem2d_loop_setup* s, rem2d_loop_state* e) {
-  e->impacts++;
+/* the physics step taken again from its start (the saved state) as n sub-steps, the position
+   stage recomputed at the sub-step's timestep (rem2d_mj.impacts.Stepper._again_in_substeps) */
+static void again_in_substeps(mjModel* m, mjData* d, const rem2d_loop_setup* s, rem2d_loop_state* e, int n) {
   mj_setState(m, d, s->state, s->state_sig);
+  e->last_time = NAN;
   double h = m->opt.timestep;
-  m->opt.timestep = h / s->substeps;
-  for (int k = 0; k < s->substeps; k++) {  /* an error restores h in the caller */
-    if (s->skin > 0.0) {
+  m->opt.timestep = h / n;
+  for (int k = 0; k < n; k++) {  /* an error restores h in the caller */
+    if (s->skin > 0.0 || s->flight > 1) {
       skin_step(m, d, s, e);
     } else {
       mj_step(m, d);
@@ -174,13 +177,27 @@ static void rule_step(mjModel* m, mjData* d, const rem2d_loop_setup* s, rem2d_lo
   }
   mj_fwdPosition(m, d);
   if (d->ncon && too_deep(d, s->depth)) {
-    again_in_substeps(m, d, s, e);
+    e->impacts++;
+    again_in_substeps(m, d, s, e, s->substeps);
     mj_fwdPosition(m, d);
   }
   e->last_time = d->time;
 }
 
+/* whether the position stage at the current state (computed here unless it is of this state) has
+   no contact and a joint-limit row */
+static int in_flight_at_a_limit(const mjModel* m, mjData* d, const rem2d_loop_setup* s, rem2d_loop_state* e) {
+  if (d->time != e->last_time) skin_position(m, d, s, e);
+  return d->ncon == 0 && d->nl > 0;
+}
+
 static void skin_rule_step(mjModel* m, mjData* d, const rem2d_loop_setup* s, rem2d_loop_state* e) {
+  if (s->flight > 1 && in_flight_at_a_limit(m, d, s, e)) {  /* not checked by the impact rule */
+    e->flights++;
+    mj_getState(m, d, s->state, s->state_sig);
+    again_in_substeps(m, d, s, e, s->flight);
+    return;
+  }
   if (s->substeps <= 1) {
     skin_step(m, d, s, e);
     return;
@@ -189,7 +206,8 @@ static void skin_rule_step(mjModel* m, mjData* d, const rem2d_loop_setup* s, rem
   skin_step(m, d, s, e);
   skin_position(m, d, s, e);
   if (d->ncon && too_deep(d, s->depth)) {
-    again_in_substeps(m, d, s, e);
+    e->impacts++;
+    again_in_substeps(m, d, s, e, s->substeps);
     skin_position(m, d, s, e);
   }
 }
@@ -268,7 +286,7 @@ int rem2d_loop_run(const mjModel* m_, mjData* d, const rem2d_loop_setup* s, rem2
         double error = row[j] - d->qpos[s->hinge_qpos[j]];
         d->qvel[s->clock_dof[j]] = s->gain * error;
       }
-      if (s->skin > 0.0) {
+      if (s->skin > 0.0 || s->flight > 1) {
         for (int i = 0; i < s->nstep; i++) skin_rule_step(m, d, s, e);
       } else if (s->substeps <= 1) {
         for (int i = 0; i < s->nstep; i++) mj_step(m, d);

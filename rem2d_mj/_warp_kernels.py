@@ -10,8 +10,8 @@ from typing import Any
 
 
 def make_kernels() -> SimpleNamespace:
-    """Compile-on-first-launch Warp kernels: the servo, the episode's end of step, the impact rule
-    and the contact skin."""
+    """Compile-on-first-launch Warp kernels: the servo, the episode's end of step, the impact and
+    flight rules and the contact skin."""
     import warp as wp
 
     # MuJoCo Warp's own impedance of a contact row (what make_constraint's _efc_contact_update calls),
@@ -108,6 +108,7 @@ def make_kernels() -> SimpleNamespace:
         worldid: wp.array(dtype=int),
         kind: wp.array(dtype=int),
         done: wp.array(dtype=int),
+        flying: wp.array(dtype=int),
         skin: float,
         depth: float,
         redo: wp.array(dtype=int),
@@ -119,9 +120,41 @@ def make_kernels() -> SimpleNamespace:
         if i >= nacon[0]:
             return
         world = worldid[i]
-        if done[world] != 0 or (kind[i] & 1) == 0:  # an ended world, or not a constraint contact
+        # an ended world, one whose step the flight rule takes, or not a constraint contact
+        if done[world] != 0 or flying[world] != 0 or (kind[i] & 1) == 0:
             return
         if dist[i] < includemargin[i] - skin - depth:
+            redo[world] = 1
+            any_redo[0] = 1
+
+    @wp.kernel
+    def at_a_limit(done: wp.array(dtype=int), nl: wp.array(dtype=int), flying: wp.array(dtype=int)):
+        # rem2d_mj.impacts.Stepper's flight test, its first half, per running world: a joint-limit
+        # row (nl counts them, as MuJoCo's C does) in the position stage at the step's start
+        world = wp.tid()
+        if done[world] == 0 and nl[world] > 0:
+            flying[world] = 1
+        else:
+            flying[world] = 0
+
+    @wp.kernel
+    def touching(
+        nacon: wp.array(dtype=int),
+        worldid: wp.array(dtype=int),
+        kind: wp.array(dtype=int),
+        flying: wp.array(dtype=int),
+    ):
+        # its second half, per contact: a world with a constraint contact (MuJoCo's C counts those
+        # in ncon) is not in flight
+        i = wp.tid()
+        if i < nacon[0] and (kind[i] & 1) != 0:
+            flying[worldid[i]] = 0
+
+    @wp.kernel
+    def mark(flying: wp.array(dtype=int), redo: wp.array(dtype=int), any_redo: wp.array(dtype=int)):
+        # the worlds in flight against a limit, marked for their pass of sub-steps
+        world = wp.tid()
+        if flying[world] != 0:
             redo[world] = 1
             any_redo[0] = 1
 
@@ -186,15 +219,28 @@ def make_kernels() -> SimpleNamespace:
             target[world] = source[world]
 
     @wp.kernel
-    def tally(redo: wp.array(dtype=int), count: wp.array(dtype=int)):
+    def tally(
+        redo: wp.array(dtype=int),
+        flying: wp.array(dtype=int),
+        impacts: wp.array(dtype=int),
+        flights: wp.array(dtype=int),
+    ):
+        # Stepper's impacts and flights: a world in flight is counted as a flight alone (where both
+        # rules share one pass, redo marks it too)
         world = wp.tid()
-        count[world] = count[world] + redo[world]
+        if flying[world] != 0:
+            flights[world] = flights[world] + 1
+        elif redo[world] != 0:
+            impacts[world] = impacts[world] + 1
 
     return SimpleNamespace(
         drive=drive,
         record=record,
         advance=advance,
         impacts=impacts,
+        at_a_limit=at_a_limit,
+        touching=touching,
+        mark=mark,
         skin=skin,
         select_rows=select_rows,
         select_values=select_values,

@@ -21,18 +21,19 @@ done.
 The episode is the default path's (:mod:`rem2d_mj.episode`, :mod:`rem2d_mj.simulation`), run per
 world in Warp kernels:
 each control step the clocks' speeds are set by the servo law ``SERVO_GAIN * (target - angle)``
-from the open-loop sine targets, the model takes its substeps (each with the model's impact rule,
-:mod:`rem2d_mj.impacts`: a world whose step left a module too deep in the ground takes it again in
-sub-steps; see :meth:`_Group._physics_step`) and the model's contact skin (below), then the root's
-x is recorded, the wall of death (a float64 running sum of ``wall_speed``) moves, and the world
-ends when the wall has passed the root (or the root is behind the start), past ``bonus_x``, or
-after ``max_steps``; fitness is :func:`rem2d_mj.fitness.fitness` of that trajectory. Numerical
-trouble, as far as it applies: ``exploded`` for a root jump above ``MAX_ROOT_JUMP`` (every step)
-or a speed above ``MAX_SPEED`` (every ``CHECK_EVERY`` steps), as there; ``bad_state`` for a
-non-finite or huge (> 1e10, MuJoCo's ``mjMAXVAL``) position or speed, a Warp buffer overflow or a
-bad acceleration (Warp's counterparts of MuJoCo's reset warnings, which it does not have), checked
-every step; MuJoCo's ``FatalError`` has no counterpart. Closed-loop creatures (feedback gains) are
-not supported.
+from the open-loop sine targets, the model takes its substeps (each with the model's rules,
+:mod:`rem2d_mj.impacts`: the flight rule, a world whose step starts with no contact and a joint
+against its limit takes it as sub-steps, and the impact rule, a world whose other step left a
+module too deep in the ground takes it again in sub-steps; see :meth:`_Group._physics_step`) and
+the model's contact skin (below), then the root's x is recorded, the wall of death (a float64
+running sum of ``wall_speed``) moves, and the world ends when the wall has passed the root (or the
+root is behind the start), past ``bonus_x``, or after ``max_steps``; fitness is
+:func:`rem2d_mj.fitness.fitness` of that trajectory. Numerical trouble, as far as it applies:
+``exploded`` for a root jump above ``MAX_ROOT_JUMP`` (every step) or a speed above ``MAX_SPEED``
+(every ``CHECK_EVERY`` steps), as there; ``bad_state`` for a non-finite or huge (> 1e10, MuJoCo's
+``mjMAXVAL``) position or speed, a Warp buffer overflow or a bad acceleration (Warp's counterparts
+of MuJoCo's reset warnings, which it does not have), checked every step; MuJoCo's ``FatalError``
+has no counterpart. Closed-loop creatures (feedback gains) are not supported.
 
 The contact skin (:func:`rem2d_mj.impacts.contact_skin`: within the top ``skin`` of its geom
 margin a contact only stops the approach, below it it pushes towards ``margin - skin``) acts, as
@@ -69,7 +70,7 @@ from rem2d_mj.blueprint import Blueprint
 from rem2d_mj.episode import CHECK_EVERY, MAX_ROOT_JUMP, MAX_SPEED, root_joints
 from rem2d_mj.evaluation import EvalConfig, EvaluationResult, Evaluator, Prepared
 from rem2d_mj.fitness import fitness
-from rem2d_mj.impacts import impact_rule, stepped_skin
+from rem2d_mj.impacts import flight_rule, impact_rule, stepped_skin
 from rem2d_mj.mjcf import build_model
 from rem2d_mj.morphology import Morphology, place
 from rem2d_mj.servo import SERVO_GAIN, Servo
@@ -213,7 +214,7 @@ class _Group:
             self.flag = wp.zeros(n, dtype=int)
             self.wall = wp.zeros(n, dtype=wp.float64)
             self.xs = wp.zeros((n, sim.max_steps), dtype=wp.float64)
-            self._setup_impact_rule(base)
+            self._setup_rules(base)
             self._setup_skin(base)
         self.device = self.data.qpos.device
         # the same results either way: worlds that keep their step get it back after the sub-steps
@@ -227,21 +228,41 @@ class _Group:
     # its own back after the sub-steps
     _STATE = ("qpos", "qvel", "act", "qacc_warmstart")
 
-    def _setup_impact_rule(self, base: mujoco.MjModel) -> None:
-        """Buffers for :mod:`rem2d_mj.impacts`' rule, per world (``rule_substeps`` 1: no rule)."""
+    def _setup_rules(self, base: mujoco.MjModel) -> None:
+        """Buffers for :mod:`rem2d_mj.impacts`' impact and flight rules, per world (sub-steps 1: no
+        rule), and the passes of sub-steps that take the marked worlds' steps again.
+
+        A pass is ``(mask, any, substeps)``: the worlds whose ``mask`` is 1 (``any[0]`` 1 when there
+        is one) take the step again as ``substeps`` sub-steps. Where both rules take a step as the
+        same sub-steps (the scene's 4 and 4), the flight rule marks its worlds in the impact rule's
+        ``redo`` too and one pass serves both; else the flight rule's worlds have a pass of their
+        own, before the impact rule's (which its worlds are never in).
+        """
         wp, d = self._wp, self.data
         self.rule_substeps, self.rule_depth = impact_rule(base)
+        self.flight_substeps = flight_rule(base)
         self.impacts = wp.zeros(self.n, dtype=int)  # physics steps taken again, per world
-        if self.rule_substeps <= 1:
+        self.flights = wp.zeros(self.n, dtype=int)  # physics steps taken in flight's sub-steps
+        # 1 for a world in flight against a limit at the step's start (all 0 without the flight rule)
+        self.flying = wp.zeros(self.n, dtype=int)
+        self._passes: list[tuple[Any, Any, int]] = []
+        if self.rule_substeps <= 1 and self.flight_substeps <= 1:
             return
         names = [name for name in self._STATE if getattr(d, name).shape[1] > 0]
         self._start = {name: wp.empty_like(getattr(d, name)) for name in (*names, "time")}
         self._after = {name: wp.empty_like(getattr(d, name)) for name in (*names, "time", "overflow")}
-        self.redo = wp.zeros(self.n, dtype=int)
+        self.redo = wp.zeros(self.n, dtype=int)  # the impact rule's worlds (and flight's, if shared)
         self.any_redo = wp.zeros(1, dtype=int)
+        self._flight_mark = (self.redo, self.any_redo)  # where the flight rule marks its worlds
+        if self.flight_substeps > 1 and self.flight_substeps != self.rule_substeps:
+            self._flight_mark = (self.flying, wp.zeros(1, dtype=int))
+            self._passes.append((*self._flight_mark, self.flight_substeps))
+        if self.rule_substeps > 1:
+            self._passes.append((self.redo, self.any_redo, self.rule_substeps))
         timestep = self.model.opt.timestep
         self._timestep = wp.clone(timestep)
-        self._sub_timestep = wp.array(timestep.numpy() / self.rule_substeps, dtype=float)
+        counts = {self.rule_substeps, self.flight_substeps} - {1}
+        self._sub_timestep = {k: wp.array(timestep.numpy() / k, dtype=float) for k in counts}
 
     def _setup_skin(self, base: mujoco.MjModel) -> None:
         """Model the contact skin (:func:`rem2d_mj.impacts.contact_skin`; ``skin`` 0: none).
@@ -264,8 +285,8 @@ class _Group:
         captured in a CUDA graph with the rest.
 
         Raises:
-            ValueError: a skin with an integrator or sensors the CPU path refuses it for
-                (:func:`rem2d_mj.impacts.stepped_skin`).
+            ValueError: a skin (or flight rule) with an integrator or sensors the CPU path refuses
+                it for (:func:`rem2d_mj.impacts.stepped_skin`).
             NotImplementedError: a skin with actuation disabled (Warp then skips the callback) or
                 with another control callback.
         """
@@ -306,26 +327,53 @@ class _Group:
         )
 
     def _physics_step(self) -> None:
-        """One physics step of every world, with the model's impact rule (``Stepper``'s, per world).
+        """One physics step of every world, with the model's rules (``Stepper``'s, per world).
 
-        After the step every running world's contacts are found at its new state; a world with one
-        more than ``rule_depth`` below its resting distance (the contact's margin less the skin:
-        the check reads the contacts collision made, which the skin leaves alone) takes the step
-        again from its start as
+        The flight rule: a running world whose position stage at the step's start had no contact and
+        a joint-limit row takes the step as ``flight_substeps`` sub-steps from its start, and is not
+        checked by the impact rule. The impact rule: after the step every other running world's
+        contacts are found at its new state; a world with one more than ``rule_depth`` below its
+        resting distance (the contact's margin less the skin: the check reads the contacts
+        collision made, which the skin leaves alone) takes the step again from its start as
         ``rule_substeps`` sub-steps. Batched stepping cannot step some worlds only, so all worlds
-        take the sub-steps and those that keep their step get its result back.
+        take each pass's sub-steps and those that keep their step get its result back.
         """
         wp, mjw, kernels, m, d = self._wp, self._mjw, self._kernels, self.model, self.data
-        if self.rule_substeps <= 1:
+        if not self._passes:
             mjw.step(m, d)
             return
         for name, saved in self._start.items():
             wp.copy(saved, getattr(d, name))
         mjw.step(m, d)
+        self.redo.zero_()
+        for _, any_marked, _ in self._passes:
+            any_marked.zero_()
+        if self.flight_substeps > 1:
+            self._mark_flights()
+        if self.rule_substeps > 1:
+            self._mark_impacts()
+        wp.launch(kernels.tally, dim=self.n, inputs=[self.redo, self.flying, self.impacts, self.flights])
+        for mask, any_marked, substeps in self._passes:
+            if self.unconditional_redo:  # inside a captured CUDA graph: no branch on a device's flag
+                self._redo(mask, substeps)
+            else:
+                wp.capture_if(any_marked, on_true=self._redo, mask=mask, substeps=substeps)
+
+    def _mark_flights(self) -> None:
+        """Mark the running worlds in flight against a limit at the step's start: right after
+        ``mjw.step``, whose position stage (at the start) the data's contacts and row counts hold."""
+        wp, kernels, d = self._wp, self._kernels, self.data
+        wp.launch(kernels.at_a_limit, dim=self.n, inputs=[self.done, d.nl, self.flying])
+        contact = d.contact
+        inputs = [d.nacon, contact.worldid, contact.type, self.flying]
+        wp.launch(kernels.touching, dim=d.naconmax, inputs=inputs)
+        wp.launch(kernels.mark, dim=self.n, inputs=[self.flying, *self._flight_mark])
+
+    def _mark_impacts(self) -> None:
+        """Mark in ``redo`` the running worlds (not in flight) that the step left too deep."""
+        wp, mjw, kernels, m, d = self._wp, self._mjw, self._kernels, self.model, self.data
         mjw.fwd_kinematics(m, d)
         mjw.collision(m, d)
-        self.redo.zero_()
-        self.any_redo.zero_()
         contact = d.contact
         wp.launch(
             kernels.impacts,
@@ -337,37 +385,34 @@ class _Group:
                 contact.worldid,
                 contact.type,
                 self.done,
+                self.flying,
                 float(self.skin),
                 float(self.rule_depth),
                 self.redo,
                 self.any_redo,
             ],
         )
-        if self.unconditional_redo:  # inside a captured CUDA graph: no branch on a device's flag
-            self._redo()
-        else:
-            wp.capture_if(self.any_redo, on_true=self._redo)
 
-    def _redo(self) -> None:
-        """The worlds marked in ``redo`` take the step again as sub-steps; the others keep theirs."""
-        wp, mjw, kernels, m, d = self._wp, self._mjw, self._kernels, self.model, self.data
+    def _redo(self, mask: Any, substeps: int) -> None:
+        """The worlds marked in ``mask`` take the step again as ``substeps`` sub-steps from its start;
+        the others keep what they have."""
+        wp, mjw, m, d = self._wp, self._mjw, self.model, self.data
         for name, saved in self._after.items():
             wp.copy(saved, getattr(d, name))
-        self._select(1, self._start)
-        wp.copy(m.opt.timestep, self._sub_timestep)
-        for _ in range(self.rule_substeps):
+        self._select(mask, 1, self._start)
+        wp.copy(m.opt.timestep, self._sub_timestep[substeps])
+        for _ in range(substeps):
             mjw.step(m, d)
         wp.copy(m.opt.timestep, self._timestep)
-        self._select(0, self._after)
-        wp.launch(kernels.tally, dim=self.n, inputs=[self.redo, self.impacts])
+        self._select(mask, 0, self._after)
 
-    def _select(self, want: int, source: dict[str, Any]) -> None:
-        """Copy ``source``'s arrays into the data's, for the worlds whose ``redo`` is ``want``."""
+    def _select(self, mask: Any, want: int, source: dict[str, Any]) -> None:
+        """Copy ``source``'s arrays into the data's, for the worlds whose ``mask`` is ``want``."""
         wp, kernels, d = self._wp, self._kernels, self.data
         for name, values in source.items():
             target = getattr(d, name)
             kernel = kernels.select_rows if target.ndim == 2 else kernels.select_values
-            wp.launch(kernel, dim=target.shape, inputs=[self.redo, want, values, target])
+            wp.launch(kernel, dim=target.shape, inputs=[mask, want, values, target])
 
     @staticmethod
     def _batched_values(models: Sequence[mujoco.MjModel], mjw: Any) -> dict[str, np.ndarray]:
@@ -543,6 +588,8 @@ class BatchedEvaluator:
         last_timing: the :class:`BatchTiming` of the last :meth:`evaluate` call.
         last_impacts: per creature of the last call, in its order, how many physics steps the
             impact rule took again as sub-steps (:mod:`rem2d_mj.impacts`).
+        last_flights: the same for the flight rule: physics steps taken in sub-steps in flight
+            against a joint limit.
 
     Raises:
         ImportError: when ``mujoco_warp`` is not installed.
@@ -565,6 +612,7 @@ class BatchedEvaluator:
         self._evaluator = Evaluator(config)  # its model cache and pool of MjData make the models
         self.last_timing: BatchTiming | None = None
         self.last_impacts: list[int] = []
+        self.last_flights: list[int] = []
 
     def _model(self, morphology: Morphology) -> mujoco.MjModel:
         """The compiled model of ``morphology``, a copy to keep (the model cache's, or compiled)."""
@@ -615,11 +663,12 @@ class BatchedEvaluator:
         wp.synchronize()
         self.last_timing = BatchTiming(prepared - started, time.perf_counter() - prepared, len(groups), step)
         results: list[EvaluationResult | None] = [None] * len(blueprints)
-        impacts = [0] * len(blueprints)
+        impacts, flights = [0] * len(blueprints), [0] * len(blueprints)
         for indices, group in zip(members, groups, strict=False):
-            for i, result, count in zip(indices, group.results(), group.impacts.numpy(), strict=False):
-                results[i], impacts[i] = result, int(count)
-        self.last_impacts = impacts
+            counts = zip(group.impacts.numpy(), group.flights.numpy(), strict=False)
+            for i, result, (impact, flight) in zip(indices, group.results(), counts, strict=False):
+                results[i], impacts[i], flights[i] = result, int(impact), int(flight)
+        self.last_impacts, self.last_flights = impacts, flights
         return [r for r in results if r is not None]
 
     __call__ = evaluate

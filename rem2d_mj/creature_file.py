@@ -12,6 +12,8 @@ a plain MuJoCo program needs to replay the evaluation, as ``<custom>`` numeric d
   :mod:`rem2d_mj.impacts`;
 * ``rem2d_skin`` (from the scene template): ``[skin]``, the contacts' skin in m
   (:func:`rem2d_mj.impacts.contact_skin`);
+* ``rem2d_flight`` (from the scene template): ``[substeps]``, the flight rule
+  (:func:`rem2d_mj.impacts.flight_rule`);
 * ``m{i}_controller`` for each motor (the tendon ``m{i}_servo``): ``[amplitude, phase,
   frequency, offset]`` of its sine (rad, rad, rad/s, rad), and ``m{i}_feedback``
   ``[k_angle, k_contact, k_orientation]`` for a closed-loop joint.

@@ -27,6 +27,15 @@ the skin) after every position stage, and the impact rule measures its depth fro
 distance. With a skin a physics step is ``mj_step``'s parts in its order, the skin applied
 between the position and the velocity stage.
 
+The module holds a third rule, for steps in flight (:func:`flight_rule`). A chain of modules
+whose joints press on their limits turns fast as one body while it flies. Box2D integrates each
+body on its own and pulls the joints back together, and at its 0.02 s step such a flight is as
+its finer steps compute it; MuJoCo integrates in joint coordinates, with the velocity-dependent
+forces taken at the step's start, and at 0.02 s parts from its own finer steps by metres over an
+evaluation. So a step that starts with no contact and some joint against its limit is taken as
+``substeps`` sub-steps (the scene's ``rem2d_flight = [4]``), with the skin; a model without it
+steps as before.
+
 The check costs no extra collision detection: after a step the :class:`Stepper` computes the
 position stage at the new state (collisions and constraint rows, which it reads), and the next
 step reuses it (``mj_forwardSkip`` past the position stage), which gives the same numbers as
@@ -42,12 +51,13 @@ import mujoco
 import numpy as np
 
 __all__ = [
-    "IMPACTS_NUMERIC", "SKIN_NUMERIC", "Stepper", "apply_skin", "contact_skin", "impact_rule", "step_plan",
-    "stepped_skin",
+    "FLIGHT_NUMERIC", "IMPACTS_NUMERIC", "SKIN_NUMERIC", "Stepper", "apply_skin", "contact_skin",
+    "flight_rule", "impact_rule", "step_plan", "stepped_skin",
 ]
 
 IMPACTS_NUMERIC = "rem2d_impacts"
 SKIN_NUMERIC = "rem2d_skin"
+FLIGHT_NUMERIC = "rem2d_flight"
 
 # what a step changes, to take it again from its start: the state less the user's inputs (controls,
 # applied forces, mocap poses, equality switches, user data), which no step changes
@@ -107,6 +117,26 @@ def contact_skin(model: mujoco.MjModel) -> float:
     return value
 
 
+def flight_rule(model: mujoco.MjModel) -> int:
+    """The sub-steps of a step taken in flight against a joint limit: 1 (none) without ``rem2d_flight``.
+
+    A step whose position stage at its start has no contact and at least one joint-limit row (a
+    joint at or past its limit) is taken as this many equal sub-steps, each with the skin: the
+    chain then turns as Box2D's 0.02 s step and MuJoCo's finer steps turn it
+    (``docs/fidelity.md``, *Saturated chains in flight*).
+
+    Raises:
+        ValueError: the numeric is not ``[substeps >= 1 (an integer)]``.
+    """
+    values = _numeric(model, FLIGHT_NUMERIC)
+    if values is None:
+        return 1
+    value = float(values[0]) if len(values) == 1 else math.nan
+    if not (value >= 1 and value.is_integer()):
+        raise ValueError(f"model numeric {FLIGHT_NUMERIC}: expected [substeps >= 1], got {values.tolist()}")
+    return int(value)
+
+
 def stepped_skin(model: mujoco.MjModel) -> float:
     """:func:`contact_skin`, for a model that :class:`Stepper` (or the C loop) is to step.
 
@@ -118,6 +148,11 @@ def stepped_skin(model: mujoco.MjModel) -> float:
     if skin and not step_plan(model)[0]:
         raise ValueError(
             f"model numeric {SKIN_NUMERIC}: a contact skin needs the Euler, implicit or implicitfast "
+            "integrator and no sensors"
+        )
+    if flight_rule(model) > 1 and not step_plan(model)[0]:
+        raise ValueError(
+            f"model numeric {FLIGHT_NUMERIC}: the flight rule needs the Euler, implicit or implicitfast "
             "integrator and no sensors"
         )
     return skin
@@ -167,11 +202,12 @@ class Stepper:
         nstep: physics steps per call (the control step's substeps); the rule applies to each.
 
     Attributes:
-        impacts: how many physics steps were taken again in sub-steps so far.
+        impacts: how many physics steps were taken again in sub-steps so far (the impact rule).
+        flights: how many physics steps were taken in sub-steps in flight (the flight rule).
     """
 
-    __slots__ = ("_data", "_depth", "_integrate", "_model", "_nstep", "_skin", "_skip", "_state", "_substeps",
-                 "_time", "impacts")
+    __slots__ = ("_data", "_depth", "_flight", "_integrate", "_model", "_nstep", "_skin", "_skip", "_state",
+                 "_stepped", "_substeps", "_time", "flights", "impacts")
 
     def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, nstep: int = 1) -> None:
         self._model, self._data, self._nstep = model, data, nstep
@@ -181,7 +217,11 @@ class Stepper:
         self._skip, euler = step_plan(model)
         self._integrate = mujoco.mj_Euler if euler else mujoco.mj_implicit
         self._skin = stepped_skin(model)
-        self.impacts = 0
+        self._flight = flight_rule(model)
+        # mj_step's parts, with the skin between the position and velocity stages (a skin of 0
+        # changes no row) and the flight rule's check on the position stage at each step's start
+        self._stepped = bool(self._skin) or self._flight > 1
+        self.impacts = self.flights = 0
 
     @property
     def active(self) -> bool:
@@ -191,7 +231,7 @@ class Stepper:
     def __call__(self) -> None:
         """Take the physics steps of one call; raises ``mujoco.FatalError`` as ``mj_step`` does."""
         m, d = self._model, self._data
-        if self._skin:
+        if self._stepped:
             self._call_with_skin()
             return
         if self._substeps <= 1:
@@ -216,20 +256,22 @@ class Stepper:
             # a contact row (its distance, less the contact's margin) too deep: again, in sub-steps;
             # MuJoCo orders the rows equality, friction, limit, contact, so the contacts' are last
             if d.ncon and _too_deep(d.efc_pos.tolist(), d.efc_margin.tolist(), d.ne + d.nf + d.nl, depth):
-                self._again_in_substeps(lambda: mujoco.mj_step(m, d))
+                self.impacts += 1
+                self._again_in_substeps(lambda: mujoco.mj_step(m, d), self._substeps)
                 mujoco.mj_fwdPosition(m, d)
             self._time = d.time
 
-    def _again_in_substeps(self, substep: Callable[[], None]) -> None:
-        """The physics step taken again from its start (the saved state) as the rule's sub-steps,
-        each ``substep()`` at the sub-step's timestep."""
+    def _again_in_substeps(self, substep: Callable[[], None], n: int) -> None:
+        """The physics step taken again from its start (the saved state) as ``n`` sub-steps, each
+        ``substep()`` at the sub-step's timestep (the position stage recomputed at it: its
+        constraints' impedances depend on the timestep)."""
         m, d = self._model, self._data
-        self.impacts += 1
         mujoco.mj_setState(m, d, self._state, _STATE)
+        self._time = math.nan
         h = m.opt.timestep
-        m.opt.timestep = h / self._substeps
+        m.opt.timestep = h / n
         try:
-            for _ in range(self._substeps):
+            for _ in range(n):
                 substep()
         finally:
             m.opt.timestep = h
@@ -258,10 +300,25 @@ class Stepper:
         mujoco.mj_checkAcc(m, d)
         self._integrate(m, d)
 
+    def _in_flight_at_a_limit(self) -> bool:
+        """Whether the position stage at the current state has no contact and a joint-limit row
+        (computed here if the last one computed is not of this state)."""
+        d = self._data
+        if d.time != self._time:
+            self._position()
+        return not d.ncon and d.nl > 0
+
     def _call_with_skin(self) -> None:
         m, d = self._model, self._data
-        state, depth, rule = self._state, self._depth, self._substeps > 1
+        state, depth, rule, flight = self._state, self._depth, self._substeps > 1, self._flight
         for _ in range(self._nstep):
+            if flight > 1 and self._in_flight_at_a_limit():
+                # in flight against a limit: the step as the flight rule's sub-steps (not checked
+                # by the impact rule, whose sub-steps would take it again from the same start)
+                self.flights += 1
+                mujoco.mj_getState(m, d, state, _STATE)
+                self._again_in_substeps(self._step_with_skin, flight)
+                continue
             if not rule:
                 self._step_with_skin()
                 continue
@@ -271,5 +328,6 @@ class Stepper:
             # a contact more than depth below its resting distance (the row's margin, as the skin
             # left it: a row within its skin has its own distance as its margin)
             if d.ncon and _too_deep(d.efc_pos.tolist(), d.efc_margin.tolist(), d.ne + d.nf + d.nl, depth):
-                self._again_in_substeps(self._step_with_skin)
+                self.impacts += 1
+                self._again_in_substeps(self._step_with_skin, self._substeps)
                 self._position()

@@ -44,7 +44,7 @@ from rem2d_mj.episode import (
     root_joints,
 )
 from rem2d_mj.errors import ConfigError
-from rem2d_mj.impacts import _STATE, Stepper, impact_rule, step_plan, stepped_skin
+from rem2d_mj.impacts import _STATE, Stepper, flight_rule, impact_rule, step_plan, stepped_skin
 from rem2d_mj.servo import SERVO_GAIN, Servo
 
 __all__ = [
@@ -159,7 +159,8 @@ def loop_plan(model: mujoco.MjModel, config: SimConfig = SimConfig()) -> LoopPla
     clocks = np.ascontiguousarray(servo.clock_dof, dtype=np.intc)
     saved = np.empty(mujoco.mj_stateSize(model, _STATE))
     setup = _c_loop.LoopSetup(
-        nu=servo.n, nstep=substeps_for(model), substeps=rule_substeps, skip=int(skip), euler=int(euler),
+        nu=servo.n, nstep=substeps_for(model), substeps=rule_substeps, flight=flight_rule(model),
+        skip=int(skip), euler=int(euler),
         state_sig=int(_STATE), x_adr=qpos[0], max_steps=config.max_steps,
         check_every=CHECK_EVERY, nwarnings=len(_C_WARNINGS), warnings=_C_WARNINGS_ADDRESS,
         hinge_qpos=hinges.ctypes.data, clock_dof=clocks.ctypes.data, state=saved.ctypes.data,

@@ -13,16 +13,17 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from pathlib import Path
 
 import mujoco
 import numpy as np
 import pytest
 
-from rem2d_mj import Evaluator, SineController
+from rem2d_mj import Evaluator, SineController, load_blueprint
 from rem2d_mj.batched import group_by_structure, is_available
 from rem2d_mj.blueprint import Blueprint, Node
 from rem2d_mj.evaluation import prepare
-from rem2d_mj.impacts import Stepper
+from rem2d_mj.impacts import FLIGHT_NUMERIC, Stepper
 from rem2d_mj.modules import Disc, Rectangle
 from rem2d_mj.morphology import place
 from rem2d_mj.simulation import substeps_for
@@ -32,6 +33,7 @@ MEAN_ABS_TOLERANCE = 0.05  # m: mean |batched - default| fitness over the popula
 MAX_ABS_TOLERANCE = 0.5  # m: any one creature's (a chaotic gait may part further; none did here)
 
 bench = load_script("bench_batched")
+CHAIN = Path(__file__).with_name("data") / "saturated_chain.json"
 
 
 def _population() -> list:
@@ -196,3 +198,76 @@ def test_the_skin_lowers_the_contact_rows_as_the_default_path(batched_evaluator)
             cpu = _contact_rows(pos, margin, aref - aref0)
             warp = _contact_rows(wpos, wmargin, waref - waref0)
             np.testing.assert_allclose(warp, cpu, atol=2e-4)
+
+
+# -- the flight rule
+
+
+@needs_warp
+def test_a_saturated_chain_flies_with_the_flight_rule_as_on_the_default_path(batched_evaluator) -> None:
+    # a chain of 19 discs whose joints press on their limits: with the flight rule the default path
+    # scores it 3.72 m, without it (as the batched path did before it had the rule) 12.15 m
+    chain = load_blueprint(CHAIN)
+    reference = Evaluator()(chain)
+    (result,) = batched_evaluator([chain])
+    assert abs(result.fitness - reference.fitness) <= MAX_ABS_TOLERANCE, (result.fitness, reference.fitness)
+    assert result.flags == () and result.steps == reference.steps
+    assert batched_evaluator.last_flights[0] > 0
+
+
+def _set_numeric(model: mujoco.MjModel, name: str, value: float) -> None:
+    """Set the first value of the model's custom numeric ``name``."""
+    index = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, name)
+    model.numeric_data[model.numeric_adr[index]] = value
+
+
+@needs_warp
+@pytest.mark.parametrize("flight", [4, 2, 1])  # the impact rule's sub-steps (one pass), its own, none
+def test_the_flight_rule_takes_only_the_steps_of_worlds_in_flight_against_a_limit(flight: int) -> None:
+    # three worlds of the chain take one physics step: one in flight with its joints pressed past
+    # their limits, one falling fast into the ground (the impact rule's) and one in flight at its
+    # start pose (no joint at a limit). Each ends where the default path's Stepper takes it from
+    # the same state, with the same rule counts: a flight's sub-steps move the chain ~0.1 m from
+    # where a plain step does, the engines' difference is ~1e-6 m.
+    from rem2d_mj.batched import _Group, _warp
+    from rem2d_mj.evaluation import EvalConfig
+    from rem2d_mj.impacts import _STATE
+
+    wp = _warp()[0]
+    blueprint = load_blueprint(CHAIN)
+    model = prepare(blueprint).model
+    clocks = model.jnt_dofadr[model.wrap_objid[model.tendon_adr + 1]]
+    flying, falling, start = (mujoco.MjData(model) for _ in range(3))
+    stepper = Stepper(model, flying)
+    for _ in range(16):  # every joint driven to its upper limit: in flight against them by then
+        flying.qvel[clocks] = 5.0
+        stepper()
+    flying.qvel[clocks] = 5.0
+    falling.qpos[1] -= 1.5  # the root's z: the start pose just above the ground, falling fast
+    falling.qvel[1] = -4.0
+    worlds = (flying, falling, start)
+    _set_numeric(model, FLIGHT_NUMERIC, flight)
+    expected = []
+    for data in worlds:
+        mujoco.mj_fwdPosition(model, data)
+        copy = mujoco.MjData(model)
+        state = np.empty(mujoco.mj_stateSize(model, _STATE))
+        mujoco.mj_getState(model, data, state, _STATE)
+        mujoco.mj_setState(model, copy, state, _STATE)
+        stepper = Stepper(model, copy)
+        stepper()
+        expected.append((stepper.flights, stepper.impacts, copy.qpos.copy(), copy.qvel.copy()))
+    assert not flying.ncon and flying.nl > 0 and not start.ncon and not start.nl
+    assert [e[:2] for e in expected] == [(int(flight > 1), 0), (0, 1), (0, 0)]
+    models = [model.__copy__() for _ in worlds]
+    group = _Group(models, [place(blueprint)] * 3, EvalConfig(), "cpu", None, None)
+    with wp.ScopedDevice("cpu"):
+        for name in _Group._STATE:
+            values = np.stack([getattr(data, name) for data in worlds])
+            getattr(group.data, name).assign(values.astype(np.float32))
+        group._physics_step()
+        qpos, qvel = group.data.qpos.numpy(), group.data.qvel.numpy()
+    for w, (_, _, cpu_qpos, cpu_qvel) in enumerate(expected):
+        np.testing.assert_allclose(qpos[w], cpu_qpos, atol=1e-4)
+        np.testing.assert_allclose(qvel[w], cpu_qvel, atol=2e-3)
+    assert list(zip(group.flights.numpy(), group.impacts.numpy(), strict=True)) == [e[:2] for e in expected]

@@ -19,7 +19,7 @@ from rem2d_mj.blueprint import Blueprint, Node
 from rem2d_mj.controller import sine_targets_of
 from rem2d_mj.encodings import ENCODING_NAMES, get_encoding
 from rem2d_mj.evaluation import EvalConfig, EvaluationResult, Evaluator, Prepared, prepare, run
-from rem2d_mj.impacts import IMPACTS_NUMERIC, SKIN_NUMERIC
+from rem2d_mj.impacts import FLIGHT_NUMERIC, IMPACTS_NUMERIC, SKIN_NUMERIC
 from rem2d_mj.mjcf import build_spec
 from rem2d_mj.modules import Rectangle
 from rem2d_mj.morphology import place
@@ -133,12 +133,18 @@ def _with_model(bp: Blueprint, change: Callable[[mujoco.MjSpec], None]) -> Calla
         lambda spec: setattr(spec.numeric(IMPACTS_NUMERIC), "data", [1.0, 0.01]),  # no impact rule
         lambda spec: setattr(spec.option, "integrator", mujoco.mjtIntegrator.mjINT_EULER),
         lambda spec: setattr(spec.numeric(SKIN_NUMERIC), "data", [0.0]),  # no skin
-        lambda spec: (  # never skips (so it has no skin, which needs to)
+        lambda spec: setattr(spec.numeric(FLIGHT_NUMERIC), "data", [1.0]),  # no flight rule
+        lambda spec: (  # no skin and no flight rule: plain mj_step with the impact rule
+            setattr(spec.numeric(SKIN_NUMERIC), "data", [0.0]),
+            setattr(spec.numeric(FLIGHT_NUMERIC), "data", [1.0]),
+        ),
+        lambda spec: (  # never skips (so it has no skin or flight rule, which need to)
             setattr(spec.option, "integrator", mujoco.mjtIntegrator.mjINT_RK4),
             setattr(spec.numeric(SKIN_NUMERIC), "data", [0.0]),
+            setattr(spec.numeric(FLIGHT_NUMERIC), "data", [1.0]),
         ),
     ],
-    ids=["no-rule", "euler", "no-skin", "rk4"],
+    ids=["no-rule", "euler", "no-skin", "no-flight", "plain", "rk4"],
 )
 def test_other_models_score_the_same(change: Callable[[mujoco.MjSpec], None]) -> None:
     rng = np.random.default_rng(6)

@@ -1,4 +1,6 @@
-"""The impact rule: a physics step that drives a module deep into the ground is taken again in sub-steps."""
+"""The impact rule (a physics step that drives a module deep into the ground is taken again in
+sub-steps), the contacts' skin and the flight rule (a step in flight against a joint limit is taken
+in sub-steps)."""
 
 from __future__ import annotations
 
@@ -13,9 +15,19 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 
+from rem2d_mj import EvalConfig, SimConfig, load_blueprint
 from rem2d_mj.blueprint import Blueprint, Node
-from rem2d_mj.evaluation import prepare
-from rem2d_mj.impacts import IMPACTS_NUMERIC, SKIN_NUMERIC, Stepper, apply_skin, contact_skin, impact_rule
+from rem2d_mj.evaluation import prepare, run
+from rem2d_mj.impacts import (
+    FLIGHT_NUMERIC,
+    IMPACTS_NUMERIC,
+    SKIN_NUMERIC,
+    Stepper,
+    apply_skin,
+    contact_skin,
+    flight_rule,
+    impact_rule,
+)
 from rem2d_mj.modules import Disc, Rectangle, Site
 from tests.strategies import blueprints
 
@@ -35,10 +47,14 @@ def _replay_example() -> ModuleType:
     return module
 
 
-def reference_step(model: mujoco.MjModel, data: mujoco.MjData, state: np.ndarray) -> bool:
-    """One physics step of the model's rule as the replay example takes it; whether it was redone."""
+def reference_step(model: mujoco.MjModel, data: mujoco.MjData, state: np.ndarray) -> str | None:
+    """One physics step of the model's rules as the replay example takes it; the rule that took it
+    in sub-steps ("flight", "impact") or None."""
     substeps, depth = impact_rule(model)
-    return bool(_replay_example().physics_step(model, data, substeps, depth, contact_skin(model), state))
+    rule: str | None = _replay_example().physics_step(
+        model, data, substeps, depth, contact_skin(model), flight_rule(model), state
+    )
+    return rule
 
 
 def _drive(model: mujoco.MjModel, data: mujoco.MjData, k: int) -> None:
@@ -75,10 +91,15 @@ def test_the_scene_carries_box2ds_skins() -> None:
     assert contact_skin(model) == 0.005
 
 
+def _set_numeric(model: mujoco.MjModel, name: str, value: float) -> None:
+    """Set the first value of the model's custom numeric ``name``."""
+    index = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, name)
+    model.numeric_data[model.numeric_adr[index]] = value
+
+
 def _no_skin(model: mujoco.MjModel) -> None:
     """Set the model's contact skin to 0 (the margin is then the resting distance)."""
-    index = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, SKIN_NUMERIC)
-    model.numeric_data[model.numeric_adr[index]] = 0
+    _set_numeric(model, SKIN_NUMERIC, 0)
 
 
 def _module_above_ground(shape: Rectangle | Disc, height: float) -> tuple[mujoco.MjModel, mujoco.MjData, int]:
@@ -144,7 +165,7 @@ def test_the_stepper_is_the_plain_rule_bit_for_bit(bp: Blueprint) -> None:
     model = prepare(bp).model
     a, b = mujoco.MjData(model), mujoco.MjData(model)
     stepper, state = Stepper(model, a), np.empty(mujoco.mj_stateSize(model, STATE))
-    redone = 0
+    redone, flights = 0, 0
     for k in range(150):
         _drive(model, a, k)
         _drive(model, b, k)
@@ -152,9 +173,10 @@ def test_the_stepper_is_the_plain_rule_bit_for_bit(bp: Blueprint) -> None:
         # the stepper reads the contacts' rows as the last ones (MuJoCo's order)
         rows = a.ne + a.nf + a.nl
         assert (a.efc_type[:rows] < CONTACT).all() and (a.efc_type[rows : a.nefc] >= CONTACT).all()
-        redone += reference_step(model, b, state)
+        rule = reference_step(model, b, state)
+        redone, flights = redone + (rule == "impact"), flights + (rule == "flight")
         assert np.array_equal(a.qpos, b.qpos) and np.array_equal(a.qvel, b.qvel), k
-    assert stepper.impacts == redone
+    assert stepper.impacts == redone and stepper.flights == flights
 
 
 def test_a_landing_is_taken_in_sub_steps_and_changes_the_trajectory() -> None:
@@ -171,10 +193,10 @@ def test_a_landing_is_taken_in_sub_steps_and_changes_the_trajectory() -> None:
     assert not np.array_equal(a.qpos, b.qpos)
 
 
-def test_without_the_rule_and_the_skin_the_stepper_is_mj_step() -> None:
+def test_without_the_rules_and_the_skin_the_stepper_is_mj_step() -> None:
     model = prepare(_elite(3)).model
-    adr = model.numeric_adr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, IMPACTS_NUMERIC)]
-    model.numeric_data[adr] = 1.0  # substeps 1: off
+    _set_numeric(model, IMPACTS_NUMERIC, 1.0)  # substeps 1: off
+    _set_numeric(model, FLIGHT_NUMERIC, 1.0)
     _no_skin(model)
     a, b = mujoco.MjData(model), mujoco.MjData(model)
     stepper = Stepper(model, a, nstep=2)
@@ -233,3 +255,58 @@ def test_a_skin_on_a_model_whose_stages_it_cannot_enter_is_refused() -> None:
     model = spec.compile()
     with pytest.raises(ValueError, match=SKIN_NUMERIC):
         Stepper(model, mujoco.MjData(model))
+
+
+# -- the flight rule
+
+CHAIN = Path(__file__).with_name("data") / "saturated_chain.json"
+
+
+def test_the_scene_carries_the_flight_rule() -> None:
+    assert flight_rule(prepare(Blueprint((Node(Rectangle(1.0, 0.8)),))).model) == 4
+
+
+@pytest.mark.parametrize("values", [[0.0], [2.5], [4.0, 1.0], [float("nan")]])
+def test_a_malformed_flight_rule_is_refused(values: list[float]) -> None:
+    with pytest.raises(ValueError, match=FLIGHT_NUMERIC):
+        flight_rule(_lone_disc_with(FLIGHT_NUMERIC, values))
+
+
+def _chain_score(timestep: float, flight: float) -> float:
+    config = EvalConfig(simulation=SimConfig(timestep=timestep))
+    prepared = prepare(load_blueprint(CHAIN), config)
+    _set_numeric(prepared.model, FLIGHT_NUMERIC, flight)
+    return run(prepared, mujoco.MjData(prepared.model), config).fitness
+
+
+def test_a_chain_turning_against_its_limits_flies_as_at_a_finer_step() -> None:
+    # a CE creature of 19 discs whose joints press on their limits (offsets of 2.8 rad): Box2D
+    # scores it 3.18 m at 0.02 s and 3.09 m at a quarter step; MuJoCo's 0.02 s step without the
+    # rule flies it to 12.15 m, its quarter step to 3.52 m
+    finer = _chain_score(0.005, 4)
+    with_rule, without = _chain_score(0.02, 4), _chain_score(0.02, 1)
+    assert abs(with_rule - finer) < 0.25 * finer
+    assert without > 2 * finer
+
+
+def test_the_flight_rule_takes_only_steps_in_flight_against_a_limit() -> None:
+    model = prepare(load_blueprint(CHAIN)).model
+    data = mujoco.MjData(model)
+    stepper = Stepper(model, data)
+    clocks = model.jnt_dofadr[model.wrap_objid[model.tendon_adr + 1]]
+    taken = []
+    for _ in range(150):
+        data.qvel[clocks] = 5.0  # every joint driven to its upper limit
+        mujoco.mj_fwdPosition(model, data)
+        in_flight_at_a_limit = not data.ncon and data.nl > 0
+        before = stepper.flights
+        stepper()
+        taken.append((in_flight_at_a_limit, stepper.flights - before))
+    assert all(n == int(flag) for flag, n in taken)
+    assert 0 < sum(n for _, n in taken) < len(taken)  # some steps, not all
+    # a lone module has no joint limit: never
+    model = prepare(Blueprint((Node(Disc(0.3)),))).model
+    stepper = Stepper(model, mujoco.MjData(model))
+    for _ in range(100):
+        stepper()
+    assert stepper.flights == 0

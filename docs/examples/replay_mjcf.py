@@ -1,8 +1,9 @@
 """Replay rem2d-mj creature files with plain MuJoCo and print their fitness, one line per file.
 
 Needs only ``mujoco`` and ``numpy``: a creature file holds the model as it was simulated and, as
-custom numeric data, the episode's rules, the impact rule, the contacts' skin and each joint's sine controller
-(``rem2d_mj/creature_file.py`` describes them). Open-loop controllers only (the paper's).
+custom numeric data, the episode's rules, the impact rule, the contacts' skin, the flight rule and
+each joint's sine controller (``rem2d_mj/creature_file.py`` describes them). Open-loop controllers
+only (the paper's).
 
     python replay_mjcf.py best.xml [more.xml ...]
 """
@@ -37,25 +38,37 @@ def step(model, data, skin):
     mujoco.mj_implicit(model, data)
 
 
-def physics_step(model, data, substeps, depth, skin, state):
-    """One physics step with the impact rule (rem2d_mj/impacts.py): a step after which a contact is
-    more than ``depth`` below its resting distance is taken again from its start as ``substeps``
-    sub-steps. Returns whether it was."""
+def in_substeps(model, data, skin, n):
+    """The physics step as ``n`` equal sub-steps."""
+    h = model.opt.timestep
+    model.opt.timestep = h / n
+    for _ in range(n):
+        step(model, data, skin)
+    model.opt.timestep = h
+
+
+def physics_step(model, data, substeps, depth, skin, flight, state):
+    """One physics step with the flight rule and the impact rule (rem2d_mj/impacts.py). A step that
+    starts with no contact and a joint at or past its limit is taken as ``flight`` sub-steps.
+    Otherwise a step after which a contact is more than ``depth`` below its resting distance is
+    taken again from its start as ``substeps`` sub-steps. Returns the rule that took it in
+    sub-steps ("flight" or "impact"), or None."""
+    if flight > 1:
+        position_stage(model, data, skin)  # the contacts and joint limits at the step's start
+        if not data.ncon and data.nl:
+            in_substeps(model, data, skin, flight)
+            return "flight"
     mujoco.mj_getState(model, data, state, STATE)
     step(model, data, skin)
     if substeps <= 1:
-        return False
+        return None
     position_stage(model, data, skin)  # the contacts at the new positions
     rows = slice(data.ne + data.nf + data.nl, data.nefc)
     if data.ncon and np.any(data.efc_pos[rows] < data.efc_margin[rows] - depth):
         mujoco.mj_setState(model, data, state, STATE)
-        h = model.opt.timestep
-        model.opt.timestep = h / substeps
-        for _ in range(substeps):
-            step(model, data, skin)
-        model.opt.timestep = h
-        return True
-    return False
+        in_substeps(model, data, skin, substeps)
+        return "impact"
+    return None
 
 
 def replay(path: str) -> float:
@@ -76,6 +89,7 @@ def replay(path: str) -> float:
     steps = round(control_dt / model.opt.timestep)  # physics steps per control step
     impact_substeps, impact_depth = model.numeric("rem2d_impacts").data  # [substeps, depth (m)]
     (skin,) = model.numeric("rem2d_skin").data  # the contacts' skin (m)
+    (flight,) = model.numeric("rem2d_flight").data  # the flight rule's sub-steps
     state = np.empty(mujoco.mj_stateSize(model, STATE))
     root_x = model.jnt_qposadr[model.joint("root_x").id]  # the root's x slide, found by its name
 
@@ -85,7 +99,7 @@ def replay(path: str) -> float:
         # the motor: turn each joint at gain * (target - angle) rad/s, with at most 50 N m
         data.qvel[clock_dof] = gain * (target - data.qpos[hinge_qpos])
         for _ in range(steps):
-            physics_step(model, data, int(impact_substeps), impact_depth, skin, state)
+            physics_step(model, data, int(impact_substeps), impact_depth, skin, int(flight), state)
         x = root_x0 + data.qpos[root_x]  # the root's x
         wall += wall_speed
         if wall > x or x < 0.0:  # the wall of death passed the root: the previous x counts
