@@ -108,6 +108,9 @@ static int too_deep(const mjData* d, double depth) {
 /* -- with a contact skin or the flight rule (stepped: mj_step's parts; a skin of 0 changes no row):
    rem2d_mj.impacts.Stepper's _position, _step_with_skin, _in_flight_at_a_limit, _call_with_skin */
 
+/* whether a step is mj_step's parts (rem2d_mj.impacts.Stepper's _stepped) */
+static int stepped(const rem2d_loop_setup* s) { return s->skin > 0.0 || s->flight > 1; }
+
 /* rem2d_mj.impacts.apply_skin: a contact row's margin, its contact's less the skin, or its distance */
 static void apply_skin(mjData* d, const rem2d_loop_setup* s) {
   for (int i = d->ne + d->nf + d->nl; i < d->nefc; i++) {
@@ -146,7 +149,7 @@ static void again_in_substeps(mjModel* m, mjData* d, const rem2d_loop_setup* s, 
   double h = m->opt.timestep;
   m->opt.timestep = h / n;
   for (int k = 0; k < n; k++) {  /* an error restores h in the caller */
-    if (s->skin > 0.0 || s->flight > 1) {
+    if (stepped(s)) {
       skin_step(m, d, s, e);
     } else {
       mj_step(m, d);
@@ -286,7 +289,7 @@ int rem2d_loop_run(const mjModel* m_, mjData* d, const rem2d_loop_setup* s, rem2
         double error = row[j] - d->qpos[s->hinge_qpos[j]];
         d->qvel[s->clock_dof[j]] = s->gain * error;
       }
-      if (s->skin > 0.0 || s->flight > 1) {
+      if (stepped(s)) {
         for (int i = 0; i < s->nstep; i++) skin_rule_step(m, d, s, e);
       } else if (s->substeps <= 1) {
         for (int i = 0; i < s->nstep; i++) mj_step(m, d);

@@ -145,16 +145,14 @@ def stepped_skin(model: mujoco.MjModel) -> float:
             cannot be put between (it needs ``mj_forwardSkip`` past the position stage).
     """
     skin = contact_skin(model)
-    if skin and not step_plan(model)[0]:
-        raise ValueError(
-            f"model numeric {SKIN_NUMERIC}: a contact skin needs the Euler, implicit or implicitfast "
-            "integrator and no sensors"
-        )
-    if flight_rule(model) > 1 and not step_plan(model)[0]:
-        raise ValueError(
-            f"model numeric {FLIGHT_NUMERIC}: the flight rule needs the Euler, implicit or implicitfast "
-            "integrator and no sensors"
-        )
+    if not step_plan(model)[0]:
+        for name, what, used in ((SKIN_NUMERIC, "a contact skin", skin > 0),
+                                 (FLIGHT_NUMERIC, "the flight rule", flight_rule(model) > 1)):
+            if used:
+                raise ValueError(
+                    f"model numeric {name}: {what} needs the Euler, implicit or implicitfast integrator "
+                    "and no sensors"
+                )
     return skin
 
 
