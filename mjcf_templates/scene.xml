@@ -35,14 +35,18 @@
        contact (made at the geom margin, the skins' distance) stops the approach and has no
        position feedback; below that, its resting distance, it pushes back as a hard constraint.
        [skin (m)]; 0 (or no such numeric) makes the margin the resting distance. -->
-  <!-- Steps in flight against a joint limit (rem2d_mj/impacts.py, flight_rule): a physics step
+  <!-- Steps in flight against a joint limit (rem2d_mj/impacts.py, momentum_rule): a physics step
        whose position stage at its start has no contact and a joint at or past its limit is taken
-       as 4 sub-steps, as a chain turning as one body flies in Box2D's 0.02 s step and MuJoCo's
-       finer ones. [substeps]; 1 (or no such numeric) switches it off. -->
+       whole and checked by the impact rule; unless that takes it again, the root's velocities are
+       changed so that the creature keeps the momentum Box2D's step keeps (its centre of mass's
+       velocity plus gravity's step, its angular momentum about the centre of mass), which MuJoCo's
+       joint-coordinate step does not keep for a chain turning fast against its limits. [1]; 0 (or
+       no such numeric) switches it off. (rem2d_flight = [substeps], the rule before it, took such
+       steps as sub-steps; a model carries one or the other.) -->
   <custom>
     <numeric name="rem2d_impacts" data="4 0.01"/>
     <numeric name="rem2d_skin" data="0.005"/>
-    <numeric name="rem2d_flight" data="4"/>
+    <numeric name="rem2d_momentum" data="1"/>
   </custom>
   <visual>
     <global offwidth="1280" offheight="720" azimuth="90" elevation="0"/>

@@ -74,6 +74,8 @@ class LoopSetup(ctypes.Structure):
         ("state", _P), ("gain", ctypes.c_double), ("depth", ctypes.c_double), ("skin", ctypes.c_double),
         ("x0", ctypes.c_double), ("wall_speed", ctypes.c_double), ("bonus_x", ctypes.c_double),
         ("max_speed", ctypes.c_double), ("max_root_jump", ctypes.c_double),
+        ("momentum", ctypes.c_int), ("root_body", ctypes.c_int), ("root_hinge", ctypes.c_int),
+        ("nbodies", ctypes.c_int), ("root_dofs", _P), ("bodies", _P),
     ]
 
 

@@ -43,6 +43,12 @@ typedef struct {
   double skin;          /* the contacts' skin (m; 0: none), rem2d_mj.impacts.contact_skin */
   double x0;            /* the root's x where its slide is 0 */
   double wall_speed, bonus_x, max_speed, max_root_jump;
+  int momentum;         /* the momentum rule (rem2d_mj.impacts.momentum_rule): 1 on, 0 off */
+  int root_body;        /* the momentum rule's creature (rem2d_mj.impacts.MomentumRoot): its root body, */
+  int root_hinge;       /* the root's hinge joint, */
+  int nbodies;          /* and the bodies of the root's subtree */
+  const int* root_dofs; /* qvel addresses of the root's slide x, slide z and hinge */
+  const int* bodies;
 } rem2d_loop_setup;
 
 typedef struct {
@@ -109,7 +115,7 @@ static int too_deep(const mjData* d, double depth) {
    rem2d_mj.impacts.Stepper's _position, _step_with_skin, _in_flight_at_a_limit, _call_with_skin */
 
 /* whether a step is mj_step's parts (rem2d_mj.impacts.Stepper's _stepped) */
-static int stepped(const rem2d_loop_setup* s) { return s->skin > 0.0 || s->flight > 1; }
+static int stepped(const rem2d_loop_setup* s) { return s->skin > 0.0 || s->flight > 1 || s->momentum; }
 
 /* rem2d_mj.impacts.apply_skin: a contact row's margin, its contact's less the skin, or its distance */
 static void apply_skin(mjData* d, const rem2d_loop_setup* s) {
@@ -194,11 +200,67 @@ static int in_flight_at_a_limit(const mjModel* m, mjData* d, const rem2d_loop_se
   return d->ncon == 0 && d->nl > 0;
 }
 
+/* -- the momentum rule: rem2d_mj.impacts.creature_momentum, restore_momentum and Stepper._flight_step */
+
+/* (vx, vz, L) of the root's subtree from the position and velocity stages as they stand */
+static void creature_momentum(const mjModel* m, mjData* d, int root, double out[3]) {
+  mj_subtreeVel(m, d);
+  out[0] = d->subtree_linvel[3 * root];
+  out[1] = d->subtree_linvel[3 * root + 2];
+  out[2] = d->subtree_angmom[3 * root + 1];
+}
+
+/* the root's velocities changed so that the creature has target's momentum at the current position */
+static void restore_momentum(const mjModel* m, mjData* d, const rem2d_loop_setup* s, const double target[3]) {
+  int root = s->root_body;
+  mj_comVel(m, d);
+  double now[3];
+  creature_momentum(m, d, root, now);
+  double cx = d->subtree_com[3 * root], cz = d->subtree_com[3 * root + 2];
+  double inertia = 0.0;
+  for (int k = 0; k < s->nbodies; k++) {
+    int b = s->bodies[k];
+    double dx = d->xipos[3 * b] - cx, dz = d->xipos[3 * b + 2] - cz;
+    const double* r = d->ximat + 9 * b;
+    const double* principal = m->body_inertia + 3 * b;
+    inertia += m->body_mass[b] * (dx * dx + dz * dz) +
+               (r[3] * r[3] * principal[0] + r[4] * r[4] * principal[1] + r[5] * r[5] * principal[2]);
+  }
+  double w = -(target[2] - now[2]) / inertia;
+  double rx = cx - d->xanchor[3 * s->root_hinge], rz = cz - d->xanchor[3 * s->root_hinge + 2];
+  d->qvel[s->root_dofs[0]] += target[0] - now[0] + w * rz;
+  d->qvel[s->root_dofs[1]] += target[1] - now[1] - w * rx;
+  d->qvel[s->root_dofs[2]] += w;
+}
+
+/* a step in flight against a limit under the momentum rule: whole, checked by the impact rule,
+   and unless that takes it again the creature's momentum restored */
+static void momentum_step(mjModel* m, mjData* d, const rem2d_loop_setup* s, rem2d_loop_state* e) {
+  mj_getState(m, d, s->state, s->state_sig);
+  double h = m->opt.timestep;
+  skin_step(m, d, s, e);
+  double start[3];
+  creature_momentum(m, d, s->root_body, start);  /* the stages of the step's start */
+  skin_position(m, d, s, e);
+  if (s->substeps > 1 && d->ncon && too_deep(d, s->depth)) {
+    e->impacts++;
+    again_in_substeps(m, d, s, e, s->substeps);
+    skin_position(m, d, s, e);
+    return;
+  }
+  double target[3] = {start[0] + m->opt.gravity[0] * h, start[1] + m->opt.gravity[2] * h, start[2]};
+  restore_momentum(m, d, s, target);
+}
+
 static void skin_rule_step(mjModel* m, mjData* d, const rem2d_loop_setup* s, rem2d_loop_state* e) {
-  if (s->flight > 1 && in_flight_at_a_limit(m, d, s, e)) {  /* not checked by the impact rule */
+  if ((s->flight > 1 || s->momentum) && in_flight_at_a_limit(m, d, s, e)) {
     e->flights++;
-    mj_getState(m, d, s->state, s->state_sig);
-    again_in_substeps(m, d, s, e, s->flight);
+    if (s->momentum) {
+      momentum_step(m, d, s, e);
+    } else {  /* the flight rule's sub-steps, not checked by the impact rule */
+      mj_getState(m, d, s->state, s->state_sig);
+      again_in_substeps(m, d, s, e, s->flight);
+    }
     return;
   }
   if (s->substeps <= 1) {

@@ -10,13 +10,14 @@ from typing import Any
 
 
 def make_kernels() -> SimpleNamespace:
-    """Compile-on-first-launch Warp kernels: the servo, the episode's end of step, the impact and
-    flight rules and the contact skin."""
+    """Compile-on-first-launch Warp kernels: the servo, the episode's end of step, the impact,
+    momentum and flight rules and the contact skin."""
     import warp as wp
 
     # MuJoCo Warp's own impedance of a contact row (what make_constraint's _efc_contact_update calls),
     # so that the skin changes a row's reference acceleration by exactly its position term
     from mujoco_warp._src.constraint import _contact_kbimp
+    from mujoco_warp._src.math import quat_to_mat  # MuJoCo's (w, x, y, z) quaternions, as Warp stores them
     from mujoco_warp._src.types import vec5
 
     @wp.kernel
@@ -109,6 +110,7 @@ def make_kernels() -> SimpleNamespace:
         kind: wp.array(dtype=int),
         done: wp.array(dtype=int),
         flying: wp.array(dtype=int),
+        exempt_flying: int,
         skin: float,
         depth: float,
         redo: wp.array(dtype=int),
@@ -120,8 +122,9 @@ def make_kernels() -> SimpleNamespace:
         if i >= nacon[0]:
             return
         world = worldid[i]
-        # an ended world, one whose step the flight rule takes, or not a constraint contact
-        if done[world] != 0 or flying[world] != 0 or (kind[i] & 1) == 0:
+        # an ended world, one whose step the flight rule takes (exempt_flying 1; the momentum
+        # rule's steps in flight are checked, 0), or not a constraint contact
+        if done[world] != 0 or (exempt_flying != 0 and flying[world] != 0) or (kind[i] & 1) == 0:
             return
         if dist[i] < includemargin[i] - skin - depth:
             redo[world] = 1
@@ -152,11 +155,129 @@ def make_kernels() -> SimpleNamespace:
 
     @wp.kernel
     def mark(flying: wp.array(dtype=int), redo: wp.array(dtype=int), any_redo: wp.array(dtype=int)):
-        # the worlds in flight against a limit, marked for their pass of sub-steps
+        # the worlds in flight against a limit, marked for their pass of sub-steps (the flight rule)
         world = wp.tid()
         if flying[world] != 0:
             redo[world] = 1
             any_redo[0] = 1
+
+    # -- the momentum rule (rem2d_mj.impacts.creature_momentum and restore_momentum), per world; the
+    # creature is the root body's subtree, given as its bodies (MomentumRoot.bodies: every module,
+    # no motor clock), and its root is a tree root, so every body's cvel is about its subtree_com
+
+    @wp.func
+    def creature_momentum(
+        world: int,
+        root: int,
+        bodies: wp.array(dtype=int),
+        body_mass: wp.array2d(dtype=float),
+        body_inertia: wp.array2d(dtype=wp.vec3),
+        xipos: wp.array2d(dtype=wp.vec3),
+        xiquat: wp.array2d(dtype=wp.quat),
+        subtree_com: wp.array2d(dtype=wp.vec3),
+        cvel: wp.array2d(dtype=wp.spatial_vector),
+    ) -> wp.vec3:
+        # (vx, vz, L): the creature's centre-of-mass velocity and its angular momentum about its
+        # centre of mass (y), as MuJoCo's mj_subtreeVel sums them (each body's velocity at its own
+        # centre of mass; its spin through its inertia, rotated; its orbit relative to the creature's)
+        mass_id = world % body_mass.shape[0]
+        inertia_id = world % body_inertia.shape[0]
+        com = subtree_com[world, root]
+        mass = wp.float32(0.0)  # dynamic variables (a literal would be a constant to Warp)
+        linear = wp.vec3(0.0)
+        for k in range(bodies.shape[0]):
+            b = bodies[k]
+            v = cvel[world, b]
+            m = body_mass[mass_id, b]
+            mass += m
+            linear += m * (wp.spatial_bottom(v) + wp.cross(wp.spatial_top(v), xipos[world, b] - com))
+        velocity = linear / wp.max(mass, 1e-15)  # MuJoCo's mjMINVAL
+        angular = wp.float32(0.0)
+        for k in range(bodies.shape[0]):
+            b = bodies[k]
+            v = cvel[world, b]
+            ang = wp.spatial_top(v)
+            offset = xipos[world, b] - com
+            frame = quat_to_mat(xiquat[world, b])
+            spin = wp.cw_mul(wp.transpose(frame) @ ang, body_inertia[inertia_id, b])
+            relative = wp.spatial_bottom(v) + wp.cross(ang, offset) - velocity
+            angular += (frame @ spin)[1] + body_mass[mass_id, b] * wp.cross(offset, relative)[1]
+        return wp.vec3(velocity[0], velocity[2], angular)
+
+    @wp.kernel
+    def capture_momentum(
+        flying: wp.array(dtype=int),
+        root: int,
+        bodies: wp.array(dtype=int),
+        body_mass: wp.array2d(dtype=float),
+        body_inertia: wp.array2d(dtype=wp.vec3),
+        xipos: wp.array2d(dtype=wp.vec3),
+        xiquat: wp.array2d(dtype=wp.quat),
+        subtree_com: wp.array2d(dtype=wp.vec3),
+        cvel: wp.array2d(dtype=wp.spatial_vector),
+        start: wp.array(dtype=wp.vec3),
+    ):
+        # the momentum of each world in flight against a limit, from the stages the data holds
+        world = wp.tid()
+        if flying[world] != 0:
+            start[world] = creature_momentum(
+                world, root, bodies, body_mass, body_inertia, xipos, xiquat, subtree_com, cvel
+            )
+
+    @wp.kernel
+    def restore_momentum(
+        flying: wp.array(dtype=int),
+        redo: wp.array(dtype=int),
+        root: int,
+        hinge: int,
+        dofs: wp.vec3i,
+        bodies: wp.array(dtype=int),
+        body_mass: wp.array2d(dtype=float),
+        body_inertia: wp.array2d(dtype=wp.vec3),
+        timestep: wp.array(dtype=float),
+        gravity: wp.array(dtype=wp.vec3),
+        xipos: wp.array2d(dtype=wp.vec3),
+        xiquat: wp.array2d(dtype=wp.quat),
+        subtree_com: wp.array2d(dtype=wp.vec3),
+        cvel: wp.array2d(dtype=wp.spatial_vector),
+        xanchor: wp.array2d(dtype=wp.vec3),
+        start: wp.array(dtype=wp.vec3),
+        qvel: wp.array2d(dtype=float),
+    ):
+        # rem2d_mj.impacts.restore_momentum for each world in flight that the impact rule keeps:
+        # its root's slides and hinge changed so that the creature's centre of mass moves at the
+        # start's velocity plus gravity's step and its angular momentum is the start's; the data's
+        # stages are of the new state (its velocity stage from the step's qvel)
+        world = wp.tid()
+        if flying[world] == 0 or redo[world] != 0:
+            return
+        now = creature_momentum(
+            world, root, bodies, body_mass, body_inertia, xipos, xiquat, subtree_com, cvel
+        )
+        mass_id = world % body_mass.shape[0]
+        inertia_id = world % body_inertia.shape[0]
+        com = subtree_com[world, root]
+        inertia = wp.float32(0.0)  # the creature's about its centre of mass, around y
+        for k in range(bodies.shape[0]):
+            b = bodies[k]
+            offset = xipos[world, b] - com
+            row = quat_to_mat(xiquat[world, b])[1]  # the frame's row 1, MuJoCo's ximat[3:6]
+            principal = body_inertia[inertia_id, b]
+            inertia += body_mass[mass_id, b] * (offset[0] * offset[0] + offset[2] * offset[2]) + (
+                row[0] * row[0] * principal[0]
+                + row[1] * row[1] * principal[1]
+                + row[2] * row[2] * principal[2]
+            )
+        h = timestep[world % timestep.shape[0]]
+        g = gravity[world % gravity.shape[0]]
+        target = start[world] + wp.vec3(g[0] * h, g[2] * h, 0.0)
+        w = -(target[2] - now[2]) / inertia
+        anchor = xanchor[world, hinge]
+        rx = com[0] - anchor[0]
+        rz = com[2] - anchor[2]
+        qvel[world, dofs[0]] = qvel[world, dofs[0]] + (target[0] - now[0] + w * rz)
+        qvel[world, dofs[1]] = qvel[world, dofs[1]] + (target[1] - now[1] - w * rx)
+        qvel[world, dofs[2]] = qvel[world, dofs[2]] + w
 
     @wp.kernel
     def skin(
@@ -222,15 +343,17 @@ def make_kernels() -> SimpleNamespace:
     def tally(
         redo: wp.array(dtype=int),
         flying: wp.array(dtype=int),
+        checked_flying: int,
         impacts: wp.array(dtype=int),
         flights: wp.array(dtype=int),
     ):
-        # Stepper's impacts and flights: a world in flight is counted as a flight alone (where both
-        # rules share one pass, redo marks it too)
+        # Stepper's impacts and flights: a world in flight is a flight; with the momentum rule
+        # (checked_flying) it is an impact too where the impact rule takes its step again, with the
+        # flight rule it is a flight alone (where both rules share one pass, redo marks it too)
         world = wp.tid()
         if flying[world] != 0:
             flights[world] = flights[world] + 1
-        elif redo[world] != 0:
+        if redo[world] != 0 and (flying[world] == 0 or checked_flying != 0):
             impacts[world] = impacts[world] + 1
 
     return SimpleNamespace(
@@ -241,6 +364,8 @@ def make_kernels() -> SimpleNamespace:
         at_a_limit=at_a_limit,
         touching=touching,
         mark=mark,
+        capture_momentum=capture_momentum,
+        restore_momentum=restore_momentum,
         skin=skin,
         select_rows=select_rows,
         select_values=select_values,

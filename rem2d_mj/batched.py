@@ -22,9 +22,11 @@ The episode is the default path's (:mod:`rem2d_mj.episode`, :mod:`rem2d_mj.simul
 world in Warp kernels:
 each control step the clocks' speeds are set by the servo law ``SERVO_GAIN * (target - angle)``
 from the open-loop sine targets, the model takes its substeps (each with the model's rules,
-:mod:`rem2d_mj.impacts`: the flight rule, a world whose step starts with no contact and a joint
-against its limit takes it as sub-steps, and the impact rule, a world whose other step left a
-module too deep in the ground takes it again in sub-steps; see :meth:`_Group._physics_step`) and
+:mod:`rem2d_mj.impacts`: the impact rule, a world whose step left a module too deep in the ground
+takes it again in sub-steps; the momentum rule, a world whose step starts with no contact and a
+joint against its limit takes it whole and, unless the impact rule takes it again, has its
+creature's momentum restored; or instead of the momentum rule, in a model that carries it, the
+older flight rule, such a world takes its step as sub-steps; see :meth:`_Group._physics_step`) and
 the model's contact skin (below), then the root's x is recorded, the wall of death (a float64
 running sum of ``wall_speed``) moves, and the world ends when the wall has passed the root (or the
 root is behind the start), past ``bonus_x``, or after ``max_steps``; fitness is
@@ -70,7 +72,7 @@ from rem2d_mj.blueprint import Blueprint
 from rem2d_mj.episode import CHECK_EVERY, MAX_ROOT_JUMP, MAX_SPEED, root_joints
 from rem2d_mj.evaluation import EvalConfig, EvaluationResult, Evaluator, Prepared
 from rem2d_mj.fitness import fitness
-from rem2d_mj.impacts import flight_rule, impact_rule, stepped_skin
+from rem2d_mj.impacts import MomentumRoot, flight_rule, impact_rule, momentum_rule, stepped_skin
 from rem2d_mj.mjcf import build_model
 from rem2d_mj.morphology import Morphology, place
 from rem2d_mj.servo import SERVO_GAIN, Servo
@@ -229,29 +231,39 @@ class _Group:
     _STATE = ("qpos", "qvel", "act", "qacc_warmstart")
 
     def _setup_rules(self, base: mujoco.MjModel) -> None:
-        """Buffers for :mod:`rem2d_mj.impacts`' impact and flight rules, per world (sub-steps 1: no
-        rule), and the passes of sub-steps that take the marked worlds' steps again.
+        """Buffers for :mod:`rem2d_mj.impacts`' impact rule and its momentum or flight rule, per
+        world (sub-steps 1: no such rule), and the passes of sub-steps that take the marked worlds'
+        steps again.
 
         A pass is ``(mask, any, substeps)``: the worlds whose ``mask`` is 1 (``any[0]`` 1 when there
-        is one) take the step again as ``substeps`` sub-steps. Where both rules take a step as the
-        same sub-steps (the scene's 4 and 4), the flight rule marks its worlds in the impact rule's
-        ``redo`` too and one pass serves both; else the flight rule's worlds have a pass of their
-        own, before the impact rule's (which its worlds are never in).
+        is one) take the step again as ``substeps`` sub-steps. The momentum rule has no pass: its
+        worlds take the step with everyone, are checked by the impact rule (whose pass may take
+        their step again) and have their momentum restored in place. Where the flight rule and the
+        impact rule take a step as the same sub-steps (4 and 4), the flight rule marks its worlds in
+        the impact rule's ``redo`` too and one pass serves both; else the flight rule's worlds have a
+        pass of their own, before the impact rule's (which its worlds are never in).
+
+        Raises:
+            ValueError: the model has both the momentum and the flight rule
+                (:func:`rem2d_mj.impacts.momentum_rule`).
         """
         wp, d = self._wp, self.data
         self.rule_substeps, self.rule_depth = impact_rule(base)
+        self.momentum = momentum_rule(base)
         self.flight_substeps = flight_rule(base)
         self.impacts = wp.zeros(self.n, dtype=int)  # physics steps taken again, per world
-        self.flights = wp.zeros(self.n, dtype=int)  # physics steps taken in flight's sub-steps
-        # 1 for a world in flight against a limit at the step's start (all 0 without the flight rule)
+        self.flights = wp.zeros(self.n, dtype=int)  # physics steps taken in flight against a limit
+        # 1 for a world in flight against a limit at the step's start (all 0 without either rule)
         self.flying = wp.zeros(self.n, dtype=int)
+        self.redo = wp.zeros(self.n, dtype=int)  # the impact rule's worlds (and flight's, if shared)
         self._passes: list[tuple[Any, Any, int]] = []
+        if self.momentum:
+            self._setup_momentum(base)
         if self.rule_substeps <= 1 and self.flight_substeps <= 1:
             return
         names = [name for name in self._STATE if getattr(d, name).shape[1] > 0]
         self._start = {name: wp.empty_like(getattr(d, name)) for name in (*names, "time")}
         self._after = {name: wp.empty_like(getattr(d, name)) for name in (*names, "time", "overflow")}
-        self.redo = wp.zeros(self.n, dtype=int)  # the impact rule's worlds (and flight's, if shared)
         self.any_redo = wp.zeros(1, dtype=int)
         self._flight_mark = (self.redo, self.any_redo)  # where the flight rule marks its worlds
         if self.flight_substeps > 1 and self.flight_substeps != self.rule_substeps:
@@ -263,6 +275,17 @@ class _Group:
         self._timestep = wp.clone(timestep)
         counts = {self.rule_substeps, self.flight_substeps} - {1}
         self._sub_timestep = {k: wp.array(timestep.numpy() / k, dtype=float) for k in counts}
+
+    def _setup_momentum(self, base: mujoco.MjModel) -> None:
+        """Where the momentum rule reads and changes each world's creature (the same addresses in
+        every world of a structure: :class:`rem2d_mj.impacts.MomentumRoot`), and a buffer for the
+        momenta at the step's start."""
+        wp = self._wp
+        where = MomentumRoot(base)
+        self._root_body, self._root_hinge = where.root, where.hinge
+        self._root_dofs = wp.vec3i(*where.dofs)
+        self._bodies = wp.array(np.array(where.bodies, dtype=np.int32), dtype=int)
+        self._start_momentum = wp.zeros(self.n, dtype=wp.vec3)  # (vx, vz, L) of the worlds in flight
 
     def _setup_skin(self, base: mujoco.MjModel) -> None:
         """Model the contact skin (:func:`rem2d_mj.impacts.contact_skin`; ``skin`` 0: none).
@@ -285,8 +308,8 @@ class _Group:
         captured in a CUDA graph with the rest.
 
         Raises:
-            ValueError: a skin (or flight rule) with an integrator or sensors the CPU path refuses
-                it for (:func:`rem2d_mj.impacts.stepped_skin`).
+            ValueError: a skin (or momentum or flight rule) with an integrator or sensors the CPU
+                path refuses it for (:func:`rem2d_mj.impacts.stepped_skin`).
             NotImplementedError: a skin with actuation disabled (Warp then skips the callback) or
                 with another control callback.
         """
@@ -329,30 +352,39 @@ class _Group:
     def _physics_step(self) -> None:
         """One physics step of every world, with the model's rules (``Stepper``'s, per world).
 
-        The flight rule: a running world whose position stage at the step's start had no contact and
-        a joint-limit row takes the step as ``flight_substeps`` sub-steps from its start, and is not
-        checked by the impact rule. The impact rule: after the step every other running world's
-        contacts are found at its new state; a world with one more than ``rule_depth`` below its
-        resting distance (the contact's margin less the skin: the check reads the contacts
-        collision made, which the skin leaves alone) takes the step again from its start as
-        ``rule_substeps`` sub-steps. Batched stepping cannot step some worlds only, so all worlds
-        take each pass's sub-steps and those that keep their step get its result back.
+        A running world whose position stage at the step's start had no contact and a joint-limit
+        row is in flight against a limit. The impact rule: after the step every running world's
+        contacts are found at its new state (a world in flight under the flight rule's excepted); a
+        world with one more than ``rule_depth`` below its resting distance (the contact's margin
+        less the skin: the check reads the contacts collision made, which the skin leaves alone)
+        takes the step again from its start as ``rule_substeps`` sub-steps. The momentum rule: a
+        world in flight takes the step with the others, and unless the impact rule takes it again
+        its root's velocities are changed so that its creature has the momentum of the step's
+        start (plus gravity's step), before the impact rule's pass (whose worlds that keep their
+        step get it back with the change). The flight rule, in a model that has it instead: a
+        world in flight takes the step as ``flight_substeps`` sub-steps from its start. Batched
+        stepping cannot step some worlds only, so all worlds take each pass's sub-steps and those
+        that keep their step get its result back.
         """
         wp, mjw, kernels, m, d = self._wp, self._mjw, self._kernels, self.model, self.data
-        if not self._passes:
+        if not self._passes and not self.momentum:
             mjw.step(m, d)
             return
-        for name, saved in self._start.items():
-            wp.copy(saved, getattr(d, name))
+        if self._passes:
+            for name, saved in self._start.items():
+                wp.copy(saved, getattr(d, name))
         mjw.step(m, d)
         self.redo.zero_()
         for _, any_marked, _ in self._passes:
             any_marked.zero_()
-        if self.flight_substeps > 1:
+        if self.flight_substeps > 1 or self.momentum:
             self._mark_flights()
         if self.rule_substeps > 1:
             self._mark_impacts()
-        wp.launch(kernels.tally, dim=self.n, inputs=[self.redo, self.flying, self.impacts, self.flights])
+        if self.momentum:
+            self._restore_momenta()
+        inputs = [self.redo, self.flying, int(self.momentum), self.impacts, self.flights]
+        wp.launch(kernels.tally, dim=self.n, inputs=inputs)
         for mask, any_marked, substeps in self._passes:
             if self.unconditional_redo:  # inside a captured CUDA graph: no branch on a device's flag
                 self._redo(mask, substeps)
@@ -361,16 +393,65 @@ class _Group:
 
     def _mark_flights(self) -> None:
         """Mark the running worlds in flight against a limit at the step's start: right after
-        ``mjw.step``, whose position stage (at the start) the data's contacts and row counts hold."""
-        wp, kernels, d = self._wp, self._kernels, self.data
+        ``mjw.step``, whose position and velocity stages (at the start) the data's contacts, row
+        counts, poses and ``cvel`` hold (the integrator changes only the state). The flight rule
+        marks them for their pass; the momentum rule takes their creatures' momenta from those
+        stages, as ``Stepper`` reads them after its step."""
+        wp, kernels, m, d = self._wp, self._kernels, self.model, self.data
         wp.launch(kernels.at_a_limit, dim=self.n, inputs=[self.done, d.nl, self.flying])
         contact = d.contact
         inputs = [d.nacon, contact.worldid, contact.type, self.flying]
         wp.launch(kernels.touching, dim=d.naconmax, inputs=inputs)
-        wp.launch(kernels.mark, dim=self.n, inputs=[self.flying, *self._flight_mark])
+        if not self.momentum:
+            wp.launch(kernels.mark, dim=self.n, inputs=[self.flying, *self._flight_mark])
+            return
+        inputs = [
+            self.flying,
+            self._root_body,
+            self._bodies,
+            m.body_mass,
+            m.body_inertia,
+            d.xipos,
+            d.xiquat,
+            d.subtree_com,
+            d.cvel,
+            self._start_momentum,
+        ]
+        wp.launch(kernels.capture_momentum, dim=self.n, inputs=inputs)
+
+    def _restore_momenta(self) -> None:
+        """The momentum rule's change for the worlds in flight that the impact rule keeps, from the
+        position stage at the new state (``_mark_impacts`` computed it, else it is computed here)
+        and the velocity stage of the step's velocities."""
+        wp, mjw, kernels, m, d = self._wp, self._mjw, self._kernels, self.model, self.data
+        if self.rule_substeps <= 1:
+            mjw.fwd_kinematics(m, d)
+        mjw.com_vel(m, d)
+        inputs = [
+            self.flying,
+            self.redo,
+            self._root_body,
+            self._root_hinge,
+            self._root_dofs,
+            self._bodies,
+            m.body_mass,
+            m.body_inertia,
+            m.opt.timestep,
+            m.opt.gravity,
+            d.xipos,
+            d.xiquat,
+            d.subtree_com,
+            d.cvel,
+            d.xanchor,
+            self._start_momentum,
+            d.qvel,
+        ]
+        wp.launch(kernels.restore_momentum, dim=self.n, inputs=inputs)
 
     def _mark_impacts(self) -> None:
-        """Mark in ``redo`` the running worlds (not in flight) that the step left too deep."""
+        """Mark in ``redo`` the running worlds (not in flight under the flight rule) that the step
+        left too deep, from the kinematics and contacts computed here at the new state (which the
+        momentum rule's change then reads)."""
         wp, mjw, kernels, m, d = self._wp, self._mjw, self._kernels, self.model, self.data
         mjw.fwd_kinematics(m, d)
         mjw.collision(m, d)
@@ -386,6 +467,7 @@ class _Group:
                 contact.type,
                 self.done,
                 self.flying,
+                int(not self.momentum),
                 float(self.skin),
                 float(self.rule_depth),
                 self.redo,
@@ -588,8 +670,9 @@ class BatchedEvaluator:
         last_timing: the :class:`BatchTiming` of the last :meth:`evaluate` call.
         last_impacts: per creature of the last call, in its order, how many physics steps the
             impact rule took again as sub-steps (:mod:`rem2d_mj.impacts`).
-        last_flights: the same for the flight rule: physics steps taken in sub-steps in flight
-            against a joint limit.
+        last_flights: the same for the steps taken in flight against a joint limit (by the model's
+            momentum rule, or its flight rule's sub-steps); a momentum-rule step that the impact
+            rule takes again counts in both, as ``Stepper`` counts it.
 
     Raises:
         ImportError: when ``mujoco_warp`` is not installed.

@@ -12,8 +12,10 @@ a plain MuJoCo program needs to replay the evaluation, as ``<custom>`` numeric d
   :mod:`rem2d_mj.impacts`;
 * ``rem2d_skin`` (from the scene template): ``[skin]``, the contacts' skin in m
   (:func:`rem2d_mj.impacts.contact_skin`);
-* ``rem2d_flight`` (from the scene template): ``[substeps]``, the flight rule
-  (:func:`rem2d_mj.impacts.flight_rule`);
+* ``rem2d_momentum`` (from the scene template): ``[1]``, the momentum rule for steps in flight
+  against a joint limit (:func:`rem2d_mj.impacts.momentum_rule`; files written before it carry
+  ``rem2d_flight = [substeps]``, the flight rule, :func:`rem2d_mj.impacts.flight_rule`, and
+  replay with it);
 * ``m{i}_controller`` for each motor (the tendon ``m{i}_servo``): ``[amplitude, phase,
   frequency, offset]`` of its sine (rad, rad, rad/s, rad), and ``m{i}_feedback``
   ``[k_angle, k_contact, k_orientation]`` for a closed-loop joint.

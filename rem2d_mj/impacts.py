@@ -27,14 +27,18 @@ the skin) after every position stage, and the impact rule measures its depth fro
 distance. With a skin a physics step is ``mj_step``'s parts in its order, the skin applied
 between the position and the velocity stage.
 
-The module holds a third rule, for steps in flight (:func:`flight_rule`). A chain of modules
-whose joints press on their limits turns fast as one body while it flies. Box2D integrates each
-body on its own and pulls the joints back together, and at its 0.02 s step such a flight is as
-its finer steps compute it; MuJoCo integrates in joint coordinates, with the velocity-dependent
-forces taken at the step's start, and at 0.02 s parts from its own finer steps by metres over an
-evaluation. So a step that starts with no contact and some joint against its limit is taken as
-``substeps`` sub-steps (the scene's ``rem2d_flight = [4]``), with the skin; a model without it
-steps as before.
+The module holds a third rule, for steps in flight against a joint limit (:func:`momentum_rule`).
+A chain of modules whose joints press on their limits turns fast as one body while it flies.
+Box2D integrates each body on its own and joins them with equal and opposite impulses, so its
+0.02 s step keeps a flying creature's linear momentum (less gravity's impulse) and its angular
+momentum about its centre of mass; MuJoCo integrates in joint coordinates, with the
+velocity-dependent forces taken at the step's start, and at 0.02 s such a chain gains momentum
+it should not have (metres over an evaluation). So a step that starts with no contact and some
+joint against its limit is taken whole, checked by the impact rule, and unless that takes it
+again the root's velocities are changed to give the creature back the momentum Box2D's step
+keeps (:func:`restore_momentum`; the scene's ``rem2d_momentum = [1]``). Models written before
+it carry the flight rule instead (:func:`flight_rule`, ``rem2d_flight = [substeps]``: such a step
+taken as sub-steps), and step with that; a model without either steps as before.
 
 The check costs no extra collision detection: after a step the :class:`Stepper` computes the
 position stage at the new state (collisions and constraint rows, which it reads), and the next
@@ -51,13 +55,16 @@ import mujoco
 import numpy as np
 
 __all__ = [
-    "FLIGHT_NUMERIC", "IMPACTS_NUMERIC", "SKIN_NUMERIC", "Stepper", "apply_skin", "contact_skin",
-    "flight_rule", "impact_rule", "step_plan", "stepped_skin",
+    "FLIGHT_NUMERIC", "IMPACTS_NUMERIC", "MOMENTUM_NUMERIC", "SKIN_NUMERIC", "MomentumRoot", "Stepper",
+    "apply_skin", "contact_skin", "creature_momentum", "flight_rule", "impact_rule", "momentum_rule",
+    "restore_momentum", "step_plan", "stepped_skin",
 ]
 
 IMPACTS_NUMERIC = "rem2d_impacts"
 SKIN_NUMERIC = "rem2d_skin"
 FLIGHT_NUMERIC = "rem2d_flight"
+MOMENTUM_NUMERIC = "rem2d_momentum"
+ROOT_JOINTS = ("root_x", "root_z", "root_rot")  # rem2d_mj.episode.ROOT_JOINTS (episode imports this module)
 
 # what a step changes, to take it again from its start: the state less the user's inputs (controls,
 # applied forces, mocap poses, equality switches, user data), which no step changes
@@ -123,7 +130,8 @@ def flight_rule(model: mujoco.MjModel) -> int:
     A step whose position stage at its start has no contact and at least one joint-limit row (a
     joint at or past its limit) is taken as this many equal sub-steps, each with the skin: the
     chain then turns as Box2D's 0.02 s step and MuJoCo's finer steps turn it
-    (``docs/fidelity.md``, *Saturated chains in flight*).
+    (``docs/fidelity.md``, *Saturated chains in flight*). The scene's rule for such steps is now
+    the momentum rule (:func:`momentum_rule`); models written before it carry this one.
 
     Raises:
         ValueError: the numeric is not ``[substeps >= 1 (an integer)]``.
@@ -137,6 +145,102 @@ def flight_rule(model: mujoco.MjModel) -> int:
     return int(value)
 
 
+def momentum_rule(model: mujoco.MjModel) -> bool:
+    """Whether the model has the momentum rule (``rem2d_momentum = [1]``; ``[0]`` or none: not).
+
+    A step whose position stage at its start has no contact and at least one joint-limit row is
+    taken whole at the model's timestep and then checked by the impact rule; unless the impact rule
+    takes it again, the root's velocities are changed so that the creature's centre of mass moves
+    at its start's velocity plus gravity's step and its angular momentum about its centre of mass
+    is its start's, as Box2D's step keeps them (:func:`restore_momentum`; ``docs/fidelity.md``,
+    *The momentum rule*). It replaces the flight rule's sub-steps for those steps.
+
+    Raises:
+        ValueError: the numeric is not ``[0]`` or ``[1]``, or the model also has a flight rule
+            (``rem2d_flight`` above 1): a step in flight against a limit is taken one way or the other.
+    """
+    values = _numeric(model, MOMENTUM_NUMERIC)
+    if values is None:
+        return False
+    if len(values) != 1 or float(values[0]) not in (0.0, 1.0):
+        raise ValueError(f"model numeric {MOMENTUM_NUMERIC}: expected [0] or [1], got {values.tolist()}")
+    on = float(values[0]) == 1.0
+    if on and flight_rule(model) > 1:
+        raise ValueError(
+            f"model numerics {MOMENTUM_NUMERIC} and {FLIGHT_NUMERIC}: a model has one rule for steps in "
+            "flight against a limit, not both"
+        )
+    return on
+
+
+class MomentumRoot:
+    """Where :func:`restore_momentum` reads and changes a creature: its root's slides and hinge
+    (their ``qvel`` addresses), the hinge's joint id, the root body and the bodies of its subtree
+    (every module; the motors' clocks are bodies of their own on the world).
+
+    Raises:
+        ValueError: the model lacks a root joint, or its root's joints are not the slides along x
+            and z and the hinge about -y of a creature.
+    """
+
+    __slots__ = ("bodies", "dofs", "hinge", "root")
+
+    def __init__(self, model: mujoco.MjModel) -> None:
+        joints = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name) for name in ROOT_JOINTS]
+        if min(joints) < 0:
+            raise ValueError(f"momentum rule: the model lacks a root joint ({', '.join(ROOT_JOINTS)})")
+        axes = [model.jnt_axis[j].tolist() for j in joints]
+        if axes != [[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]]:
+            raise ValueError(f"momentum rule: the root's joint axes are {axes}, not x, z and -y")
+        self.dofs = tuple(int(model.jnt_dofadr[j]) for j in joints)
+        self.hinge = joints[2]
+        self.root = int(model.jnt_bodyid[joints[2]])
+        self.bodies = tuple(int(b) for b in np.flatnonzero(model.body_rootid == self.root))
+
+
+def creature_momentum(model: mujoco.MjModel, data: mujoco.MjData, root: int) -> tuple[float, float, float]:
+    """``(vx, vz, L)``: the centre-of-mass velocity of body ``root``'s subtree and its angular momentum
+    about its centre of mass (about y), from ``data``'s position and velocity stages as they stand
+    (``mj_subtreeVel``)."""
+    mujoco.mj_subtreeVel(model, data)
+    v, angmom = data.subtree_linvel[root], data.subtree_angmom[root]
+    return float(v[0]), float(v[2]), float(angmom[1])
+
+
+def restore_momentum(
+    model: mujoco.MjModel, data: mujoco.MjData, where: MomentumRoot, target: tuple[float, float, float]
+) -> None:
+    """Change the root's velocities so that the creature's momentum is ``target``
+    (:func:`creature_momentum`'s) at its current position, whose position stage ``data`` holds (the
+    velocity stage is computed here).
+
+    The slides and the hinge move the whole creature as one body, so they change its momentum and
+    nothing inside it: the hinge's speed change ``w`` (about -y) changes the angular momentum
+    about the centre of mass by ``-I w`` (``I`` the creature's inertia there) and the centre of
+    mass's velocity by ``(-w r_z, w r_x)`` (``r`` from the hinge), the slides its velocity by theirs.
+    Plain floats in a fixed order, as the C loop computes them (``_episode_loop.c``).
+    """
+    root = where.root
+    mujoco.mj_comVel(model, data)
+    vx, vz, angmom = creature_momentum(model, data, root)
+    com, xipos, ximat = data.subtree_com, data.xipos, data.ximat
+    mass, principal = model.body_mass, model.body_inertia
+    cx, cz = float(com[root, 0]), float(com[root, 2])
+    inertia = 0.0
+    for b in where.bodies:
+        dx, dz = float(xipos[b, 0]) - cx, float(xipos[b, 2]) - cz
+        r3, r4, r5 = float(ximat[b, 3]), float(ximat[b, 4]), float(ximat[b, 5])
+        i0, i1, i2 = float(principal[b, 0]), float(principal[b, 1]), float(principal[b, 2])
+        inertia += float(mass[b]) * (dx * dx + dz * dz) + (r3 * r3 * i0 + r4 * r4 * i1 + r5 * r5 * i2)
+    w = -(target[2] - angmom) / inertia
+    rx, rz = cx - float(data.xanchor[where.hinge, 0]), cz - float(data.xanchor[where.hinge, 2])
+    ix, iz, it = where.dofs
+    qvel = data.qvel
+    qvel[ix] = float(qvel[ix]) + (target[0] - vx + w * rz)
+    qvel[iz] = float(qvel[iz]) + (target[1] - vz - w * rx)
+    qvel[it] = float(qvel[it]) + w
+
+
 def stepped_skin(model: mujoco.MjModel) -> float:
     """:func:`contact_skin`, for a model that :class:`Stepper` (or the C loop) is to step.
 
@@ -147,7 +251,8 @@ def stepped_skin(model: mujoco.MjModel) -> float:
     skin = contact_skin(model)
     if not step_plan(model)[0]:
         for name, what, used in ((SKIN_NUMERIC, "a contact skin", skin > 0),
-                                 (FLIGHT_NUMERIC, "the flight rule", flight_rule(model) > 1)):
+                                 (FLIGHT_NUMERIC, "the flight rule", flight_rule(model) > 1),
+                                 (MOMENTUM_NUMERIC, "the momentum rule", momentum_rule(model))):
             if used:
                 raise ValueError(
                     f"model numeric {name}: {what} needs the Euler, implicit or implicitfast integrator "
@@ -201,11 +306,12 @@ class Stepper:
 
     Attributes:
         impacts: how many physics steps were taken again in sub-steps so far (the impact rule).
-        flights: how many physics steps were taken in sub-steps in flight (the flight rule).
+        flights: how many physics steps were taken in flight against a limit by the momentum rule
+            or the flight rule (whichever the model has).
     """
 
-    __slots__ = ("_data", "_depth", "_flight", "_integrate", "_model", "_nstep", "_skin", "_skip", "_state",
-                 "_stepped", "_substeps", "_time", "flights", "impacts")
+    __slots__ = ("_data", "_depth", "_flight", "_integrate", "_model", "_momentum", "_nstep", "_skin",
+                 "_skip", "_state", "_stepped", "_substeps", "_time", "flights", "impacts")
 
     def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, nstep: int = 1) -> None:
         self._model, self._data, self._nstep = model, data, nstep
@@ -216,9 +322,10 @@ class Stepper:
         self._integrate = mujoco.mj_Euler if euler else mujoco.mj_implicit
         self._skin = stepped_skin(model)
         self._flight = flight_rule(model)
+        self._momentum = MomentumRoot(model) if momentum_rule(model) else None
         # mj_step's parts, with the skin between the position and velocity stages (a skin of 0
         # changes no row) and the flight rule's check on the position stage at each step's start
-        self._stepped = bool(self._skin) or self._flight > 1
+        self._stepped = bool(self._skin) or self._flight > 1 or self._momentum is not None
         self.impacts = self.flights = 0
 
     @property
@@ -306,16 +413,38 @@ class Stepper:
             self._position()
         return not d.ncon and d.nl > 0
 
+    def _flight_step(self) -> None:
+        """A step in flight against a limit. With the momentum rule: the step whole, checked by the
+        impact rule, and unless that takes it again the creature's momentum restored. With the
+        flight rule: its sub-steps from the step's start (not checked by the impact rule, whose
+        sub-steps would take it again from the same start)."""
+        m, d = self._model, self._data
+        mujoco.mj_getState(m, d, self._state, _STATE)
+        where = self._momentum
+        if where is None:
+            self._again_in_substeps(self._step_with_skin, self._flight)
+            return
+        h = m.opt.timestep
+        self._step_with_skin()
+        vx, vz, angmom = creature_momentum(m, d, where.root)  # the stages of the step's start
+        self._position()
+        if self._substeps > 1 and d.ncon and _too_deep(
+            d.efc_pos.tolist(), d.efc_margin.tolist(), d.ne + d.nf + d.nl, self._depth
+        ):
+            self.impacts += 1  # it landed within the step: the impact rule's sub-steps
+            self._again_in_substeps(self._step_with_skin, self._substeps)
+            self._position()
+            return
+        gravity = m.opt.gravity
+        restore_momentum(m, d, where, (vx + float(gravity[0]) * h, vz + float(gravity[2]) * h, angmom))
+
     def _call_with_skin(self) -> None:
         m, d = self._model, self._data
         state, depth, rule, flight = self._state, self._depth, self._substeps > 1, self._flight
         for _ in range(self._nstep):
-            if flight > 1 and self._in_flight_at_a_limit():
-                # in flight against a limit: the step as the flight rule's sub-steps (not checked
-                # by the impact rule, whose sub-steps would take it again from the same start)
+            if (flight > 1 or self._momentum is not None) and self._in_flight_at_a_limit():
                 self.flights += 1
-                mujoco.mj_getState(m, d, state, _STATE)
-                self._again_in_substeps(self._step_with_skin, flight)
+                self._flight_step()
                 continue
             if not rule:
                 self._step_with_skin()

@@ -44,7 +44,16 @@ from rem2d_mj.episode import (
     root_joints,
 )
 from rem2d_mj.errors import ConfigError
-from rem2d_mj.impacts import _STATE, Stepper, flight_rule, impact_rule, step_plan, stepped_skin
+from rem2d_mj.impacts import (
+    _STATE,
+    MomentumRoot,
+    Stepper,
+    flight_rule,
+    impact_rule,
+    momentum_rule,
+    step_plan,
+    stepped_skin,
+)
 from rem2d_mj.servo import SERVO_GAIN, Servo
 
 __all__ = [
@@ -158,6 +167,9 @@ def loop_plan(model: mujoco.MjModel, config: SimConfig = SimConfig()) -> LoopPla
     hinges = np.ascontiguousarray(servo.hinge_qpos, dtype=np.intc)
     clocks = np.ascontiguousarray(servo.clock_dof, dtype=np.intc)
     saved = np.empty(mujoco.mj_stateSize(model, _STATE))
+    where = MomentumRoot(model) if momentum_rule(model) else None
+    root_dofs = np.ascontiguousarray(where.dofs if where else (0, 0, 0), dtype=np.intc)
+    bodies = np.ascontiguousarray(where.bodies if where else (), dtype=np.intc)
     setup = _c_loop.LoopSetup(
         nu=servo.n, nstep=substeps_for(model), substeps=rule_substeps, flight=flight_rule(model),
         skip=int(skip), euler=int(euler),
@@ -166,8 +178,11 @@ def loop_plan(model: mujoco.MjModel, config: SimConfig = SimConfig()) -> LoopPla
         hinge_qpos=hinges.ctypes.data, clock_dof=clocks.ctypes.data, state=saved.ctypes.data,
         gain=SERVO_GAIN, depth=depth, skin=stepped_skin(model), x0=x0, wall_speed=config.wall_speed,
         bonus_x=config.bonus_x, max_speed=MAX_SPEED, max_root_jump=MAX_ROOT_JUMP,
+        momentum=int(where is not None), root_body=where.root if where else -1,
+        root_hinge=where.hinge if where else -1, nbodies=len(bodies),
+        root_dofs=root_dofs.ctypes.data, bodies=bodies.ctypes.data,
     )
-    return LoopPlan(config, setup, (hinges, clocks, saved), body, model.ntendon)
+    return LoopPlan(config, setup, (hinges, clocks, saved, root_dofs, bodies), body, model.ntendon)
 
 
 def substeps_for(model: mujoco.MjModel) -> int:

@@ -12,6 +12,7 @@ tolerance: ``docs/performance.md`` ("A batched path") gives what was measured.
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 from pathlib import Path
 
@@ -22,8 +23,9 @@ import pytest
 from rem2d_mj import Evaluator, SineController, load_blueprint
 from rem2d_mj.batched import group_by_structure, is_available
 from rem2d_mj.blueprint import Blueprint, Node
-from rem2d_mj.evaluation import prepare
-from rem2d_mj.impacts import FLIGHT_NUMERIC, Stepper
+from rem2d_mj.evaluation import EvalConfig, Prepared, prepare, run
+from rem2d_mj.impacts import FLIGHT_NUMERIC, MOMENTUM_NUMERIC, Stepper
+from rem2d_mj.mjcf import build_spec
 from rem2d_mj.modules import Disc, Rectangle
 from rem2d_mj.morphology import place
 from rem2d_mj.simulation import substeps_for
@@ -34,6 +36,7 @@ MAX_ABS_TOLERANCE = 0.5  # m: any one creature's (a chaotic gait may part furthe
 
 bench = load_script("bench_batched")
 CHAIN = Path(__file__).with_name("data") / "saturated_chain.json"
+ELITES = Path(__file__).with_name("data") / "original_elites.jsonl"  # the original's, with their blueprints
 
 
 def _population() -> list:
@@ -145,7 +148,6 @@ def test_the_skin_lowers_the_contact_rows_as_the_default_path(batched_evaluator)
     # reference acceleration is compared (with less without the skin), which the skin alone makes.
     from rem2d_mj.batched import _Group, _warp
     from rem2d_mj.episode import root_joints
-    from rem2d_mj.evaluation import EvalConfig
     from rem2d_mj.impacts import apply_skin, contact_skin
 
     wp, mjw, _ = _warp()
@@ -200,53 +202,168 @@ def test_the_skin_lowers_the_contact_rows_as_the_default_path(batched_evaluator)
             np.testing.assert_allclose(warp, cpu, atol=2e-4)
 
 
-# -- the flight rule
+# -- the momentum rule, and the flight rule of older files
+
+
+def _chain_model(flight: int | None = None) -> tuple[Prepared, mujoco.MjModel]:
+    """The saturated chain with the scene's momentum rule, or (``flight``) with the flight rule of
+    files written before it instead (``rem2d_flight = [flight]``, the momentum rule off; 1: no rule
+    for steps in flight against a limit)."""
+    morphology = place(load_blueprint(CHAIN))
+    spec = build_spec(morphology)
+    if flight is not None:
+        spec.numeric(MOMENTUM_NUMERIC).data = [0.0]
+        spec.add_numeric(name=FLIGHT_NUMERIC, data=[float(flight)])
+    model = spec.compile()
+    return Prepared(morphology, spec, model), model
+
+
+def _python_loop_counts(prepared: Prepared, monkeypatch: pytest.MonkeyPatch) -> tuple[float, int, int]:
+    """The default path's fitness of a creature and its ``Stepper``'s flights and impacts (the
+    Python loop, which a hook selects, takes the episode with a Stepper; the C loop counts alike)."""
+    from rem2d_mj import simulation
+
+    made: list[Stepper] = []
+
+    class Counted(Stepper):
+        def __init__(self, *args, **kwargs) -> None:
+            super().__init__(*args, **kwargs)
+            made.append(self)
+
+    with monkeypatch.context() as patched:
+        patched.setattr(simulation, "Stepper", Counted)
+        result = run(prepared, mujoco.MjData(prepared.model), EvalConfig(), on_step=lambda *_: None)
+    (stepper,) = made
+    return result.fitness, stepper.flights, stepper.impacts
 
 
 @needs_warp
-def test_a_saturated_chain_flies_with_the_flight_rule_as_on_the_default_path(batched_evaluator) -> None:
-    # a chain of 19 discs whose joints press on their limits: with the flight rule the default path
-    # scores it 3.72 m, without it (as the batched path did before it had the rule) 12.15 m
+def test_a_saturated_chain_flies_with_the_momentum_rule_as_on_the_default_path(
+    batched_evaluator, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # a chain of 19 discs whose joints press on their limits: with the momentum rule the default
+    # path scores it 3.38 m, without a rule for its flights (as the batched path did before it had
+    # one) 12.15 m; the batched path takes the same steps by the rule, and lands within one of them
+    # by the impact rule (a flight and an impact)
     chain = load_blueprint(CHAIN)
     reference = Evaluator()(chain)
+    assert abs(reference.fitness - 3.3775) < 1e-3
+    expected = _python_loop_counts(prepare(chain), monkeypatch)
+    assert expected[0] == reference.fitness and expected[1] > 0 and expected[2] > 0
     (result,) = batched_evaluator([chain])
     assert abs(result.fitness - reference.fitness) <= MAX_ABS_TOLERANCE, (result.fitness, reference.fitness)
     assert result.flags == () and result.steps == reference.steps
-    assert batched_evaluator.last_flights[0] > 0
-
-
-def _set_numeric(model: mujoco.MjModel, name: str, value: float) -> None:
-    """Set the first value of the model's custom numeric ``name``."""
-    index = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, name)
-    model.numeric_data[model.numeric_adr[index]] = value
+    counts = (batched_evaluator.last_flights[0], batched_evaluator.last_impacts[0])
+    assert counts == expected[1:], (counts, expected)
 
 
 @needs_warp
-@pytest.mark.parametrize("flight", [4, 2, 1])  # the impact rule's sub-steps (one pass), its own, none
-def test_the_flight_rule_takes_only_the_steps_of_worlds_in_flight_against_a_limit(flight: int) -> None:
-    # three worlds of the chain take one physics step: one in flight with its joints pressed past
-    # their limits, one falling fast into the ground (the impact rule's) and one in flight at its
-    # start pose (no joint at a limit). Each ends where the default path's Stepper takes it from
-    # the same state, with the same rule counts: a flight's sub-steps move the chain ~0.1 m from
-    # where a plain step does, the engines' difference is ~1e-6 m.
+def test_a_saturated_chain_of_an_older_file_flies_with_its_flight_rule(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # a model that carries rem2d_flight = [4] instead takes the chain's steps in flight against a
+    # limit as 4 sub-steps (3.72 m on the default path), as the batched path does for it
+    from rem2d_mj.batched import BatchedEvaluator
+
+    prepared, model = _chain_model(flight=4)
+    expected = _python_loop_counts(prepared, monkeypatch)
+    assert abs(expected[0] - 3.72) < 0.01 and expected[1] > 0
+    evaluator = BatchedEvaluator(device="cpu")
+    monkeypatch.setattr(evaluator, "_model", lambda morphology: model.__copy__())
+    (result,) = evaluator([load_blueprint(CHAIN)])
+    assert abs(result.fitness - expected[0]) <= MAX_ABS_TOLERANCE, (result.fitness, expected[0])
+    assert result.flags == ()
+    assert (evaluator.last_flights[0], evaluator.last_impacts[0]) == expected[1:]
+
+
+_Steps = list[tuple[dict[str, np.ndarray], int, int, np.ndarray, np.ndarray]]
+
+
+def _episode_steps(blueprint: Blueprint, n: int) -> tuple[Prepared, _Steps]:
+    """The first ``n`` physics steps of a creature's episode on the default path (driven by its
+    servo, taken by a ``Stepper``): per step, its start's state (``_Group._STATE``), the flights
+    and impacts it counted and the qpos and qvel it ended with."""
+    from rem2d_mj.batched import _Group
+    from rem2d_mj.servo import Servo
+
+    prepared = prepare(blueprint)
+    model = prepared.model
+    assert substeps_for(model) == 1
+    data = mujoco.MjData(model)
+    stepper = Stepper(model, data)
+    drive = Servo.of(model).driver(data)
+    targets = prepared.targets(1, n)
+    steps = []
+    for k in range(n):
+        drive(targets[k])
+        start = {name: getattr(data, name).copy() for name in _Group._STATE}
+        flights, impacts = stepper.flights, stepper.impacts
+        stepper()
+        counts = (stepper.flights - flights, stepper.impacts - impacts)
+        steps.append((start, *counts, data.qpos.copy(), data.qvel.copy()))
+    return prepared, steps
+
+
+@needs_warp
+@pytest.mark.parametrize("elite", [63, 128])  # a CE and a CPPN creature that hop
+def test_every_step_counts_the_rules_as_the_default_path(elite: int) -> None:
+    # the first 160 steps of an original elite's episode, each a world of one group from its start's
+    # state: one batched step takes each by the rules Stepper took it by (in flight against a limit
+    # and kept, in flight and landed within the step (63's step 130), too deep, neither), and the
+    # steps in flight end where Stepper's do (whole episodes part by the engines' contacts, which
+    # moves a borderline trigger by a step: their counts are compared on the chain alone)
     from rem2d_mj.batched import _Group, _warp
-    from rem2d_mj.evaluation import EvalConfig
+
+    wp = _warp()[0]
+    blueprint = Blueprint.from_dict(json.loads(ELITES.read_text().splitlines()[elite])["blueprint"])
+    prepared, steps = _episode_steps(blueprint, 160)
+    expected = [(flights, impacts) for _, flights, impacts, _, _ in steps]
+    assert sum(f for f, _ in expected) >= 10 and sum(i for _, i in expected) >= 3
+    n = len(steps)
+    models = [prepared.model.__copy__() for _ in steps]
+    group = _Group(models, [prepared.morphology] * n, EvalConfig(), "cpu", None, None)
+    with wp.ScopedDevice("cpu"):
+        for name in _Group._STATE:
+            values = np.stack([start[name] for start, *_ in steps])
+            getattr(group.data, name).assign(values.astype(np.float32))
+        group._physics_step()
+        qpos, qvel = group.data.qpos.numpy(), group.data.qvel.numpy()
+    got = list(zip(group.flights.numpy().tolist(), group.impacts.numpy().tolist(), strict=True))
+    assert got == expected
+    kept = [w for w, (flights, impacts) in enumerate(expected) if flights and not impacts]
+    np.testing.assert_allclose(qpos[kept], np.stack([steps[w][3] for w in kept]), atol=1e-5)
+    np.testing.assert_allclose(qvel[kept], np.stack([steps[w][4] for w in kept]), atol=1e-3)
+
+
+@needs_warp
+@pytest.mark.parametrize("flight", [None, 4, 2, 1])  # the momentum rule; the flight rule: the impact
+# rule's sub-steps (one pass), its own; no rule for steps in flight against a limit
+def test_a_step_in_flight_against_a_limit_is_taken_by_the_models_rule(flight: int | None) -> None:
+    # four worlds of the chain take one physics step: one in flight with its joints pressed past
+    # their limits, the same falling into the ground within the step, one falling fast into the
+    # ground from its start pose (the impact rule's) and one in flight at its start pose (no joint
+    # at a limit). Each ends where the default path's Stepper takes it from the same state, with
+    # the same rule counts: from a plain step, the momentum rule changes the flying chain's root
+    # speeds by up to 0.9 m/s (rad/s) and the flight rule's sub-steps its joints' by up to 8; the
+    # engines part by 1e-4 there and by 2e-3 where the chain lands in sub-steps.
+    from rem2d_mj.batched import _Group, _warp
     from rem2d_mj.impacts import _STATE
 
     wp = _warp()[0]
-    blueprint = load_blueprint(CHAIN)
-    model = prepare(blueprint).model
+    prepared, model = _chain_model(flight)
     clocks = model.jnt_dofadr[model.wrap_objid[model.tendon_adr + 1]]
-    flying, falling, start = (mujoco.MjData(model) for _ in range(3))
+    flying, landing, falling, start = (mujoco.MjData(model) for _ in range(4))
     stepper = Stepper(model, flying)
     for _ in range(16):  # every joint driven to its upper limit: in flight against them by then
         flying.qvel[clocks] = 5.0
         stepper()
     flying.qvel[clocks] = 5.0
-    falling.qpos[1] -= 1.5  # the root's z: the start pose just above the ground, falling fast
+    mujoco.mj_copyData(landing, model, flying)
+    landing.qpos[1] -= 1.1  # the root's z: just above the ground, falling fast
+    landing.qvel[1] = -4.0
+    falling.qpos[1] -= 1.5
     falling.qvel[1] = -4.0
-    worlds = (flying, falling, start)
-    _set_numeric(model, FLIGHT_NUMERIC, flight)
+    worlds = (flying, landing, falling, start)
     expected = []
     for data in worlds:
         mujoco.mj_fwdPosition(model, data)
@@ -257,10 +374,13 @@ def test_the_flight_rule_takes_only_the_steps_of_worlds_in_flight_against_a_limi
         stepper = Stepper(model, copy)
         stepper()
         expected.append((stepper.flights, stepper.impacts, copy.qpos.copy(), copy.qvel.copy()))
-    assert not flying.ncon and flying.nl > 0 and not start.ncon and not start.nl
-    assert [e[:2] for e in expected] == [(int(flight > 1), 0), (0, 1), (0, 0)]
+    assert not flying.ncon and flying.nl > 0 and not landing.ncon and not start.ncon and not start.nl
+    ruled = flight is None or flight > 1
+    landed = (1, 1) if flight is None else (int(ruled), int(not ruled))  # the flight rule's are unchecked
+    assert [e[:2] for e in expected] == [(int(ruled), 0), landed, (0, 1), (0, 0)]
     models = [model.__copy__() for _ in worlds]
-    group = _Group(models, [place(blueprint)] * 3, EvalConfig(), "cpu", None, None)
+    group = _Group(models, [prepared.morphology] * len(worlds), EvalConfig(), "cpu", None, None)
+    assert group.momentum == (flight is None)
     with wp.ScopedDevice("cpu"):
         for name in _Group._STATE:
             values = np.stack([getattr(data, name) for data in worlds])
@@ -269,5 +389,5 @@ def test_the_flight_rule_takes_only_the_steps_of_worlds_in_flight_against_a_limi
         qpos, qvel = group.data.qpos.numpy(), group.data.qvel.numpy()
     for w, (_, _, cpu_qpos, cpu_qvel) in enumerate(expected):
         np.testing.assert_allclose(qpos[w], cpu_qpos, atol=1e-4)
-        np.testing.assert_allclose(qvel[w], cpu_qvel, atol=2e-3)
+        np.testing.assert_allclose(qvel[w], cpu_qvel, atol=5e-3 if w == 1 else 2e-3)
     assert list(zip(group.flights.numpy(), group.impacts.numpy(), strict=True)) == [e[:2] for e in expected]

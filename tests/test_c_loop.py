@@ -19,7 +19,7 @@ from rem2d_mj.blueprint import Blueprint, Node
 from rem2d_mj.controller import sine_targets_of
 from rem2d_mj.encodings import ENCODING_NAMES, get_encoding
 from rem2d_mj.evaluation import EvalConfig, EvaluationResult, Evaluator, Prepared, prepare, run
-from rem2d_mj.impacts import FLIGHT_NUMERIC, IMPACTS_NUMERIC, SKIN_NUMERIC
+from rem2d_mj.impacts import FLIGHT_NUMERIC, IMPACTS_NUMERIC, MOMENTUM_NUMERIC, SKIN_NUMERIC
 from rem2d_mj.mjcf import build_spec
 from rem2d_mj.modules import Rectangle
 from rem2d_mj.morphology import place
@@ -133,18 +133,26 @@ def _with_model(bp: Blueprint, change: Callable[[mujoco.MjSpec], None]) -> Calla
         lambda spec: setattr(spec.numeric(IMPACTS_NUMERIC), "data", [1.0, 0.01]),  # no impact rule
         lambda spec: setattr(spec.option, "integrator", mujoco.mjtIntegrator.mjINT_EULER),
         lambda spec: setattr(spec.numeric(SKIN_NUMERIC), "data", [0.0]),  # no skin
-        lambda spec: setattr(spec.numeric(FLIGHT_NUMERIC), "data", [1.0]),  # no flight rule
-        lambda spec: (  # no skin and no flight rule: plain mj_step with the impact rule
-            setattr(spec.numeric(SKIN_NUMERIC), "data", [0.0]),
-            setattr(spec.numeric(FLIGHT_NUMERIC), "data", [1.0]),
+        lambda spec: setattr(spec.numeric(MOMENTUM_NUMERIC), "data", [0.0]),  # no momentum rule
+        lambda spec: (  # the flight rule of files written before the momentum rule
+            setattr(spec.numeric(MOMENTUM_NUMERIC), "data", [0.0]),
+            spec.add_numeric(name=FLIGHT_NUMERIC, data=[4.0]),
         ),
-        lambda spec: (  # never skips (so it has no skin or flight rule, which need to)
+        lambda spec: (  # the momentum rule without the impact rule
+            setattr(spec.numeric(IMPACTS_NUMERIC), "data", [1.0, 0.01]),
+            setattr(spec.numeric(SKIN_NUMERIC), "data", [0.0]),
+        ),
+        lambda spec: (  # no skin and no rule for flights: plain mj_step with the impact rule
+            setattr(spec.numeric(SKIN_NUMERIC), "data", [0.0]),
+            setattr(spec.numeric(MOMENTUM_NUMERIC), "data", [0.0]),
+        ),
+        lambda spec: (  # never skips (so it has no skin or rule for flights, which need to)
             setattr(spec.option, "integrator", mujoco.mjtIntegrator.mjINT_RK4),
             setattr(spec.numeric(SKIN_NUMERIC), "data", [0.0]),
-            setattr(spec.numeric(FLIGHT_NUMERIC), "data", [1.0]),
+            setattr(spec.numeric(MOMENTUM_NUMERIC), "data", [0.0]),
         ),
     ],
-    ids=["no-rule", "euler", "no-skin", "no-flight", "plain", "rk4"],
+    ids=["no-rule", "euler", "no-skin", "no-momentum", "flight-rule", "momentum-alone", "plain", "rk4"],
 )
 def test_other_models_score_the_same(change: Callable[[mujoco.MjSpec], None]) -> None:
     rng = np.random.default_rng(6)

@@ -1,6 +1,6 @@
 """The impact rule (a physics step that drives a module deep into the ground is taken again in
-sub-steps), the contacts' skin and the flight rule (a step in flight against a joint limit is taken
-in sub-steps)."""
+sub-steps), the contacts' skin and the momentum rule (a step in flight against a joint limit keeps
+the creature's momentum), and the flight rule before it (such a step taken in sub-steps)."""
 
 from __future__ import annotations
 
@@ -17,18 +17,23 @@ from hypothesis import given, settings
 
 from rem2d_mj import EvalConfig, SimConfig, load_blueprint
 from rem2d_mj.blueprint import Blueprint, Node
-from rem2d_mj.evaluation import prepare, run
+from rem2d_mj.evaluation import Prepared, prepare, run
 from rem2d_mj.impacts import (
     FLIGHT_NUMERIC,
     IMPACTS_NUMERIC,
+    MOMENTUM_NUMERIC,
     SKIN_NUMERIC,
     Stepper,
     apply_skin,
     contact_skin,
+    creature_momentum,
     flight_rule,
     impact_rule,
+    momentum_rule,
 )
+from rem2d_mj.mjcf import build_spec
 from rem2d_mj.modules import Disc, Rectangle, Site
+from rem2d_mj.morphology import place
 from tests.strategies import blueprints
 
 ELITES = Path(__file__).with_name("data") / "original_elites.jsonl"
@@ -49,11 +54,11 @@ def _replay_example() -> ModuleType:
 
 def reference_step(model: mujoco.MjModel, data: mujoco.MjData, state: np.ndarray) -> str | None:
     """One physics step of the model's rules as the replay example takes it; the rule that took it
-    in sub-steps ("flight", "impact") or None."""
+    ("flight", "impact", "landed": a flight taken again by the impact rule) or None."""
     substeps, depth = impact_rule(model)
-    rule: str | None = _replay_example().physics_step(
-        model, data, substeps, depth, contact_skin(model), flight_rule(model), state
-    )
+    example = _replay_example()
+    skin, flight, creature = contact_skin(model), flight_rule(model), example.creature_of(model)
+    rule: str | None = example.physics_step(model, data, substeps, depth, skin, flight, creature, state)
     return rule
 
 
@@ -174,7 +179,7 @@ def test_the_stepper_is_the_plain_rule_bit_for_bit(bp: Blueprint) -> None:
         rows = a.ne + a.nf + a.nl
         assert (a.efc_type[:rows] < CONTACT).all() and (a.efc_type[rows : a.nefc] >= CONTACT).all()
         rule = reference_step(model, b, state)
-        redone, flights = redone + (rule == "impact"), flights + (rule == "flight")
+        redone, flights = redone + (rule in ("impact", "landed")), flights + (rule in ("flight", "landed"))
         assert np.array_equal(a.qpos, b.qpos) and np.array_equal(a.qvel, b.qvel), k
     assert stepper.impacts == redone and stepper.flights == flights
 
@@ -196,7 +201,7 @@ def test_a_landing_is_taken_in_sub_steps_and_changes_the_trajectory() -> None:
 def test_without_the_rules_and_the_skin_the_stepper_is_mj_step() -> None:
     model = prepare(_elite(3)).model
     _set_numeric(model, IMPACTS_NUMERIC, 1.0)  # substeps 1: off
-    _set_numeric(model, FLIGHT_NUMERIC, 1.0)
+    _set_numeric(model, MOMENTUM_NUMERIC, 0.0)
     _no_skin(model)
     a, b = mujoco.MjData(model), mujoco.MjData(model)
     stepper = Stepper(model, a, nstep=2)
@@ -257,43 +262,72 @@ def test_a_skin_on_a_model_whose_stages_it_cannot_enter_is_refused() -> None:
         Stepper(model, mujoco.MjData(model))
 
 
-# -- the flight rule
+# -- the momentum rule (and the flight rule before it)
 
 CHAIN = Path(__file__).with_name("data") / "saturated_chain.json"
 
 
-def test_the_scene_carries_the_flight_rule() -> None:
-    assert flight_rule(prepare(Blueprint((Node(Rectangle(1.0, 0.8)),))).model) == 4
+def test_the_scene_carries_the_momentum_rule() -> None:
+    model = prepare(Blueprint((Node(Rectangle(1.0, 0.8)),))).model
+    assert momentum_rule(model) and flight_rule(model) == 1
+
+
+@pytest.mark.parametrize("values", [[2.0], [0.5], [1.0, 1.0], [float("nan")]])
+def test_a_malformed_momentum_rule_is_refused(values: list[float]) -> None:
+    with pytest.raises(ValueError, match=MOMENTUM_NUMERIC):
+        momentum_rule(_lone_disc_with(MOMENTUM_NUMERIC, values))
 
 
 @pytest.mark.parametrize("values", [[0.0], [2.5], [4.0, 1.0], [float("nan")]])
 def test_a_malformed_flight_rule_is_refused(values: list[float]) -> None:
     with pytest.raises(ValueError, match=FLIGHT_NUMERIC):
-        flight_rule(_lone_disc_with(FLIGHT_NUMERIC, values))
+        flight_rule(_with_flight_rule(values))
 
 
-def _chain_score(timestep: float, flight: float) -> float:
+def _with_flight_rule(values: list[float], momentum: float = 0.0) -> mujoco.MjModel:
+    """A lone disc's model with the flight rule of files written before the momentum rule."""
+    spec = prepare(Blueprint((Node(Disc(0.3)),))).spec
+    assert spec is not None
+    spec.numeric(MOMENTUM_NUMERIC).data = [momentum]
+    spec.add_numeric(name=FLIGHT_NUMERIC, data=values)
+    return spec.compile()
+
+
+def test_a_model_with_both_rules_for_flights_is_refused() -> None:
+    model = _with_flight_rule([4.0], momentum=1.0)
+    with pytest.raises(ValueError, match="not both"):
+        Stepper(model, mujoco.MjData(model))
+
+
+def _chain(timestep: float, momentum: float, flight: float | None = None) -> float:
     config = EvalConfig(simulation=SimConfig(timestep=timestep))
-    prepared = prepare(load_blueprint(CHAIN), config)
-    _set_numeric(prepared.model, FLIGHT_NUMERIC, flight)
+    morphology = place(load_blueprint(CHAIN))
+    spec = build_spec(morphology, timestep=timestep)
+    spec.numeric(MOMENTUM_NUMERIC).data = [momentum]
+    if flight is not None:
+        spec.add_numeric(name=FLIGHT_NUMERIC, data=[flight])
+    prepared = Prepared(morphology, spec, spec.compile())
     return run(prepared, mujoco.MjData(prepared.model), config).fitness
 
 
-def test_a_chain_turning_against_its_limits_flies_as_at_a_finer_step() -> None:
+def test_a_chain_turning_against_its_limits_flies_as_in_the_original() -> None:
     # a CE creature of 19 discs whose joints press on their limits (offsets of 2.8 rad): Box2D
-    # scores it 3.18 m at 0.02 s and 3.09 m at a quarter step; MuJoCo's 0.02 s step without the
-    # rule flies it to 12.15 m, its quarter step to 3.52 m
-    finer = _chain_score(0.005, 4)
-    with_rule, without = _chain_score(0.02, 4), _chain_score(0.02, 1)
-    assert abs(with_rule - finer) < 0.25 * finer
-    assert without > 2 * finer
+    # scores it 3.18 m at 0.02 s and 3.09 m at a quarter step; MuJoCo's 0.02 s step without a rule
+    # flies it to 12.15 m, its quarter step to 3.52 m; the flight rule's sub-steps to 3.72 m
+    with_rule, without = _chain(0.02, 1.0), _chain(0.02, 0.0)
+    assert abs(with_rule - 3.18) < 0.1 * 3.18
+    assert without > 3 * 3.18
+    assert abs(_chain(0.02, 0.0, flight=4.0) - 3.72) < 0.01  # the flight rule, for older files
 
 
-def test_the_flight_rule_takes_only_steps_in_flight_against_a_limit() -> None:
+def _flying_chain() -> tuple[mujoco.MjModel, mujoco.MjData, np.ndarray]:
     model = prepare(load_blueprint(CHAIN)).model
-    data = mujoco.MjData(model)
+    return model, mujoco.MjData(model), model.jnt_dofadr[model.wrap_objid[model.tendon_adr + 1]]
+
+
+def test_the_rule_takes_only_steps_in_flight_against_a_limit() -> None:
+    model, data, clocks = _flying_chain()
     stepper = Stepper(model, data)
-    clocks = model.jnt_dofadr[model.wrap_objid[model.tendon_adr + 1]]
     taken = []
     for _ in range(150):
         data.qvel[clocks] = 5.0  # every joint driven to its upper limit
@@ -310,3 +344,24 @@ def test_the_flight_rule_takes_only_steps_in_flight_against_a_limit() -> None:
     for _ in range(100):
         stepper()
     assert stepper.flights == 0
+
+
+def test_a_flight_against_a_limit_keeps_the_momentum_box2d_keeps() -> None:
+    # in flight the creature's centre of mass gains gravity's step and its angular momentum about
+    # the centre of mass stays; without the rule MuJoCo's step adds momentum to a turning chain
+    model, data, clocks = _flying_chain()
+    root = int(model.jnt_bodyid[model.joint("root_rot").id])
+    stepper, gz, h = Stepper(model, data), float(model.opt.gravity[2]), model.opt.timestep
+    checked = 0
+    for _ in range(40):
+        data.qvel[clocks] = 5.0
+        mujoco.mj_forward(model, data)
+        before = creature_momentum(model, data, root)
+        flights, impacts = stepper.flights, stepper.impacts
+        stepper()
+        if stepper.flights > flights and stepper.impacts == impacts:  # a flight step, not a landing
+            mujoco.mj_forward(model, data)
+            after = creature_momentum(model, data, root)
+            assert after == pytest.approx((before[0], before[1] + gz * h, before[2]), abs=1e-9)
+            checked += 1
+    assert checked >= 10
