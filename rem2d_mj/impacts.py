@@ -324,7 +324,8 @@ class Stepper:
         self._flight = flight_rule(model)
         self._momentum = MomentumRoot(model) if momentum_rule(model) else None
         # mj_step's parts, with the skin between the position and velocity stages (a skin of 0
-        # changes no row) and the flight rule's check on the position stage at each step's start
+        # changes no row) and the check for flights against a limit (the momentum rule, or the
+        # flight rule of older models) on the position stage at each step's start
         self._stepped = bool(self._skin) or self._flight > 1 or self._momentum is not None
         self.impacts = self.flights = 0
 
