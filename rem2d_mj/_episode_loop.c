@@ -200,6 +200,19 @@ static int in_flight_at_a_limit(const mjModel* m, mjData* d, const rem2d_loop_se
   return d->ncon == 0 && d->nl > 0;
 }
 
+/* after a step from the saved state: the position stage at the new state, and whether the impact
+   rule took the step again (rem2d_mj.impacts.Stepper._taken_again_by_the_impact_rule) */
+static int taken_again_by_the_impact_rule(mjModel* m, mjData* d, const rem2d_loop_setup* s, rem2d_loop_state* e) {
+  skin_position(m, d, s, e);
+  if (s->substeps > 1 && d->ncon && too_deep(d, s->depth)) {
+    e->impacts++;
+    again_in_substeps(m, d, s, e, s->substeps);
+    skin_position(m, d, s, e);
+    return 1;
+  }
+  return 0;
+}
+
 /* -- the momentum rule: rem2d_mj.impacts.creature_momentum, restore_momentum and Stepper._flight_step */
 
 /* (vx, vz, L) of the root's subtree from the position and velocity stages as they stand */
@@ -241,13 +254,7 @@ static void momentum_step(mjModel* m, mjData* d, const rem2d_loop_setup* s, rem2
   skin_step(m, d, s, e);
   double start[3];
   creature_momentum(m, d, s->root_body, start);  /* the stages of the step's start */
-  skin_position(m, d, s, e);
-  if (s->substeps > 1 && d->ncon && too_deep(d, s->depth)) {
-    e->impacts++;
-    again_in_substeps(m, d, s, e, s->substeps);
-    skin_position(m, d, s, e);
-    return;
-  }
+  if (taken_again_by_the_impact_rule(m, d, s, e)) return;  /* it landed within the step */
   double target[3] = {start[0] + m->opt.gravity[0] * h, start[1] + m->opt.gravity[2] * h, start[2]};
   restore_momentum(m, d, s, target);
 }
@@ -269,12 +276,7 @@ static void skin_rule_step(mjModel* m, mjData* d, const rem2d_loop_setup* s, rem
   }
   mj_getState(m, d, s->state, s->state_sig);
   skin_step(m, d, s, e);
-  skin_position(m, d, s, e);
-  if (d->ncon && too_deep(d, s->depth)) {
-    e->impacts++;
-    again_in_substeps(m, d, s, e, s->substeps);
-    skin_position(m, d, s, e);
-  }
+  taken_again_by_the_impact_rule(m, d, s, e);
 }
 
 static int has_reset_warning(const mjData* d, const rem2d_loop_setup* s) {

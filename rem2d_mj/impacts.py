@@ -54,6 +54,8 @@ from collections.abc import Callable
 import mujoco
 import numpy as np
 
+from rem2d_mj.episode import root_joints
+
 __all__ = [
     "FLIGHT_NUMERIC", "IMPACTS_NUMERIC", "MOMENTUM_NUMERIC", "SKIN_NUMERIC", "MomentumRoot", "Stepper",
     "apply_skin", "contact_skin", "creature_momentum", "flight_rule", "impact_rule", "momentum_rule",
@@ -64,7 +66,6 @@ IMPACTS_NUMERIC = "rem2d_impacts"
 SKIN_NUMERIC = "rem2d_skin"
 FLIGHT_NUMERIC = "rem2d_flight"
 MOMENTUM_NUMERIC = "rem2d_momentum"
-ROOT_JOINTS = ("root_x", "root_z", "root_rot")  # rem2d_mj.episode.ROOT_JOINTS (episode imports this module)
 
 # what a step changes, to take it again from its start: the state less the user's inputs (controls,
 # applied forces, mocap poses, equality switches, user data), which no step changes
@@ -179,23 +180,22 @@ class MomentumRoot:
     (every module; the motors' clocks are bodies of their own on the world).
 
     Raises:
-        ValueError: the model lacks a root joint, or its root's joints are not the slides along x
-            and z and the hinge about -y of a creature.
+        ValueError: the model lacks a root joint (:func:`rem2d_mj.episode.root_joints`), or its
+            root's joints are not the slides along x and z and the hinge about -y of a creature.
     """
 
     __slots__ = ("bodies", "dofs", "hinge", "root")
 
     def __init__(self, model: mujoco.MjModel) -> None:
-        joints = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name) for name in ROOT_JOINTS]
-        if min(joints) < 0:
-            raise ValueError(f"momentum rule: the model lacks a root joint ({', '.join(ROOT_JOINTS)})")
+        _, dofs, root, _, _ = root_joints(model)
+        joints = [int(model.dof_jntid[dof]) for dof in dofs]
         axes = [model.jnt_axis[j].tolist() for j in joints]
         if axes != [[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]]:
             raise ValueError(f"momentum rule: the root's joint axes are {axes}, not x, z and -y")
-        self.dofs = tuple(int(model.jnt_dofadr[j]) for j in joints)
+        self.dofs = tuple(int(dof) for dof in dofs)
         self.hinge = joints[2]
-        self.root = int(model.jnt_bodyid[joints[2]])
-        self.bodies = tuple(int(b) for b in np.flatnonzero(model.body_rootid == self.root))
+        self.root = root
+        self.bodies = tuple(int(b) for b in np.flatnonzero(model.body_rootid == root))
 
 
 def creature_momentum(model: mujoco.MjModel, data: mujoco.MjData, root: int) -> tuple[float, float, float]:
@@ -428,20 +428,30 @@ class Stepper:
         h = m.opt.timestep
         self._step_with_skin()
         vx, vz, angmom = creature_momentum(m, d, where.root)  # the stages of the step's start
-        self._position()
-        if self._substeps > 1 and d.ncon and _too_deep(
-            d.efc_pos.tolist(), d.efc_margin.tolist(), d.ne + d.nf + d.nl, self._depth
-        ):
-            self.impacts += 1  # it landed within the step: the impact rule's sub-steps
-            self._again_in_substeps(self._step_with_skin, self._substeps)
-            self._position()
+        if self._taken_again_by_the_impact_rule():  # it landed within the step
             return
         gravity = m.opt.gravity
         restore_momentum(m, d, where, (vx + float(gravity[0]) * h, vz + float(gravity[2]) * h, angmom))
 
+    def _taken_again_by_the_impact_rule(self) -> bool:
+        """After a step from the saved state: the position stage at the new state, and whether the
+        impact rule took the step again (as its sub-steps, the stage then recomputed)."""
+        d = self._data
+        self._position()
+        # a contact more than depth below its resting distance (the row's margin, as the skin left
+        # it: a row within its skin has its own distance as its margin)
+        if self._substeps > 1 and d.ncon and _too_deep(
+            d.efc_pos.tolist(), d.efc_margin.tolist(), d.ne + d.nf + d.nl, self._depth
+        ):
+            self.impacts += 1
+            self._again_in_substeps(self._step_with_skin, self._substeps)
+            self._position()
+            return True
+        return False
+
     def _call_with_skin(self) -> None:
         m, d = self._model, self._data
-        state, depth, rule, flight = self._state, self._depth, self._substeps > 1, self._flight
+        state, rule, flight = self._state, self._substeps > 1, self._flight
         for _ in range(self._nstep):
             if (flight > 1 or self._momentum is not None) and self._in_flight_at_a_limit():
                 self.flights += 1
@@ -452,10 +462,4 @@ class Stepper:
                 continue
             mujoco.mj_getState(m, d, state, _STATE)
             self._step_with_skin()
-            self._position()
-            # a contact more than depth below its resting distance (the row's margin, as the skin
-            # left it: a row within its skin has its own distance as its margin)
-            if d.ncon and _too_deep(d.efc_pos.tolist(), d.efc_margin.tolist(), d.ne + d.nf + d.nl, depth):
-                self.impacts += 1
-                self._again_in_substeps(self._step_with_skin, self._substeps)
-                self._position()
+            self._taken_again_by_the_impact_rule()
