@@ -54,8 +54,6 @@ from collections.abc import Callable
 import mujoco
 import numpy as np
 
-from rem2d_mj.episode import root_joints
-
 __all__ = [
     "FLIGHT_NUMERIC", "IMPACTS_NUMERIC", "MOMENTUM_NUMERIC", "SKIN_NUMERIC", "MomentumRoot", "Stepper",
     "apply_skin", "contact_skin", "creature_momentum", "flight_rule", "impact_rule", "momentum_rule",
@@ -66,6 +64,9 @@ IMPACTS_NUMERIC = "rem2d_impacts"
 SKIN_NUMERIC = "rem2d_skin"
 FLIGHT_NUMERIC = "rem2d_flight"
 MOMENTUM_NUMERIC = "rem2d_momentum"
+# rem2d_mj.episode.ROOT_JOINTS: this module and the episode are the same layer, which imports
+# nothing of the package (tests/test_architecture.py), so each names the root's joints
+ROOT_JOINTS = ("root_x", "root_z", "root_rot")
 
 # what a step changes, to take it again from its start: the state less the user's inputs (controls,
 # applied forces, mocap poses, equality switches, user data), which no step changes
@@ -180,22 +181,23 @@ class MomentumRoot:
     (every module; the motors' clocks are bodies of their own on the world).
 
     Raises:
-        ValueError: the model lacks a root joint (:func:`rem2d_mj.episode.root_joints`), or its
-            root's joints are not the slides along x and z and the hinge about -y of a creature.
+        ValueError: the model lacks a root joint, or its root's joints are not the slides along x
+            and z and the hinge about -y of a creature.
     """
 
     __slots__ = ("bodies", "dofs", "hinge", "root")
 
     def __init__(self, model: mujoco.MjModel) -> None:
-        _, dofs, root, _, _ = root_joints(model)
-        joints = [int(model.dof_jntid[dof]) for dof in dofs]
+        joints = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name) for name in ROOT_JOINTS]
+        if min(joints) < 0:
+            raise ValueError(f"momentum rule: the model lacks a root joint ({', '.join(ROOT_JOINTS)})")
         axes = [model.jnt_axis[j].tolist() for j in joints]
         if axes != [[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]]:
             raise ValueError(f"momentum rule: the root's joint axes are {axes}, not x, z and -y")
-        self.dofs = tuple(int(dof) for dof in dofs)
+        self.dofs = tuple(int(model.jnt_dofadr[j]) for j in joints)
         self.hinge = joints[2]
-        self.root = root
-        self.bodies = tuple(int(b) for b in np.flatnonzero(model.body_rootid == root))
+        self.root = int(model.jnt_bodyid[joints[2]])
+        self.bodies = tuple(int(b) for b in np.flatnonzero(model.body_rootid == self.root))
 
 
 def creature_momentum(model: mujoco.MjModel, data: mujoco.MjData, root: int) -> tuple[float, float, float]:
